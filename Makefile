@@ -1,0 +1,30 @@
+# Set-up is part of every target: a fresh clone needs only `make demo` or `make test`.
+# The constraints file pins the CPU build of torch that this machine carries on disk;
+# the package's own dependency ranges (pyproject.toml) stay ordinary.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+
+.PHONY: demo test lint setup clean
+
+$(VENV)/.installed: pyproject.toml constraints-cpu.txt
+	python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -c constraints-cpu.txt torch
+	$(PIP) install -q -c constraints-cpu.txt -e '.[dev]'
+	touch $@
+
+setup: $(VENV)/.installed
+
+demo: $(VENV)/.installed
+	$(PY) -m pneutele_gym.cli demo --out demo-episode.png
+
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check pneutele_gym agents baselines scripts tests
+	$(VENV)/bin/mypy
+
+test: lint
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf $(VENV)

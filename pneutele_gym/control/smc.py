@@ -1,0 +1,158 @@
+"""Sliding mode control of the slave (eqs. 12-21, with the corrections of docs/errata.md).
+
+With e = x_s - x_m (eq. 13) and the integral sliding surface S = (d/dt + delta)^3 int e (eq. 12),
+
+    S = edd + 3 delta ed + 3 delta^2 e + delta^3 int e                         (eq. 37)
+    u = (xddd_m - delta^3 e - 3 delta^2 ed - 3 delta edd - F_x - K_rb tanh(a S)) / (w K_v P_x)
+
+(eqs. 14, 16, 20, 21; eq. 16 uses the master's *jerk*, errata E4), with
+
+    P_x = gamma R T A / M (phi_1/V1 + phi_2/V2)                                (eq. 17)
+    F_x = -(K xdot_s + B xdd_s - dF_ext/dt) / M,  K = alpha gamma A^2 (P1/V1 + P2/V2)   (eqs. 18, 19)
+
+and dF_f/dt neglected as in the paper. ``u`` is the valve command relative to the 5 V neutral [V].
+
+P_x depends on the flow direction. ``direction`` selects how it is chosen:
+
+* ``DIRECTION_COMMAND`` (0, the default of the sampled controller): the direction the law itself commands.
+  Since P_x > 0, sign(u) = sign(numerator), so the numerator's sign picks the branch of eq. 10 and the
+  law is consistent without a spool measurement (the rig has none).
+* ``DIRECTION_SPOOL`` (1): the sign of the present spool position x_v, as eq. 39 writes it (used by the
+  paper's continuous-time closed loop, :func:`pneutele_gym.analysis.paper_closed_loop`).
+
+The law is evaluated from the plant state (ideal sensing, as in the paper's simulation): the
+accelerations and the master's jerk come from the model's right-hand side at the sample instant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from pneutele_gym.params import (
+    P_A,
+    P_B,
+    P_L,
+    P_M,
+    P_R,
+    P_T,
+    P_V0,
+    P_alpha,
+    P_b_m,
+    P_gamma,
+    P_K_fs,
+    P_k_m,
+    P_K_v,
+    P_m_m,
+    P_w,
+)
+from pneutele_gym.physics.loads import env_force_rate, operator_force_rate
+from pneutele_gym.physics.plant import plant_rhs
+from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV
+from pneutele_gym.physics.valve import chamber_fluxes
+
+DIRECTION_COMMAND = 0
+DIRECTION_SPOOL = 1
+G_DELTA = 0
+G_K_RB = 1
+G_A = 2
+
+# P_x below this [m/s^3 per m^2 of orifice] means no flow can move the piston in the wanted direction
+# (a chamber at the source pressure); the command then saturates in the wanted direction.
+_PX_FLOOR = 1.0
+
+
+@njit(cache=True)
+def smc_law(t, x, int_e, par, gains, scen, fh_extra, fe_extra, dfh_extra, dfe_extra, stops, direction, dx):
+    """The SMC command and sliding variable at one instant: returns (u [V about neutral], S [m/s^2]).
+
+    ``x`` is the plant state, ``int_e`` the integral of the error [m s]; the ``*_extra`` arguments are user
+    forces (and their rates) added to F_h and F_ext; ``dx`` is scratch of length NX (overwritten with the
+    plant's dx/dt at zero command). ``u`` is not saturated here.
+    """
+    plant_rhs(t, x, 0.0, par, scen, fh_extra, fe_extra, stops, dx)
+    a_s = dx[X_VS]
+    a_m = dx[X_VM]
+    x_s = x[X_XS]
+    v_s = x[X_VS]
+    P1 = x[X_P1]
+    P2 = x[X_P2]
+    delta = gains[G_DELTA]
+    e = x_s - x[X_XM]
+    ed = v_s - x[X_VM]
+    edd = a_s - a_m
+    S = edd + 3.0 * delta * ed + 3.0 * delta * delta * e + delta**3 * int_e
+    dF_ext = env_force_rate(t, x_s, v_s, a_s, scen) + dfe_extra
+    dF_h = operator_force_rate(t, x[X_VM], a_m, scen) + dfh_extra
+    jerk_m = (dF_h + par[P_K_fs] * dF_ext - par[P_b_m] * a_m - par[P_k_m] * x[X_VM]) / par[P_m_m]
+    A = par[P_A]
+    V1 = par[P_V0] + A * x_s
+    V2 = par[P_V0] + A * (par[P_L] - x_s)
+    K = par[P_alpha] * par[P_gamma] * A * A * (P1 / V1 + P2 / V2)
+    F_x = -(K * v_s + par[P_B] * a_s - dF_ext) / par[P_M]
+    num = (
+        jerk_m
+        - delta**3 * e
+        - 3.0 * delta * delta * ed
+        - 3.0 * delta * edd
+        - F_x
+        - gains[G_K_RB] * math.tanh(gains[G_A] * S)
+    )
+    if direction == DIRECTION_SPOOL:
+        forward = x[X_XV] >= 0.0
+    else:
+        forward = num >= 0.0
+    phi1, phi2 = chamber_fluxes(P1, P2, forward, par)
+    P_x = par[P_gamma] * par[P_R] * par[P_T] * A / par[P_M] * (phi1 / V1 + phi2 / V2)
+    wkv = par[P_w] * par[P_K_v]
+    if P_x < _PX_FLOOR:
+        # No authority in this direction: command the valve fully open toward the wanted motion.
+        return math.copysign(1.0e3, num), S
+    return num / (wkv * P_x), S
+
+
+class SMCPolicy:
+    """The paper's SMC as a policy with the stable-baselines3 ``predict`` interface.
+
+    The environment evaluates the control law (:func:`smc_law`, from the true plant state at each 2 ms
+    sample, with its gains) and reports the SMC command in the observation (entry ``u_smc``). This policy
+    turns that entry into the action that applies it: in ``direct`` mode the normalized valve command,
+    in ``residual`` mode a zero residual. ``predict`` works on single and batched observations.
+
+    Args:
+        action_mode: the environment's action mode, ``"direct"`` or ``"residual"``.
+    """
+
+    def __init__(self, action_mode: str = "direct") -> None:
+        if action_mode not in ("direct", "residual"):
+            raise ValueError(f"action_mode must be 'direct' or 'residual', got {action_mode!r}")
+        self.action_mode = action_mode
+
+    @classmethod
+    def for_env(cls, env: Any) -> SMCPolicy:
+        """The policy matching ``env``'s action mode (``env`` may be wrapped)."""
+        return cls(env.unwrapped.action_mode)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        from pneutele_gym.envs.observation import OBS_INDEX
+
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim not in (1, 2) or obs.shape[-1] != len(OBS_INDEX):
+            raise ValueError(
+                f"observation must have shape ({len(OBS_INDEX)},) or (n, {len(OBS_INDEX)}), got {obs.shape}"
+            )
+        u_smc = obs[..., OBS_INDEX["u_smc"]]  # SMC command, saturated, scaled to [-1, 1]
+        if self.action_mode == "direct":
+            action = np.clip(u_smc, -1.0, 1.0)
+        else:
+            action = np.zeros_like(u_smc)
+        return action[..., None].astype(np.float32), state

@@ -1,0 +1,351 @@
+"""``PneumaticTeleop-v0``: bilateral teleoperation of a pneumatic cylinder under sliding mode control."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from pneutele_gym.control.smc import DIRECTION_COMMAND
+from pneutele_gym.envs.kernel import N_SIG, SIG, env_step, fill_obs, fill_signals
+from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_bounds, obs_offset_scale
+from pneutele_gym.params import PneumaticParams, SMCGains, check_nonnegative, check_positive
+from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
+from pneutele_gym.physics.state import NX, X_XM, X_XS
+from pneutele_gym.scenarios.operators import Operator, make_operator
+from pneutele_gym.scenarios.presets import make_scenario
+from pneutele_gym.scenarios.scenario import Realization, Scenario
+
+CONTROL_PERIOD = 0.002  #: [s] the rig's 500 Hz sampling
+ACTION_MODES = ("direct", "residual")
+DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "chattering": 0.02, "transparency": 0.0}
+#: Reference magnitudes that make each reward term dimensionless: 1 mm, 1 V per sample, 1 N.
+REWARD_SCALES = {"tracking": 1e-3, "chattering": 1.0, "transparency": 1.0}
+_FD_EPS = 1e-6  # [s] central-difference step for the rates of users' force functions
+
+
+class PneumaticTeleopEnv(gym.Env):
+    """
+    ## Description
+
+    A human moves a haptic master (a PHANTOM-type device, eq. 1 of the paper); a double-rod pneumatic
+    cylinder driven by a proportional 5/3 valve (eqs. 2-11, Table 1) follows it under sliding mode control;
+    the force F_ext that the slave's environment exerts is scaled by K_fs and rendered to the operator's
+    hand (F_m = K_fs F_ext, eq. 23), which changes the master's motion. The model is the paper's, with the
+    corrections of docs/errata.md and three things a real rig has: stroke end stops, a saturated 0-10 V
+    valve command with 5 V neutral, and a 500 Hz controller (zero-order hold between samples).
+
+    Each step is one 2 ms control period: the valve command is held while a compiled RK4 integrator
+    advances master, slave, chambers, spool and LuGre friction over ``substeps`` substeps.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``. In ``action_mode="direct"`` the action is the valve command,
+    u = 5 V + 5 V * a. In ``action_mode="residual"`` (the default) it is added, scaled, to the SMC command of
+    this sample: u = u_SMC + residual_scale * 5 V * a. The applied command is clipped to [0, 10] V. Actions
+    outside [-1, 1] are clipped to it; a NaN or infinite action raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-bound, bound, (15,), float32)``, each entry (value - offset) / scale (see
+    ``pneutele_gym.envs.observation.OBS_FIELDS`` and docs/environment.md):
+
+    | idx | name   | unit  | offset / scale                                   | Box bound |
+    |-----|--------|-------|--------------------------------------------------|-----------|
+    | 0   | e      | m     | 0 / 0.01 (e = x_s - x_m)                         | 100       |
+    | 1   | e_dot  | m/s   | 0 / 0.1                                          | 1e3       |
+    | 2   | x_m    | m     | L/2 / L/2                                        | 10        |
+    | 3   | v_m    | m/s   | 0 / 0.5                                          | 200       |
+    | 4   | a_m    | m/s^2 | 0 / 5                                            | 1e5       |
+    | 5   | x_s    | m     | L/2 / L/2                                        | 1 (exact) |
+    | 6   | v_s    | m/s   | 0 / 0.5                                          | 200       |
+    | 7   | P1     | Pa    | (P_s + P_a)/2 / (P_s - P_a)/2                    | 10        |
+    | 8   | P2     | Pa    | (P_s + P_a)/2 / (P_s - P_a)/2                    | 10        |
+    | 9   | x_v    | m     | 0 / (K_v * 5 V)                                  | 2         |
+    | 10  | F_ext  | N     | 0 / 100                                          | 1e5       |
+    | 11  | S      | m/s^2 | 0 / 1 (sliding variable, eq. 37)                 | 1e9       |
+    | 12  | int_e  | m s   | 0 / 1e-4                                         | 1e9       |
+    | 13  | u_smc  | V     | 5 / 5 (SMC command of this sample, saturated)    | 1 (exact) |
+    | 14  | u_prev | V     | 5 / 5 (command applied over the last period)     | 1 (exact) |
+
+    Entries are scaled to order one in normal operation and never clipped. The bounds other than the
+    exact ones lie far outside what the rig can reach; a state that leaves them raises
+    ``FloatingPointError`` (the simulation would have left the physical range), never a silent clip.
+
+    ## Rewards
+
+    r = -( w_track (e / 1 mm)^2 + w_chatter (du / 1 V)^2 + w_transp (e_F / 1 N)^2 ), with e the tracking
+    error at the end of the step, du the change of the applied command from the previous sample, and
+    e_F = F_m / K_fs - F_env(x_m) the force-transparency error: the rendered force, scaled back, minus the
+    force the environment would exert on the operator's hand at the master's position. Default weights
+    ``{"tracking": 1.0, "chattering": 0.02, "transparency": 0.0}`` (reasoning in docs/environment.md).
+
+    ## Starting State
+
+    Master and slave at rest at the scenario's start position (e = 0), spool centred, bristles relaxed,
+    both chambers at the scenario's pressure (3 bar by default). Random scenario draws (the ``mixed``
+    preset, random operator motions, human force profiles) use the seeded ``np_random``.
+
+    ## Episode End
+
+    No termination (the end stops keep every state physical); truncation after ``episode_seconds``.
+
+    ## Arguments
+
+    ```python
+    gym.make("PneumaticTeleop-v0", scenario="mixed", operator=None, episode_seconds=10.0,
+             action_mode="residual", residual_scale=0.2, reward_weights=None, params=None, gains=None,
+             substeps=DEFAULT_SUBSTEPS)
+    ```
+
+    * ``scenario``: a preset name (``paper-step``, ``soft-spring``, ``stiff-spring``, ``human-force``,
+      ``free-space``, ``mixed``) or a ``pneutele_gym.scenarios.Scenario``.
+    * ``operator``: overrides the scenario's operator: a name (``constant-force``, ``periodic``,
+      ``random-motion``, ``steps``) or a ``pneutele_gym.scenarios.Operator``.
+    * ``episode_seconds``: episode length [s] (a multiple of 2 ms is used: round(T / 2 ms) steps).
+    * ``action_mode``: ``"direct"`` or ``"residual"``; ``residual_scale``: fraction of the 5 V half range
+      that a residual action of 1 adds.
+    * ``reward_weights``: dict with any of ``tracking``, ``chattering``, ``transparency``.
+    * ``params``: ``PneumaticParams`` (Table 1 by default); ``gains``: ``SMCGains`` (paper gains).
+    * ``substeps``: RK4 substeps per 2 ms (default from the convergence study, docs/numerics.md).
+
+    ``info`` carries the raw physical signals at the end of the step (SI units, volts for commands):
+    ``t, x_m, x_s, v_m, v_s, a_m, a_s, P1, P2, x_v, z, F_ext, F_m, F_h, F_env_master, u_smc, u_smc_raw,
+    u_applied, S, int_e, e, x_d, stop_hits`` (``u_*`` in 0-10 V, ``u_smc_raw`` before saturation, ``x_d``
+    the operator's intended position or NaN, ``stop_hits`` the substeps in which a stop was hit).
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 50}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "mixed",
+        operator: str | Operator | None = None,
+        episode_seconds: float = 10.0,
+        action_mode: str = "residual",
+        residual_scale: float = 0.2,
+        reward_weights: dict[str, float] | None = None,
+        params: PneumaticParams | None = None,
+        gains: SMCGains | None = None,
+        substeps: int = DEFAULT_SUBSTEPS,
+        render_mode: str | None = None,
+    ) -> None:
+        self.scenario = make_scenario(scenario)
+        self.operator_override = None if operator is None else make_operator(operator)
+        self.episode_seconds = check_positive("episode_seconds", episode_seconds)
+        self.max_steps = max(1, int(round(self.episode_seconds / CONTROL_PERIOD)))
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        self.action_mode = action_mode
+        self.residual_scale = check_positive("residual_scale", residual_scale)
+        weights = dict(DEFAULT_REWARD_WEIGHTS)
+        if reward_weights is not None:
+            if not isinstance(reward_weights, dict):
+                raise TypeError(f"reward_weights must be a dict, got {type(reward_weights).__name__}")
+            unknown = set(reward_weights) - set(weights)
+            if unknown:
+                raise ValueError(f"unknown reward weight(s) {sorted(unknown)}; known: {sorted(weights)}")
+            for k, v in reward_weights.items():
+                weights[k] = check_nonnegative(f"reward_weights[{k!r}]", v)
+        self.reward_weights = weights
+        if params is not None and not isinstance(params, PneumaticParams):
+            raise TypeError(f"params must be a PneumaticParams, got {type(params).__name__}")
+        if gains is not None and not isinstance(gains, SMCGains):
+            raise TypeError(f"gains must be an SMCGains, got {type(gains).__name__}")
+        self.params = params if params is not None else PneumaticParams()
+        self.gains = gains if gains is not None else SMCGains()
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.substeps = int(substeps)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            supported = self.metadata["render_modes"]
+            raise ValueError(f"render_mode {render_mode!r} is not supported; supported: {supported}")
+        self.render_mode = render_mode
+        self.dt = CONTROL_PERIOD
+
+        self._par = self.params.as_array()
+        self._gains = self.gains.as_array()
+        self._obs_offset, self._obs_scale = obs_offset_scale(self.params)
+        low, high = obs_bounds()
+        self._obs_low, self._obs_high = low, high
+        self.observation_space = spaces.Box(low, high, (N_OBS,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+        self._x = np.zeros(NX)
+        self._ctl = np.zeros(2)
+        self._sig = np.zeros(N_SIG)
+        self._work = np.zeros((5, NX))
+        self._obs = np.zeros(N_OBS, dtype=np.float32)
+        self._ext = np.zeros((2 * self.substeps + 1, 2))
+        self._dext = np.zeros(2)
+        self._stage_offsets = np.arange(2 * self.substeps + 1) * (0.5 * self.dt / self.substeps)
+        self._u_prev = 0.0  # applied command of the last period [V about neutral]
+        self._k = 0
+        self._real: Realization | None = None
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        scen = self.scenario.sample(rng)
+        if self.operator_override is not None:
+            scen = Scenario(self.operator_override, scen.environment, scen.start, scen.pressure, scen.name)
+        self._real = scen.realize(rng, self.params, self.episode_seconds)
+        self._x[:] = self._real.initial_state
+        self._ctl[:] = 0.0
+        self._ctl[1] = self._x[X_XS] - self._x[X_XM]
+        self._u_prev = 0.0
+        self._k = 0
+        self._ext[:] = 0.0
+        self._dext[:] = 0.0
+        self._refresh_signals()
+        return self._obs.copy(), self._info(0.0)
+
+    def step(self, action):
+        if self._real is None:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_action(action)
+        u_smc = self._sig[SIG["u_smc"]]
+        umax = self.params.u_max
+        if self.action_mode == "direct":
+            u = umax * a
+        else:
+            u = min(max(u_smc + self.residual_scale * umax * a, -umax), umax)
+        t = self._k * self.dt
+        if self._real.has_python_forces:
+            self._sample_python_forces(t)
+        env_step(t, self._x, self._ctl, u, self._par, self._gains, self._real.packed, self._ext, self._dext,
+                 self.dt, self.substeps, DIRECTION_COMMAND, self._work, self._sig)
+        du = u - self._u_prev
+        self._u_prev = u
+        self._k += 1
+        fill_obs(self._sig, self._u_prev, self._obs_offset, self._obs_scale, self._obs)
+        self._check_obs()
+        reward = self._reward(du)
+        truncated = self._k >= self.max_steps
+        info = self._info(u)
+        return self._obs.copy(), reward, False, truncated, info
+
+    # ------------------------------------------------------------------ helpers
+    def _check_action(self, action: Any) -> float:
+        arr = np.asarray(action, dtype=np.float64)
+        if arr.size != 1:
+            raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
+        a = float(arr.reshape(-1)[0])
+        if not math.isfinite(a):
+            raise ValueError(f"action must be finite, got {a!r}")
+        return min(max(a, -1.0), 1.0)  # documented: actions outside the Box are clipped
+
+    def _check_obs(self) -> None:
+        inside = (self._obs >= self._obs_low) & (self._obs <= self._obs_high)
+        if not np.all(inside):  # also catches NaN
+            i = int(np.flatnonzero(~inside)[0])
+            raise FloatingPointError(
+                f"observation {OBS_NAMES[i]!r} = {self._obs[i]!r} left its bound "
+                f"{self._obs_high[i]!r} at t = {self._k * self.dt:.4f} s (plant state {self._x!r}): "
+                "the simulation has left the physical range"
+            )
+
+    def _reward(self, du: float) -> float:
+        w = self.reward_weights
+        e = self._sig[SIG["e"]] / REWARD_SCALES["tracking"]
+        c = du / REWARD_SCALES["chattering"]
+        r = w["tracking"] * e * e + w["chattering"] * c * c
+        if w["transparency"] > 0.0:
+            ef = (self._sig[SIG["F_m"]] / self.params.K_fs - self._sig[SIG["F_env_master"]])
+            ef /= REWARD_SCALES["transparency"]
+            r += w["transparency"] * ef * ef
+        return -float(r)
+
+    def _sample_python_forces(self, t: float) -> None:
+        assert self._real is not None
+        ts = t + self._stage_offsets
+        t1 = t + self.dt
+        for col, fn, name in ((0, self._real.fh_fn, "operator force_fn"), (1, self._real.fe_fn, "force_fn")):
+            if fn is None:
+                continue
+            vals = np.asarray(fn(ts), dtype=np.float64)
+            if vals.shape != ts.shape or not np.all(np.isfinite(vals)):
+                raise ValueError(f"{name} must return finite values of shape {ts.shape} for times {ts[:2]}..., "
+                                 f"got {vals!r}")
+            self._ext[:, col] = vals
+            pair = np.asarray(fn(np.array([t1 - _FD_EPS, t1 + _FD_EPS])), dtype=np.float64)
+            self._dext[col] = (pair[1] - pair[0]) / (2.0 * _FD_EPS)
+
+    def _refresh_signals(self) -> None:
+        """Recompute the SMC command, signals and observation for the present state and time."""
+        assert self._real is not None
+        t = self._k * self.dt
+        fh = fe = 0.0
+        if self._real.has_python_forces:
+            self._sample_python_forces(t - self.dt)  # puts the samples at t in the last row
+            fh, fe = self._ext[-1]
+        fill_signals(t, self._x, self._ctl[0], self._par, self._gains, self._real.packed, fh, fe,
+                     self._dext[0], self._dext[1], DIRECTION_COMMAND, self._work, self._sig)
+        fill_obs(self._sig, self._u_prev, self._obs_offset, self._obs_scale, self._obs)
+
+    def _info(self, u_applied: float) -> dict[str, Any]:
+        s = self._sig
+        v = self.params.u_max
+        assert self._real is not None
+        t = self._k * self.dt
+        return {
+            "t": t,
+            "x_m": s[SIG["x_m"]], "x_s": s[SIG["x_s"]], "v_m": s[SIG["v_m"]], "v_s": s[SIG["v_s"]],
+            "a_m": s[SIG["a_m"]], "a_s": s[SIG["a_s"]], "P1": s[SIG["P1"]], "P2": s[SIG["P2"]],
+            "x_v": s[SIG["x_v"]], "z": s[SIG["z"]], "F_ext": s[SIG["F_ext"]], "F_m": s[SIG["F_m"]],
+            "F_h": s[SIG["F_h"]], "F_env_master": s[SIG["F_env_master"]],
+            "u_smc": v + s[SIG["u_smc"]], "u_smc_raw": v + s[SIG["u_smc_raw"]], "u_applied": v + u_applied,
+            "S": s[SIG["S"]], "int_e": s[SIG["int_e"]], "e": s[SIG["e"]],
+            "x_d": float(self._real.intended_position(t)), "stop_hits": int(s[SIG["stop_hits"]]),
+        }
+
+    # ------------------------------------------------------------------ state access (analysis)
+    @property
+    def time(self) -> float:
+        """Simulated time of the present sample [s]."""
+        return self._k * self.dt
+
+    @property
+    def realization(self) -> Realization:
+        """The realized scenario of the present episode (after reset)."""
+        if self._real is None:
+            raise RuntimeError("call reset() first")
+        return self._real
+
+    def get_state(self) -> np.ndarray:
+        """A copy of the sampled closed loop's state: plant (x_s, v_s, P1, P2, x_v, z, x_m, v_m), then the
+        controller's integral of e [m s] and the last applied command [V about neutral]."""
+        return np.concatenate([self._x, [self._ctl[0], self._u_prev]])
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore a state from :meth:`get_state` at the present time (SMC and observation recomputed)."""
+        arr = np.asarray(state, dtype=np.float64)
+        if arr.shape != (NX + 2,):
+            raise ValueError(f"state must have shape ({NX + 2},), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"state must be finite, got {arr!r}")
+        self._x[:] = arr[:NX]
+        self._ctl[0] = arr[NX]
+        self._ctl[1] = self._x[X_XS] - self._x[X_XM]
+        self._u_prev = float(arr[NX + 1])
+        self._refresh_signals()
+
+    def state_scales(self) -> np.ndarray:
+        """Typical magnitude of each entry of :meth:`get_state` (for finite differences)."""
+        return np.array([1e-3, 1e-2, 1e4, 1e4, 1e-5, 1e-5, 1e-3, 1e-2, 1e-5, 0.1])
+
+    def observe(self) -> np.ndarray:
+        """The observation of the present state."""
+        return self._obs.copy()
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        return OBS_NAMES

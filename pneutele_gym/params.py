@@ -1,0 +1,191 @@
+"""Parameters of the teleoperation rig, immutable, in SI units, validated on construction.
+
+:class:`PneumaticParams` holds Table 1 of the paper (converted to SI) plus the few quantities the paper
+uses elsewhere (the force scaling ``K_fs`` of eq. 23) or leaves out (the valve command range). Users copy
+it with changes through :meth:`PneumaticParams.replace` (or :func:`dataclasses.replace`); every field is
+checked when an instance is built, so a bad value fails where it is made, never later as a NaN.
+
+:class:`SMCGains` holds the sliding mode controller's gains (section 3 of the paper).
+
+Numba kernels never see these objects: :meth:`PneumaticParams.as_array` packs them into one float64 array
+whose layout is given by the module-level ``P_*`` indices, the single place where the mapping is made.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PneumaticParams", "SMCGains", "PAPER_PARAMS", "PAPER_GAINS", "check_finite", "check_positive"]
+
+
+def check_finite(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise ``ValueError``/``TypeError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+    return v
+
+
+def check_positive(name: str, value: Any) -> float:
+    """Return ``value`` as a float if it is finite and > 0, else raise naming ``name``."""
+    v = check_finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {v!r}")
+    return v
+
+
+def check_nonnegative(name: str, value: Any) -> float:
+    """Return ``value`` as a float if it is finite and >= 0, else raise naming ``name``."""
+    v = check_finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class PneumaticParams:
+    """Physical parameters of master, slave, valve and air (Table 1 of the paper, SI units).
+
+    Field names follow the paper's symbols (docs/model.md maps each one). Table 1 gives some values in
+    other units; here they are converted: ``A`` 10.6 cm^2 -> 1.06e-3 m^2, ``K_v`` 0.25 mm/V -> 2.5e-4 m/V,
+    ``tau`` 4.2 ms -> 4.2e-3 s, ``w`` 22.6 mm^2/mm -> 22.6e-3 m.
+    """
+
+    V0: float = 1.64e-4  #: cylinder inactive (dead) volume of each chamber [m^3]
+    A: float = 10.6e-4  #: piston annulus area [m^2]
+    L: float = 0.5  #: actuator stroke [m]
+    M: float = 1.91  #: mass of the moving parts (piston, rod, handle) [kg]
+    C: float = 0.7  #: valve discharge coefficient [-]
+    b: float = 0.2  #: valve critical pressure ratio (Sanville / ISO 6358 'b') [-]
+    alpha: float = 1.2  #: pressure-volume work correction factor [-]
+    gamma: float = 1.4  #: ratio of specific heats of air [-]
+    R: float = 287.0  #: gas constant of air [J/(kg K)]
+    T: float = 300.0  #: supply air temperature [K]
+    K_v: float = 2.5e-4  #: spool position gain [m/V]
+    tau: float = 4.2e-3  #: valve first-order time constant [s]
+    P_a: float = 1.0e5  #: atmospheric pressure [Pa]
+    P_s: float = 5.0e5  #: supply pressure (absolute) [Pa]
+    w: float = 22.6e-3  #: orifice area gradient [m^2/m]
+    B: float = 70.0  #: viscous friction coefficient [N s/m]
+    F_c: float = 32.9  #: Coulomb friction [N]
+    F_s: float = 38.5  #: static (breakaway) friction [N]
+    v_sv: float = 0.02  #: Stribeck velocity [m/s]
+    sigma_0: float = 4500.0  #: LuGre bristle stiffness [N/m]
+    sigma_1: float = 93.13  #: LuGre bristle damping [N s/m]
+    m_m: float = 0.4  #: inertia of haptic device and arm [kg]
+    b_m: float = 5.0  #: viscous coefficient of haptic device and arm [N s/m]
+    k_m: float = 1000.0  #: stiffness of haptic device and arm [N/m]
+    K_fs: float = 0.01  #: force scaling slave -> master, F_m = K_fs F_ext (eq. 23) [-]
+    subsonic_exponent: float = 2.0
+    """Exponent n of the subsonic flow law sqrt(1 - ((Pd/Pu - b)/(1 - b))^n).
+
+    2 is Sanville's ellipse (ISO 6358), which the paper cites and whose ``b`` Table 1 gives; the paper
+    prints (gamma - 1)/gamma (docs/errata.md, E1). Any value > 0 keeps the flow continuous at Pd/Pu = b.
+    """
+    u_max: float = 5.0  #: half range of the valve command: 0..10 V with 5 V neutral -> u in [-5, 5] V
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            check_positive(f.name, getattr(self, f.name))
+        if not self.b < 1.0:
+            raise ValueError(f"b (critical pressure ratio) must be in (0, 1), got {self.b!r}")
+        if not self.gamma > 1.0:
+            raise ValueError(f"gamma (ratio of specific heats) must be > 1, got {self.gamma!r}")
+        if not self.P_s > self.P_a:
+            raise ValueError(f"P_s (supply, {self.P_s!r} Pa) must exceed P_a (atmosphere, {self.P_a!r} Pa)")
+        if not self.P_a / self.P_s < 1.0:
+            raise ValueError("P_a / P_s must be < 1")
+        if not self.F_s >= self.F_c:
+            raise ValueError(f"F_s (static friction, {self.F_s!r} N) must be >= F_c (Coulomb, {self.F_c!r} N)")
+
+    def replace(self, **changes: Any) -> PneumaticParams:
+        """A copy with ``changes`` applied (validated like any new instance)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {sorted(unknown)}; known: {[f.name for f in fields(self)]}")
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def gamma_bar(self) -> float:
+        """gamma_bar = sqrt(gamma/R (2/(gamma+1))^((gamma+1)/(gamma-1))) [sqrt(kg K / J)] (text above eq. 9)."""
+        g = self.gamma
+        return math.sqrt(g / self.R * (2.0 / (g + 1.0)) ** ((g + 1.0) / (g - 1.0)))
+
+    def as_array(self) -> np.ndarray:
+        """Pack into the float64 array the compiled kernels read (layout: the ``P_*`` indices)."""
+        out = np.empty(N_PARAMS, dtype=np.float64)
+        for name, idx in _INDEX.items():
+            out[idx] = getattr(self, name) if name != "gamma_bar" else self.gamma_bar
+        return out
+
+
+_ORDER = [f.name for f in fields(PneumaticParams)] + ["gamma_bar"]
+_INDEX = {name: i for i, name in enumerate(_ORDER)}
+N_PARAMS = len(_ORDER)
+# Index constants the kernels use (one line per field keeps the mapping greppable).
+P_V0 = _INDEX["V0"]
+P_A = _INDEX["A"]
+P_L = _INDEX["L"]
+P_M = _INDEX["M"]
+P_C = _INDEX["C"]
+P_b = _INDEX["b"]
+P_alpha = _INDEX["alpha"]
+P_gamma = _INDEX["gamma"]
+P_R = _INDEX["R"]
+P_T = _INDEX["T"]
+P_K_v = _INDEX["K_v"]
+P_tau = _INDEX["tau"]
+P_P_a = _INDEX["P_a"]
+P_P_s = _INDEX["P_s"]
+P_w = _INDEX["w"]
+P_B = _INDEX["B"]
+P_F_c = _INDEX["F_c"]
+P_F_s = _INDEX["F_s"]
+P_v_sv = _INDEX["v_sv"]
+P_sigma_0 = _INDEX["sigma_0"]
+P_sigma_1 = _INDEX["sigma_1"]
+P_m_m = _INDEX["m_m"]
+P_b_m = _INDEX["b_m"]
+P_k_m = _INDEX["k_m"]
+P_K_fs = _INDEX["K_fs"]
+P_n_sub = _INDEX["subsonic_exponent"]
+P_u_max = _INDEX["u_max"]
+P_gamma_bar = _INDEX["gamma_bar"]
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Gains of the sliding mode controller (eqs. 12-21; values of section 3).
+
+    ``delta`` is the bandwidth of the integral sliding surface (eq. 12) [rad/s], ``K_rb`` the robustness
+    gain of eq. 20 [m/s^3] and ``a`` the slope of the tanh that replaces sign(S) (eq. 21) [s^2/m].
+    """
+
+    delta: float = 60.0
+    K_rb: float = 3000.0
+    a: float = 1.0e4
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            check_positive(f.name, getattr(self, f.name))
+
+    def replace(self, **changes: Any) -> SMCGains:
+        """A copy with ``changes`` applied (validated)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ValueError(f"unknown SMC gain(s) {sorted(unknown)}; known: delta, K_rb, a")
+        return dataclasses.replace(self, **changes)
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.delta, self.K_rb, self.a], dtype=np.float64)
+
+
+PAPER_PARAMS = PneumaticParams()
+PAPER_GAINS = SMCGains()

@@ -1,0 +1,69 @@
+"""Convergence of the fixed-step integrator, with the valve command held to a recorded sequence.
+
+A closed loop that chatters can amplify any difference between two step sizes into a different
+trajectory, which says nothing about the integrator. So the study first records the valve commands of one
+closed-loop episode (SMC at the default substep count), then replays that same command sequence open
+loop at several substep counts and compares each to a reference 100 times finer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
+from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
+
+
+@dataclass(frozen=True)
+class ConvergenceRow:
+    scenario: str
+    substeps: int
+    max_position_error: float  #: max over the episode of |x_s - x_s,ref| and |x_m - x_m,ref| [m]
+    max_pressure_error: float  #: max of |P_i - P_i,ref| [Pa]
+
+
+def record_commands(scenario: str, seconds: float, seed: int = 0):
+    """Run SMC (direct mode) on ``scenario`` and return (env, realization, initial state, commands [V])."""
+    import gymnasium as gym
+
+    import pneutele_gym  # noqa: F401  (registers the env)
+    from pneutele_gym.control.smc import SMCPolicy
+
+    env = gym.make("PneumaticTeleop-v0", scenario=scenario, episode_seconds=seconds, action_mode="direct")
+    policy = SMCPolicy("direct")
+    obs, _ = env.reset(seed=seed)
+    base: Any = env.unwrapped
+    real = base.realization
+    x0 = real.initial_state.copy()
+    umax = base.params.u_max
+    cmds = []
+    done = False
+    while not done:
+        a, _ = policy.predict(obs)
+        obs, _, term, trunc, info = env.step(a)
+        cmds.append(info["u_applied"] - umax)
+        done = term or trunc
+    return base, real, x0, np.array(cmds)
+
+
+def convergence_rows(
+    scenario: str, seconds: float = 10.0, counts: tuple[int, ...] = (4, 6, 8, 10, 15, 20), ref_factor: int = 100,
+    seed: int = 0,
+) -> list[ConvergenceRow]:
+    """Errors against a ``ref_factor`` x finer reference than the default, for each substep count."""
+    env, real, x0, cmds = record_commands(scenario, seconds, seed)
+    if real.has_python_forces:
+        raise ValueError("the convergence study replays compiled scenarios only")
+    par = env.params.as_array()
+    dt = env.dt
+    ref = simulate_commands(x0, cmds, par, real.packed, dt, ref_factor * DEFAULT_SUBSTEPS, True)
+    rows = []
+    for n in counts:
+        traj = simulate_commands(x0, cmds, par, real.packed, dt, n, True)
+        pos = max(np.max(np.abs(traj[:, X_XS] - ref[:, X_XS])), np.max(np.abs(traj[:, X_XM] - ref[:, X_XM])))
+        prs = max(np.max(np.abs(traj[:, X_P1] - ref[:, X_P1])), np.max(np.abs(traj[:, X_P2] - ref[:, X_P2])))
+        rows.append(ConvergenceRow(scenario, n, float(pos), float(prs)))
+    return rows

@@ -1,0 +1,35 @@
+"""LuGre dry friction (eqs. 3, 4, 32) without its viscous term (the B xdot_s of eq. 2 is separate)."""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from pneutele_gym.params import P_F_c, P_F_s, P_sigma_0, P_sigma_1, P_v_sv
+
+
+@njit(cache=True, inline="always")
+def stribeck(v: float, par) -> float:
+    """g(v) = F_c + (F_s - F_c) exp(-(v / v_sv)^2) [N] (denominator of eq. 4)."""
+    q = v / par[P_v_sv]
+    return par[P_F_c] + (par[P_F_s] - par[P_F_c]) * math.exp(-q * q)
+
+
+@njit(cache=True, inline="always")
+def bristle_rate(v: float, z: float, par) -> float:
+    """dz/dt of eq. 4 [m/s]."""
+    return v - par[P_sigma_0] * abs(v) * z / stribeck(v, par)
+
+
+@njit(cache=True, inline="always")
+def friction_force(v: float, z: float, par) -> float:
+    """F_f = sigma_0 z + sigma_1 dz/dt [N] (eqs. 3, 32)."""
+    return par[P_sigma_0] * z + par[P_sigma_1] * bristle_rate(v, z, par)
+
+
+def steady_state_friction(v: float, par) -> float:
+    """F_f at constant velocity v (dz/dt = 0): sign(v) g(v), the Stribeck curve [N]."""
+    if v == 0.0:
+        return 0.0
+    return math.copysign(float(stribeck(v, par)), v)

@@ -1,0 +1,69 @@
+"""Fixed-step RK4 over one control period with the valve command held (zero-order hold).
+
+``n_sub`` classical RK4 substeps of ``dt / n_sub`` advance the plant; the end stops are projected after
+every substep (see :mod:`pneutele_gym.physics.plant`). The default ``n_sub`` comes from the convergence
+study in docs/numerics.md (``scripts/convergence_study.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from pneutele_gym.physics.plant import plant_rhs, project_stops
+from pneutele_gym.physics.state import NX
+
+DEFAULT_SUBSTEPS = 15  #: RK4 substeps per 2 ms control period (docs/numerics.md)
+
+
+@njit(cache=True)
+def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
+    """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
+
+    ``ext`` has shape (2 n_sub + 1, 2): extra (F_h, F_ext) samples at the RK4 stage times
+    t0 + j h/2 (j = 0 .. 2 n_sub). ``work`` is scratch of shape (5, NX).
+    """
+    h = dt / n_sub
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    xt = work[4]
+    hits = 0
+    for i in range(n_sub):
+        t = t0 + i * h
+        j = 2 * i
+        plant_rhs(t, x, u_volts, par, scen, ext[j, 0], ext[j, 1], stops, k1)
+        for q in range(NX):
+            xt[q] = x[q] + 0.5 * h * k1[q]
+        plant_rhs(t + 0.5 * h, xt, u_volts, par, scen, ext[j + 1, 0], ext[j + 1, 1], stops, k2)
+        for q in range(NX):
+            xt[q] = x[q] + 0.5 * h * k2[q]
+        plant_rhs(t + 0.5 * h, xt, u_volts, par, scen, ext[j + 1, 0], ext[j + 1, 1], stops, k3)
+        for q in range(NX):
+            xt[q] = x[q] + h * k3[q]
+        plant_rhs(t + h, xt, u_volts, par, scen, ext[j + 2, 0], ext[j + 2, 1], stops, k4)
+        for q in range(NX):
+            x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        if stops and project_stops(x, par):
+            hits += 1
+    return hits
+
+
+@njit(cache=True)
+def simulate_commands(x0, u_seq, par, scen, dt, n_sub, stops):
+    """Open-loop run under a recorded command sequence (volts about neutral): states at every sample.
+
+    Used by the convergence study and the tests: the command is held fixed so that the comparison of
+    step sizes is not blurred by a closed loop that chatters. Returns an array (len(u_seq) + 1, NX).
+    """
+    n = u_seq.shape[0]
+    out = np.empty((n + 1, NX))
+    x = x0.copy()
+    out[0] = x
+    ext = np.zeros((2 * n_sub + 1, 2))
+    work = np.empty((5, NX))
+    for k in range(n):
+        rk4_period(k * dt, x, u_seq[k], par, scen, dt, n_sub, ext, stops, work)
+        out[k + 1] = x
+    return out

@@ -1,0 +1,95 @@
+"""The assembled right-hand side: master + arm (eq. 1), piston (eq. 2), LuGre (eqs. 3, 4), chambers
+(eqs. 5-8), valve flow (eqs. 9, 10) and spool (eq. 11), with the stroke end stops.
+
+End stops (not in the paper; docs/model.md): the piston is confined to 0 <= x_s <= L. In the right-hand
+side, a piston resting on a stop (at the stop, not moving away) whose net force pushes into the stop has
+zero acceleration: the stop carries the force. After every integrator substep, :func:`project_stops` puts
+a piston that crossed a stop back on it and removes the velocity into the stop (a perfectly inelastic
+impact, restitution 0). Since V0 > 0, neither chamber volume can reach zero.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from pneutele_gym.params import (
+    P_A,
+    P_B,
+    P_L,
+    P_M,
+    P_R,
+    P_T,
+    P_V0,
+    P_alpha,
+    P_b_m,
+    P_gamma,
+    P_K_fs,
+    P_k_m,
+    P_m_m,
+)
+from pneutele_gym.physics.friction import bristle_rate, friction_force
+from pneutele_gym.physics.loads import env_force, operator_force
+from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
+from pneutele_gym.physics.valve import mass_flows, spool_rate
+
+
+@njit(cache=True, inline="always")
+def chamber_volumes(x_s: float, par):
+    """(V1, V2) [m^3] of eqs. 7, 8."""
+    return par[P_V0] + par[P_A] * x_s, par[P_V0] + par[P_A] * (par[P_L] - x_s)
+
+
+@njit(cache=True)
+def plant_rhs(t, x, u_volts, par, scen, fh_extra, fe_extra, stops, dx):
+    """Write dx/dt of the plant state ``x`` into ``dx``; return (F_ext, F_h, F_f).
+
+    ``u_volts`` is the valve command relative to neutral [V] (already saturated by the caller),
+    ``fh_extra``/``fe_extra`` are forces added to F_h/F_ext [N], ``stops`` enables the end stops.
+    """
+    x_s = x[X_XS]
+    v_s = x[X_VS]
+    P1 = x[X_P1]
+    P2 = x[X_P2]
+    x_v = x[X_XV]
+    z = x[X_Z]
+    x_m = x[X_XM]
+    v_m = x[X_VM]
+    A = par[P_A]
+    V1, V2 = chamber_volumes(x_s, par)
+    mdot1, mdot2 = mass_flows(P1, P2, x_v, par)
+    F_ext = env_force(t, x_s, v_s, scen) + fe_extra
+    F_f = friction_force(v_s, z, par)
+    a_s = (A * (P1 - P2) + F_ext - F_f - par[P_B] * v_s) / par[P_M]
+    if stops:
+        L = par[P_L]
+        if (x_s <= 0.0 and v_s <= 0.0 and a_s < 0.0) or (x_s >= L and v_s >= 0.0 and a_s > 0.0):
+            a_s = 0.0
+    grt = par[P_gamma] * par[P_R] * par[P_T]
+    ag = par[P_alpha] * par[P_gamma] * A * v_s
+    dx[X_XS] = v_s
+    dx[X_VS] = a_s
+    dx[X_P1] = (grt * mdot1 - ag * P1) / V1
+    dx[X_P2] = (-grt * mdot2 + ag * P2) / V2
+    dx[X_XV] = spool_rate(x_v, u_volts, par)
+    dx[X_Z] = bristle_rate(v_s, z, par)
+    F_h = operator_force(t, x_m, v_m, scen) + fh_extra
+    dx[X_XM] = v_m
+    dx[X_VM] = (F_h + par[P_K_fs] * F_ext - par[P_b_m] * v_m - par[P_k_m] * x_m) / par[P_m_m]
+    return F_ext, F_h, F_f
+
+
+@njit(cache=True, inline="always")
+def project_stops(x, par) -> bool:
+    """Put a piston that left the stroke back on the stop it crossed; True if a stop was hit."""
+    L = par[P_L]
+    if x[X_XS] < 0.0:
+        x[X_XS] = 0.0
+        if x[X_VS] < 0.0:
+            x[X_VS] = 0.0
+        return True
+    if x[X_XS] > L:
+        x[X_XS] = L
+        if x[X_VS] > 0.0:
+            x[X_VS] = 0.0
+        return True
+    return False

@@ -1,0 +1,73 @@
+"""Valve: sonic/subsonic orifice flow (eqs. 9, 10) and the first-order spool (eq. 11).
+
+Conventions (docs/model.md, docs/errata.md E1-E3):
+
+* ``orifice_flux(p_up, p_down)`` is the mass flow per unit orifice area [kg/(s m^2)] from ``p_up`` to
+  ``p_down``. With r = p_down/p_up: choked (sonic) for r <= b, ``C p_up gamma_bar / sqrt(T)``; subsonic for
+  r > b, the same times ``sqrt(1 - ((r - b)/(1 - b))^n)``. The two branches meet at r = b (continuity),
+  and the flux vanishes at r = 1. ``n`` is ``subsonic_exponent`` (2: Sanville's ellipse).
+* The upstream pressure is always the higher one: ``signed_flux(p_a, p_b)`` reverses the flow when
+  ``p_b > p_a`` (a chamber compressed above supply pressure by the piston pushes air back into the supply),
+  which the paper's one-way law cannot express. This keeps the flux continuous, zero at equal pressures.
+* For x_v >= 0 chamber 1 is fed from the supply and chamber 2 exhausts to atmosphere; for x_v < 0 the
+  reverse (eq. 10 with its upstream pressures corrected, errata E2, E3).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from pneutele_gym.params import P_C, P_T, P_b, P_gamma_bar, P_K_v, P_n_sub, P_P_a, P_P_s, P_tau, P_w
+
+
+@njit(cache=True, inline="always")
+def orifice_flux(p_up: float, p_down: float, par) -> float:
+    """Mass flux per unit area [kg/(s m^2)] through the orifice from ``p_up`` to ``p_down`` (p_up >= p_down)."""
+    b = par[P_b]
+    choked = par[P_C] * p_up * par[P_gamma_bar] / math.sqrt(par[P_T])
+    r = p_down / p_up
+    if r <= b:
+        return choked
+    y = (r - b) / (1.0 - b)
+    if y >= 1.0:
+        return 0.0
+    n = par[P_n_sub]
+    yn = y * y if n == 2.0 else y**n
+    return choked * math.sqrt(1.0 - yn)
+
+
+@njit(cache=True, inline="always")
+def signed_flux(p_a: float, p_b: float, par) -> float:
+    """Flux per unit area from ``p_a`` to ``p_b``; negative when the flow runs from ``p_b`` to ``p_a``."""
+    if p_a >= p_b:
+        return orifice_flux(p_a, p_b, par)
+    return -orifice_flux(p_b, p_a, par)
+
+
+@njit(cache=True)
+def chamber_fluxes(P1: float, P2: float, forward: bool, par):
+    """The paper's phi_1, phi_2 (eq. 10) for one flow direction, signed as in eq. 9.
+
+    ``forward`` (x_v >= 0): phi_1 = flux supply -> chamber 1, phi_2 = flux chamber 2 -> atmosphere.
+    Otherwise: phi_1 = flux chamber 1 -> atmosphere, phi_2 = flux supply -> chamber 2. With eq. 9
+    (mdot_i = w x_v phi_i) and eqs. 5, 6, mdot_1 > 0 fills chamber 1 and mdot_2 > 0 empties chamber 2.
+    """
+    if forward:
+        return signed_flux(par[P_P_s], P1, par), signed_flux(P2, par[P_P_a], par)
+    return signed_flux(P1, par[P_P_a], par), signed_flux(par[P_P_s], P2, par)
+
+
+@njit(cache=True)
+def mass_flows(P1: float, P2: float, x_v: float, par):
+    """(mdot_1, mdot_2) [kg/s] of eq. 9: mdot_1 enters chamber 1, mdot_2 leaves chamber 2."""
+    phi1, phi2 = chamber_fluxes(P1, P2, x_v >= 0.0, par)
+    wx = par[P_w] * x_v
+    return wx * phi1, wx * phi2
+
+
+@njit(cache=True, inline="always")
+def spool_rate(x_v: float, u_volts: float, par) -> float:
+    """dx_v/dt of eq. 11 [m/s]; ``u_volts`` is the command relative to the 5 V neutral, in [-u_max, u_max]."""
+    return (-x_v + par[P_K_v] * u_volts) / par[P_tau]

@@ -1,0 +1,32 @@
+"""What surrounds the system: slave-side environments, scripted operators and named presets."""
+
+from pneutele_gym.scenarios.environments import (
+    Combined,
+    EnvironmentForce,
+    FreeSpace,
+    FunctionForce,
+    HumanForce,
+    SlaveEnvironment,
+    Spring,
+)
+from pneutele_gym.scenarios.operators import (
+    OPERATORS,
+    ConstantForce,
+    FunctionOperator,
+    Operator,
+    OperatorForce,
+    PeriodicMotion,
+    RandomMotion,
+    StepSequence,
+    make_operator,
+)
+from pneutele_gym.scenarios.presets import PRESETS, MixedScenario, make_scenario
+from pneutele_gym.scenarios.profile import Profile, smooth_random
+from pneutele_gym.scenarios.scenario import Realization, Scenario, pack
+
+__all__ = [
+    "Combined", "EnvironmentForce", "FreeSpace", "FunctionForce", "HumanForce", "SlaveEnvironment", "Spring",
+    "OPERATORS", "ConstantForce", "FunctionOperator", "Operator", "OperatorForce", "PeriodicMotion",
+    "RandomMotion", "StepSequence", "make_operator", "PRESETS", "MixedScenario", "make_scenario", "Profile",
+    "smooth_random", "Realization", "Scenario", "pack",
+]

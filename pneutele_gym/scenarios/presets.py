@@ -1,0 +1,96 @@
+"""Named scenarios, selected with ``gym.make("PneumaticTeleop-v0", scenario=NAME)``.
+
+================  ===========================================================================================
+``paper-step``    Section 3 of the paper (Figs. 2, 3): constant hand force F_h = 1 N from rest at x = 0,
+                  a 100 N/m spring in contact from x = 0 (eq. 22), both chambers at 3 bar.
+``soft-spring``   Fig. 5 in simulation: periodic hand motion 0.10 -> 0.20 m (0.25 Hz) through free space
+                  into a 1.2 kN/m spring whose free end is at 0.15 m.
+``stiff-spring``  Fig. 6 in simulation: the same motion against a 10 kN/m spring at 0.18 m.
+``human-force``   Fig. 7 in simulation: periodic motion about 0.15 m while a human pushes the slave's handle
+                  with a random smooth force of 70 N peak, both resistive and assistive.
+``free-space``    Periodic motion with nothing touching the slave.
+``mixed``         The training distribution (default): a new draw at every reset of operator (periodic,
+                  random or step motion), spring (none or 300 N/m - 5 kN/m, contact 0.12-0.30 m) and human
+                  force (none, or 20-60 N in any of the three modes). Held-out evaluation should use
+                  settings outside these ranges (e.g. the 10 kN/m spring, a 70 N human, 100 N/m).
+================  ===========================================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneutele_gym.scenarios.environments import Combined, FreeSpace, HumanForce, SlaveEnvironment, Spring
+from pneutele_gym.scenarios.operators import (
+    ConstantForce,
+    Operator,
+    PeriodicMotion,
+    RandomMotion,
+    StepSequence,
+)
+from pneutele_gym.scenarios.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class MixedScenario(Scenario):
+    """The randomized training mix: :meth:`sample` draws a concrete :class:`Scenario` from ``rng``."""
+
+    operator: Operator = PeriodicMotion()
+    environment: SlaveEnvironment = FreeSpace()
+    name: str = "mixed"
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        start = float(rng.uniform(0.06, 0.20))
+        kind = int(rng.integers(3))
+        if kind == 0:
+            op: Operator = PeriodicMotion(
+                start=start, amplitude=float(rng.uniform(0.02, 0.08)), frequency=float(rng.uniform(0.1, 0.6))
+            )
+        elif kind == 1:
+            op = RandomMotion(start=start + 0.06, amplitude=float(rng.uniform(0.02, 0.06)))
+        else:
+            n = 3
+            times = np.sort(rng.uniform(0.2, 8.0, n))
+            pos = rng.uniform(0.05, 0.30, n)
+            op = StepSequence(start=start, positions=tuple(map(float, pos)), times=tuple(map(float, times)))
+        parts: list[SlaveEnvironment] = []
+        if rng.random() < 0.6:
+            parts.append(
+                Spring(stiffness=float(np.exp(rng.uniform(np.log(300.0), np.log(5000.0)))),
+                       contact=float(rng.uniform(0.12, 0.30)))
+            )
+        if rng.random() < 0.5:
+            mode = ("push", "resistive", "assistive")[int(rng.integers(3))]
+            parts.append(HumanForce(peak=float(rng.uniform(20.0, 60.0)), mode=mode))
+        env: SlaveEnvironment = Combined(tuple(parts)) if parts else FreeSpace()
+        return Scenario(op, env, start=op.start_position(), name="mixed")
+
+
+def _presets() -> dict[str, Scenario]:
+    periodic = PeriodicMotion(start=0.10, amplitude=0.05, frequency=0.25)
+    return {
+        "paper-step": Scenario(ConstantForce(1.0), Spring(100.0, contact=0.0), start=0.0, name="paper-step"),
+        "soft-spring": Scenario(periodic, Spring(1200.0, contact=0.15), name="soft-spring"),
+        "stiff-spring": Scenario(periodic, Spring(10000.0, contact=0.18), name="stiff-spring"),
+        "human-force": Scenario(
+            PeriodicMotion(start=0.10, amplitude=0.05, frequency=0.25), HumanForce(peak=70.0), name="human-force"
+        ),
+        "free-space": Scenario(periodic, FreeSpace(), name="free-space"),
+        "mixed": MixedScenario(),
+    }
+
+
+PRESETS: dict[str, Scenario] = _presets()
+
+
+def make_scenario(spec: str | Scenario) -> Scenario:
+    """A scenario from a preset name or a :class:`Scenario` instance."""
+    if isinstance(spec, Scenario):
+        return spec
+    if isinstance(spec, str):
+        if spec not in PRESETS:
+            raise ValueError(f"unknown scenario {spec!r}; known: {sorted(PRESETS)}")
+        return PRESETS[spec]
+    raise TypeError(f"scenario must be a preset name or a Scenario, got {type(spec).__name__}")

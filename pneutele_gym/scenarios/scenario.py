@@ -1,0 +1,125 @@
+"""A scenario: who moves the master, what the slave touches, and where everything starts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pneutele_gym.params import PneumaticParams, check_finite
+from pneutele_gym.physics.loads import (
+    S_B_H,
+    S_D_ENV,
+    S_HEADER,
+    S_K_ENV,
+    S_K_H,
+    S_OFF_A,
+    S_OFF_H,
+    S_OFF_R,
+    S_ONE_SIDED,
+    S_V_REF,
+    S_X_C,
+)
+from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
+from pneutele_gym.scenarios.environments import EnvironmentForce, SlaveEnvironment
+from pneutele_gym.scenarios.operators import Operator, OperatorForce, TimeFn
+from pneutele_gym.scenarios.profile import Profile
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Operator at the master, environment at the slave, and the initial state.
+
+    ``start`` is the initial position of slave and master [m] (both at rest, e = 0); None takes the
+    operator's start position, or 0. ``pressure`` is the initial pressure of both chambers [Pa].
+    """
+
+    operator: Operator
+    environment: SlaveEnvironment
+    start: float | None = None
+    pressure: float = 3.0e5
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.operator, Operator):
+            raise TypeError(f"operator must be an Operator, got {type(self.operator).__name__}")
+        if not isinstance(self.environment, SlaveEnvironment):
+            raise TypeError(f"environment must be a SlaveEnvironment, got {type(self.environment).__name__}")
+        if self.start is not None:
+            check_finite("start", self.start)
+        check_finite("pressure", self.pressure)
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        """A fixed scenario samples itself (randomized families override this)."""
+        return self
+
+    def initial_position(self) -> float:
+        if self.start is not None:
+            return float(self.start)
+        s = self.operator.start_position()
+        return 0.0 if s is None else float(s)
+
+    def realize(self, rng: np.random.Generator, params: PneumaticParams, duration: float) -> Realization:
+        x0 = self.initial_position()
+        if not 0.0 <= x0 <= params.L:
+            raise ValueError(f"scenario start position {x0!r} m is outside the stroke [0, {params.L}] m")
+        if not params.P_a <= self.pressure <= params.P_s:
+            raise ValueError(
+                f"scenario pressure {self.pressure!r} Pa is outside [P_a, P_s] = [{params.P_a}, {params.P_s}] Pa"
+            )
+        op = self.operator.realize(rng, params, duration)
+        env = self.environment.realize(rng, params, duration)
+        state = np.zeros(NX)
+        state[X_XS] = x0
+        state[X_XM] = x0
+        state[X_P1] = self.pressure
+        state[X_P2] = self.pressure
+        return Realization(self, op, env, pack(op, env), state)
+
+
+@dataclass(frozen=True)
+class Realization:
+    """A scenario with its random draws made: the packed kernel array and the initial plant state."""
+
+    scenario: Scenario
+    operator: OperatorForce
+    environment: EnvironmentForce
+    packed: np.ndarray
+    initial_state: np.ndarray
+    fh_fn: TimeFn | None = field(init=False)
+    fe_fn: TimeFn | None = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fh_fn", self.operator.fn)
+        object.__setattr__(self, "fe_fn", self.environment.fn)
+
+    @property
+    def has_python_forces(self) -> bool:
+        return self.fh_fn is not None or self.fe_fn is not None
+
+    def intended_position(self, t: np.ndarray | float) -> np.ndarray:
+        """The operator's intended hand position x_d(t) [m] (NaN-free; the master position if none)."""
+        xd = self.operator.x_d
+        if xd is None:
+            return np.full(np.shape(t), np.nan)
+        return xd.value(t)
+
+
+def pack(op: OperatorForce, env: EnvironmentForce) -> np.ndarray:
+    """The kernel array of :mod:`pneutele_gym.physics.loads` for a realized operator and environment."""
+    A, H, R = op.A.pack(), env.H.pack(), env.R.pack()
+    head = np.zeros(S_HEADER)
+    head[S_K_H] = op.k_h
+    head[S_B_H] = op.b_h
+    head[S_K_ENV] = env.K
+    head[S_X_C] = env.x_c
+    head[S_D_ENV] = env.D
+    head[S_ONE_SIDED] = 1.0 if env.one_sided else 0.0
+    head[S_V_REF] = env.v_ref
+    head[S_OFF_A] = S_HEADER
+    head[S_OFF_H] = S_HEADER + len(A)
+    head[S_OFF_R] = S_HEADER + len(A) + len(H)
+    return np.concatenate([head, A, H, R])
+
+
+__all__ = ["Scenario", "Realization", "pack", "Profile"]
