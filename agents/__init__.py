@@ -1,0 +1,23 @@
+"""Learned controllers for ``PneumaticTeleop-v0``: hyperparameters, training, evaluation and shipped models.
+
+``agents`` (and its sibling ``baselines``) are *not* installed by ``pip install -e .``: they are run as modules
+from the repository root, where the root directory is first on ``sys.path``::
+
+    python -m agents.train --algo ppo --scenario mixed --seed 0
+    python -m agents.evaluate --model agents/trained/ppo-residual-mixed/model.zip
+
+so they can never shadow, or be shadowed by, unrelated installed packages of the same generic names (an old PyPI
+package is called ``baselines``). docs/learning.md explains the choice.
+
+Modules:
+
+* :mod:`agents.config`: the rl-zoo3-style YAML hyperparameters (``agents/hyperparams/<algo>.yml``).
+* :mod:`agents.residual`: zero initialization of a policy's last layer, so that residual training starts at SMC.
+* :mod:`agents.envs`: the training vector environment (Monitor, step timing, VecNormalize).
+* :mod:`agents.policy`: a saved model plus its VecNormalize statistics as one ``predict``-able policy.
+* :mod:`agents.metrics`: episode rollouts and the benchmark metrics.
+* :mod:`agents.train`, :mod:`agents.evaluate`: the two commands.
+"""
+
+#: Marks this package as the repository's own (a different installed ``agents`` has no such attribute).
+PNEUTELE_AGENTS = True

@@ -1,0 +1,192 @@
+"""Hyperparameters in rl-zoo3's YAML layout: one file per algorithm, one entry per environment configuration.
+
+``agents/hyperparams/<algo>.yml`` maps a key ``PneumaticTeleop-v0/<scenario>/<action_mode>`` to the settings of
+that run. The keys rl-zoo3 uses keep their meaning:
+
+=================  ============================================================================================
+``n_timesteps``    training budget (environment steps over all sub-environments)
+``policy``         SB3 policy name (``MlpPolicy``)
+``n_envs``         number of sub-environments of the training ``DummyVecEnv``
+``normalize``      ``true``/``false`` or a mapping of ``VecNormalize`` options (``norm_obs``, ``norm_reward``,
+                   ``clip_obs``, ...); its ``gamma`` defaults to the algorithm's
+``env_kwargs``     keyword arguments of ``gym.make("PneumaticTeleop-v0", ...)`` (scenario and action mode come
+                   from the key)
+``policy_kwargs``  SB3 policy keyword arguments; ``activation_fn`` is a name (``tanh``, ``relu``, ``elu``)
+``noise_type``     ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy algorithms), with ``noise_std``
+everything else    keyword arguments of the algorithm's constructor; ``lin_<x>`` is a linear schedule from x to 0
+=================  ============================================================================================
+
+One key is ours: ``zero_init`` (default false) zeroes the last layer of the policy's action head after
+construction (:func:`agents.residual.zero_init_policy`), so that a residual policy starts exactly at SMC.
+
+rl-zoo3 writes ``policy_kwargs`` and ``normalize`` as Python strings that it ``eval``-s; here they are plain YAML
+mappings, and nothing read from a file is ever evaluated.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ENV_ID = "PneumaticTeleop-v0"
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+ALGOS = ("ppo", "sac", "td3")
+_OURS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "policy_kwargs", "zero_init", "noise_type",
+         "noise_std"}
+
+
+class LinearSchedule:
+    """rl-zoo3's ``lin_<x>``: a value that falls linearly from ``initial`` to 0 over training.
+
+    SB3 calls schedules with ``progress_remaining``, 1 at the start of training and 0 at the end; with
+    ``reset_num_timesteps=False`` (resuming) the progress continues from where the checkpoint stopped.
+    """
+
+    def __init__(self, initial: float) -> None:
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"lin_{self.initial:g}"
+
+
+def config_key(scenario: str, action_mode: str) -> str:
+    """The YAML key of a scenario and action mode: ``PneumaticTeleop-v0/<scenario>/<action_mode>``."""
+    return f"{ENV_ID}/{scenario}/{action_mode}"
+
+
+@dataclass
+class RunConfig:
+    """The resolved settings of one training run (see the module docstring for each field's meaning)."""
+
+    algo: str
+    key: str
+    n_timesteps: int
+    policy: str = "MlpPolicy"
+    n_envs: int = 1
+    normalize: dict[str, Any] | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    zero_init: bool = False
+    noise_type: str | None = None
+    noise_std: float = 0.1
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)  #: the entry as written (plus overrides), for the record
+
+    @property
+    def action_mode(self) -> str:
+        return str(self.env_kwargs["action_mode"])
+
+    @property
+    def scenario(self) -> str:
+        return str(self.env_kwargs["scenario"])
+
+
+def hyperparams_path(algo: str, directory: Path | None = None) -> Path:
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; known: {ALGOS}")
+    return (directory or HYPERPARAMS_DIR) / f"{algo}.yml"
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``name=value`` with the value read as YAML (``n_timesteps=2000``, ``policy_kwargs={net_arch: [8]}``)."""
+    if "=" not in text:
+        raise ValueError(f"hyperparameter override must look like name=value, got {text!r}")
+    name, value = text.split("=", 1)
+    name = name.strip()
+    if not name:
+        raise ValueError(f"hyperparameter override has no name: {text!r}")
+    return name, yaml.safe_load(value)
+
+
+def load_config(
+    algo: str,
+    scenario: str = "mixed",
+    action_mode: str = "residual",
+    overrides: dict[str, Any] | None = None,
+    directory: Path | None = None,
+) -> RunConfig:
+    """The settings of ``algo`` for ``scenario`` and ``action_mode``, with ``overrides`` applied on top.
+
+    Raises ``KeyError`` naming the keys present if the file has no entry for this configuration.
+    """
+    path = hyperparams_path(algo, directory)
+    with path.open() as fh:
+        table = yaml.safe_load(fh) or {}
+    key = config_key(scenario, action_mode)
+    if key not in table:
+        known = sorted(k for k in table if not str(k).startswith("."))
+        raise KeyError(f"{path} has no entry {key!r}; entries: {known}")
+    entry = copy.deepcopy(dict(table[key]))
+    entry.update(copy.deepcopy(overrides or {}))
+    return resolve(algo, key, entry, scenario, action_mode)
+
+
+def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mode: str) -> RunConfig:
+    """Split a YAML entry into a :class:`RunConfig` (validating the keys that are ours)."""
+    if "n_timesteps" not in entry:
+        raise ValueError(f"entry {key!r} needs n_timesteps")
+    n_timesteps = int(float(entry["n_timesteps"]))
+    if n_timesteps < 1:
+        raise ValueError(f"n_timesteps must be >= 1, got {entry['n_timesteps']!r}")
+    n_envs = int(entry.get("n_envs", 1))
+    if n_envs < 1:
+        raise ValueError(f"n_envs must be >= 1, got {n_envs!r}")
+    env_kwargs = dict(entry.get("env_kwargs") or {})
+    for name in ("scenario", "action_mode"):
+        if name in env_kwargs:
+            raise ValueError(f"entry {key!r}: env_kwargs must not set {name!r}, the key does")
+    env_kwargs["scenario"] = scenario
+    env_kwargs["action_mode"] = action_mode
+    normalize = entry.get("normalize", False)
+    if normalize is True:
+        normalize = {}
+    elif normalize is False or normalize is None:
+        normalize = None
+    elif not isinstance(normalize, dict):
+        raise ValueError(f"normalize must be true, false or a mapping, got {normalize!r}")
+    noise_type = entry.get("noise_type")
+    if noise_type not in (None, "normal", "ornstein-uhlenbeck"):
+        raise ValueError(f"noise_type must be 'normal' or 'ornstein-uhlenbeck', got {noise_type!r}")
+    algo_kwargs = {k: _schedule(v) for k, v in entry.items() if k not in _OURS}
+    return RunConfig(
+        algo=algo,
+        key=key,
+        n_timesteps=n_timesteps,
+        policy=str(entry.get("policy", "MlpPolicy")),
+        n_envs=n_envs,
+        normalize=normalize,
+        env_kwargs=env_kwargs,
+        policy_kwargs=dict(entry.get("policy_kwargs") or {}),
+        zero_init=bool(entry.get("zero_init", False)),
+        noise_type=noise_type,
+        noise_std=float(entry.get("noise_std", 0.1)),
+        algo_kwargs=algo_kwargs,
+        raw=entry,
+    )
+
+
+def _schedule(value: Any) -> Any:
+    if isinstance(value, str) and value.startswith("lin_"):
+        return LinearSchedule(float(value[4:]))
+    return value
+
+
+def build_policy_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """SB3 policy keyword arguments from their YAML form (activation function names become torch classes)."""
+    import torch.nn as nn
+
+    out = dict(policy_kwargs)
+    act = out.get("activation_fn")
+    if isinstance(act, str):
+        table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU, "gelu": nn.GELU}
+        if act.lower() not in table:
+            raise ValueError(f"unknown activation_fn {act!r}; known: {sorted(table)}")
+        out["activation_fn"] = table[act.lower()]
+    return out

@@ -1,0 +1,86 @@
+"""Evaluate a saved model on ``PneumaticTeleop-v0`` and print the benchmark metrics per episode.
+
+    python -m agents.evaluate --model agents/trained/ppo-residual-mixed
+    python -m agents.evaluate --model runs/ppo/mixed-residual/seed0/model.zip --scenario stiff-spring \\
+        --episodes 3 --smc
+
+The model is loaded with the VecNormalize statistics and config.yml beside it (:class:`agents.policy.LearnedPolicy`)
+and run deterministically in the action mode and residual scale it was trained with. Episodes are reset with
+seeds ``--seed``, ``--seed + 1``, ...; the default seed base is the benchmark's evaluation base, disjoint from
+every training seed. ``--smc`` adds the SMC reference on the same episodes for comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.config import ENV_ID
+from agents.metrics import METRICS, Policy, episode_metrics, rollout
+from agents.policy import LearnedPolicy
+from pneutele_gym.control import SMCPolicy
+
+EVAL_SEED_BASE = 900_000  #: first evaluation seed (training seeds are below 1000 * n_seeds)
+
+
+def evaluate(
+    policy: Policy,
+    env_kwargs: dict[str, Any],
+    seeds: list[int],
+) -> list[dict[str, float]]:
+    """Metrics of one deterministic episode of ``policy`` per seed on ``gym.make(ENV_ID, **env_kwargs)``."""
+    env = gym.make(ENV_ID, **env_kwargs)
+    try:
+        return [episode_metrics(rollout(policy, env, seed=s)) for s in seeds]
+    finally:
+        env.close()
+
+
+def format_rows(name: str, rows: list[dict[str, float]], seeds: list[int]) -> str:
+    """A plain-text table of per-episode metrics plus mean and standard deviation."""
+    names = [m[0] for m in METRICS]
+    head = f"{'policy':<22}{'seed':>8}" + "".join(f"{n + ' [' + u + ']':>22}" for n, u, _ in METRICS)
+    lines = [head]
+    for s, r in zip(seeds, rows, strict=True):
+        lines.append(f"{name:<22}{s:>8}" + "".join(f"{r[n]:>22.4g}" for n in names))
+    mean = {n: float(np.mean([r[n] for r in rows])) for n in names}
+    std = {n: float(np.std([r[n] for r in rows])) for n in names}
+    lines.append(f"{name:<22}{'mean':>8}" + "".join(f"{mean[n]:>22.4g}" for n in names))
+    lines.append(f"{name:<22}{'std':>8}" + "".join(f"{std[n]:>22.4g}" for n in names))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", type=Path, required=True, help="model.zip, a checkpoint, or a run directory")
+    parser.add_argument("--algo", default=None, help="algorithm (default: from config.yml beside the model)")
+    parser.add_argument("--scenario", default="mixed", help="preset name (default: mixed)")
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=EVAL_SEED_BASE, help="seed of the first episode")
+    parser.add_argument("--episode-seconds", type=float, default=10.0)
+    parser.add_argument("--smc", action="store_true", help="also run the SMC reference on the same episodes")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+
+    import torch
+
+    torch.set_num_threads(1)
+    policy = LearnedPolicy.load(args.model, algo=args.algo)
+    seeds = [args.seed + i for i in range(args.episodes)]
+    common = {"scenario": args.scenario, "episode_seconds": args.episode_seconds}
+    rows = evaluate(policy, {**common, **policy.eval_env_kwargs()}, seeds)
+    print(f"{policy.name} ({policy.action_mode} mode) on {args.scenario!r}, {args.episode_seconds:g} s episodes")
+    print(format_rows(policy.name, rows, seeds))
+    if args.smc:
+        smc_rows = evaluate(SMCPolicy("direct"), {**common, "action_mode": "direct"}, seeds)
+        print(format_rows("smc", smc_rows, seeds))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

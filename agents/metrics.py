@@ -1,0 +1,96 @@
+"""Episode rollouts of a policy on ``PneumaticTeleop-v0`` and the benchmark's metrics.
+
+A policy is anything with SB3's ``predict(obs, state, episode_start, deterministic)``: ``SMCPolicy``,
+``baselines.pid.PIDPolicy``, :class:`agents.policy.LearnedPolicy`, or an SB3 model itself.
+
+Metrics of one episode (signals from ``info``, sampled at the end of every 2 ms step):
+
+=================  ===========  ======================================================================
+``rms_error``      mm           RMS of the tracking error e = x_s - x_m
+``peak_error``     mm           max |e|
+``transparency``   N            RMS of e_F = F_m / K_fs - F_env_master (the rendered force, scaled back,
+                                minus the force the environment would exert at the master's position;
+                                the env's transparency term)
+``chattering``     V/s          total variation of the applied valve command, sum |u_k - u_{k-1}|,
+                                per second of episode (divide by 500 for the mean change per sample)
+``effort``         V            RMS of the applied command about the 5 V neutral
+``stop_hits``      steps        number of 2 ms steps in which an end stop was hit
+``mean_reward``    1            mean per-step reward of the env's default weights
+=================  ===========  ======================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
+
+METRICS: tuple[tuple[str, str, str], ...] = (
+    ("rms_error", "mm", "RMS tracking error"),
+    ("peak_error", "mm", "peak tracking error"),
+    ("transparency", "N", "RMS force-transparency error"),
+    ("chattering", "V/s", "total variation of the valve command per second"),
+    ("effort", "V", "RMS valve command about neutral"),
+    ("stop_hits", "steps", "steps with an end-stop hit"),
+    ("mean_reward", "1", "mean reward per step"),
+)
+SIGNALS = ("t", "x_m", "x_s", "x_d", "e", "F_ext", "F_m", "F_env_master", "u_smc", "u_applied", "stop_hits")
+
+
+class Policy(Protocol):
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass
+class Trace:
+    """The signals of one episode (arrays over steps, SI units, commands in volts 0-10) and its rewards."""
+
+    signals: dict[str, np.ndarray]
+    rewards: np.ndarray
+    K_fs: float
+    dt: float
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+
+def rollout(policy: Policy, env: gym.Env, seed: int | None = None, max_steps: int | None = None) -> Trace:
+    """Run one episode of ``policy`` on ``env`` (reset with ``seed``) and record its signals."""
+    obs, info = env.reset(seed=seed)
+    rows: dict[str, list[float]] = {k: [] for k in SIGNALS}
+    rewards: list[float] = []
+    done = False
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        for k in SIGNALS:
+            rows[k].append(float(info[k]))
+        rewards.append(float(reward))
+        done = terminated or truncated or (max_steps is not None and len(rewards) >= max_steps)
+    base = env.unwrapped
+    return Trace({k: np.asarray(v) for k, v in rows.items()}, np.asarray(rewards), float(base.params.K_fs),
+                 float(base.dt))
+
+
+def episode_metrics(trace: Trace) -> dict[str, float]:
+    """The metrics of the module docstring for one episode."""
+    e = trace["e"]
+    u = trace["u_applied"]
+    u_full = np.concatenate([[5.0], u])  # the command before the first step is the 5 V neutral
+    duration = len(u) * trace.dt
+    e_f = trace["F_m"] / trace.K_fs - trace["F_env_master"]
+    return {
+        "rms_error": float(np.sqrt(np.mean(e * e)) * 1e3),
+        "peak_error": float(np.max(np.abs(e)) * 1e3),
+        "transparency": float(np.sqrt(np.mean(e_f * e_f))),
+        "chattering": float(np.sum(np.abs(np.diff(u_full))) / duration),
+        "effort": float(np.sqrt(np.mean((u - 5.0) ** 2))),
+        "stop_hits": float(np.count_nonzero(trace["stop_hits"])),
+        "mean_reward": float(np.mean(trace.rewards)),
+    }

@@ -1,0 +1,308 @@
+"""Train a controller on ``PneumaticTeleop-v0`` with stable-baselines3 (PPO by default; SAC and TD3 alike).
+
+    python -m agents.train --algo ppo --scenario mixed --seed 0            # the shipped residual policy
+    python -m agents.train --algo ppo --scenario mixed --seed 0 1 2        # several seeds, one after another
+    python -m agents.train --algo ppo --action-mode direct --seed 0        # pure PPO, no SMC underneath
+    python -m agents.train --algo sac --seed 0 --hyperparams n_timesteps=20000
+    python -m agents.train --resume runs/ppo/mixed-residual/seed0/checkpoints/ppo_200000_steps.zip
+
+Settings come from ``agents/hyperparams/<algo>.yml`` (rl-zoo3 layout, see :mod:`agents.config`); ``--hyperparams
+name=value`` overrides entries (values read as YAML). Each run writes to ``<log-folder>/<algo>/<scenario>-<mode>/
+seed<k>/``::
+
+    model.zip, vecnormalize.pkl   the final model and its VecNormalize statistics, side by side
+    config.yml                    the resolved settings, the exact command, the seed, library versions
+    checkpoints/                  <algo>_<n>_steps.zip + <algo>_vecnormalize_<n>_steps.pkl (+ replay buffer)
+    tb/                           TensorBoard logs (``tensorboard --logdir runs``)
+    timing.json                   wall time, time inside the environments, their share, machine load
+
+``--resume CHECKPOINT`` continues that run where the checkpoint stopped: the model (with its optimizer state,
+and the replay buffer for SAC/TD3) and the VecNormalize statistics are restored, ``num_timesteps`` continues
+(``reset_num_timesteps=False``; learning-rate schedules and TensorBoard curves continue too) and training stops at
+the configured ``n_timesteps`` in total. The sub-environments start new episodes from fresh seeds
+(``TRAIN_SEED_STRIDE * seed + 100 * resume_count + i``), as an interrupted run on a rig would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+
+from agents.config import ALGOS, RunConfig, build_policy_kwargs, load_config, parse_override, resolve
+from agents.envs import TRAIN_SEED_STRIDE, env_seconds, make_env, make_train_env
+from agents.policy import ALGO_CLASSES, CONFIG_FILE, MODEL_FILE, VECNORM_FILE, read_run_config
+from agents.residual import zero_init_policy
+
+TIMING_FILE = "timing.json"
+CHECKPOINT_DIR = "checkpoints"
+
+
+def run_directory(log_folder: Path, cfg: RunConfig, seed: int) -> Path:
+    return log_folder / cfg.algo / f"{cfg.scenario}-{cfg.action_mode}" / f"seed{seed}"
+
+
+def _has_tensorboard() -> bool:
+    try:
+        from torch.utils.tensorboard import SummaryWriter  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _has_progress_bar() -> bool:
+    try:
+        import rich  # noqa: F401
+        import tqdm  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
+            "torch": str(torch.__version__), "gymnasium": gymnasium.__version__, "numpy": np.__version__}
+
+
+def build_model(cfg: RunConfig, venv: VecEnv, seed: int, tensorboard_log: str | None, verbose: int) -> BaseAlgorithm:
+    """A fresh model of ``cfg`` on ``venv`` (zero-initialized action head if ``cfg.zero_init``)."""
+    cls = ALGO_CLASSES[cfg.algo]
+    kwargs: dict[str, Any] = dict(cfg.algo_kwargs)
+    if cfg.noise_type is not None:
+        n = venv.action_space.shape[0]  # type: ignore[index]
+        noise_cls = NormalActionNoise if cfg.noise_type == "normal" else OrnsteinUhlenbeckActionNoise
+        kwargs["action_noise"] = noise_cls(np.zeros(n), cfg.noise_std * np.ones(n))
+    model = cls(cfg.policy, venv, seed=seed, device="cpu", tensorboard_log=tensorboard_log, verbose=verbose,
+                policy_kwargs=build_policy_kwargs(cfg.policy_kwargs), **kwargs)
+    if cfg.zero_init:
+        zero_init_policy(model, cfg.policy_kwargs.get("log_std_init"))
+    return model
+
+
+def _checkpoint_files(checkpoint: Path) -> tuple[Path, Path, Path]:
+    """(run directory, VecNormalize file, replay buffer file) of a checkpoint ``<algo>_<n>_steps.zip``."""
+    stem = checkpoint.stem
+    if not stem.endswith("_steps"):
+        raise ValueError(f"{checkpoint} is not a checkpoint written by this script (<algo>_<n>_steps.zip)")
+    prefix, _, steps = stem[: -len("_steps")].rpartition("_")
+    folder = checkpoint.parent
+    run_dir = folder.parent if folder.name == CHECKPOINT_DIR else folder
+    return (run_dir, folder / f"{prefix}_vecnormalize_{steps}_steps.pkl",
+            folder / f"{prefix}_replay_buffer_{steps}_steps.pkl")
+
+
+def train(
+    cfg: RunConfig,
+    seed: int,
+    log_folder: Path = Path("runs"),
+    run_dir: Path | None = None,
+    resume: Path | None = None,
+    save_every: int = 50_000,
+    progress_bar: bool = True,
+    tensorboard: bool = True,
+    verbose: int = 0,
+    command: str | None = None,
+) -> Path:
+    """Train (or resume) one run of ``cfg`` with ``seed``; returns its run directory.
+
+    ``save_every`` is the checkpoint period in environment steps (over all sub-environments).
+    """
+    resume_count = 0
+    if resume is not None:
+        resume = Path(resume)
+        run_dir, vec_path, buffer_path = _checkpoint_files(resume)
+        previous = read_run_config(run_dir)
+        resume_count = int(previous.get("resume_count", 0)) + 1
+    else:
+        run_dir = run_dir or run_directory(log_folder, cfg, seed)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tb_dir = str(run_dir / "tb") if tensorboard and _has_tensorboard() else None
+    if tensorboard and tb_dir is None:
+        print("tensorboard is not installed: training without TensorBoard logs", file=sys.stderr)
+    if progress_bar and not _has_progress_bar():
+        print("tqdm and rich are needed for the progress bar: training without it", file=sys.stderr)
+        progress_bar = False
+    gamma = cfg.algo_kwargs.get("gamma", 0.99)
+
+    if resume is None:
+        venv = make_train_env(cfg, seed, gamma)
+        model = build_model(cfg, venv, seed, tb_dir, verbose)
+    else:
+        kwargs = dict(cfg.env_kwargs)
+        raw: VecEnv = DummyVecEnv([lambda: make_env(kwargs) for _ in range(cfg.n_envs)])
+        raw.seed(TRAIN_SEED_STRIDE * seed + 100 * resume_count)
+        if cfg.normalize is not None:
+            if not vec_path.exists():
+                raise FileNotFoundError(f"checkpoint {resume} has no VecNormalize statistics {vec_path}")
+            venv = VecNormalize.load(str(vec_path), raw)
+            venv.training = True
+        else:
+            venv = raw
+        model = ALGO_CLASSES[cfg.algo].load(resume, env=venv, device="cpu", tensorboard_log=tb_dir, verbose=verbose)
+        if buffer_path.exists() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(buffer_path)  # type: ignore[attr-defined]
+    start_steps = int(model.num_timesteps)
+    remaining = cfg.n_timesteps - start_steps
+    _write_config(run_dir, cfg, seed, command, resume, resume_count)
+
+    callback = CheckpointCallback(
+        save_freq=max(save_every // cfg.n_envs, 1),
+        save_path=str(run_dir / CHECKPOINT_DIR),
+        name_prefix=cfg.algo,
+        save_replay_buffer=cfg.algo in ("sac", "td3"),
+        save_vecnormalize=cfg.normalize is not None,
+    )
+    load_start = os.getloadavg()
+    t0 = time.perf_counter()
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=callback, tb_log_name=cfg.algo,
+                    reset_num_timesteps=resume is None and start_steps == 0, progress_bar=progress_bar)
+    wall = time.perf_counter() - t0
+    env_s, env_steps = env_seconds(venv)
+    model.save(run_dir / MODEL_FILE)
+    if isinstance(venv, VecNormalize):
+        venv.save(str(run_dir / VECNORM_FILE))
+    _append_timing(run_dir, {
+        "segment": resume_count, "start_timesteps": start_steps, "end_timesteps": int(model.num_timesteps),
+        "wall_seconds": wall, "env_seconds": env_s, "env_steps": env_steps,
+        "env_share": env_s / wall if wall > 0 else float("nan"),
+        "env_us_per_step": 1e6 * env_s / env_steps if env_steps else float("nan"),
+        "loadavg_start": list(load_start), "loadavg_end": list(os.getloadavg()), "cpu_count": os.cpu_count(),
+        "torch_threads": _torch_threads(),
+    })
+    venv.close()
+    return run_dir
+
+
+def _torch_threads() -> int:
+    import torch
+
+    return int(torch.get_num_threads())
+
+
+def _write_config(run_dir: Path, cfg: RunConfig, seed: int, command: str | None, resume: Path | None,
+                  resume_count: int) -> None:
+    previous = read_run_config(run_dir)
+    record = {
+        "name": f"{cfg.algo}-{cfg.action_mode}-{cfg.scenario}-seed{seed}",
+        "algo": cfg.algo,
+        "key": cfg.key,
+        "seed": seed,
+        "n_timesteps": cfg.n_timesteps,
+        "env_kwargs": cfg.env_kwargs,
+        "hyperparams": cfg.raw,
+        "command": previous.get("command", command),
+        "resume_count": resume_count,
+        "resumed_from": ([*previous.get("resumed_from", []), str(resume)] if resume is not None else []),
+        "git_commit": previous.get("git_commit", _git_commit()),
+        "versions": _versions(),
+    }
+    if resume is not None and command is not None:
+        record["resume_commands"] = [*previous.get("resume_commands", []), command]
+    with (run_dir / CONFIG_FILE).open("w") as fh:
+        yaml.safe_dump(record, fh, sort_keys=False)
+
+
+def _append_timing(run_dir: Path, segment: dict[str, Any]) -> None:
+    path = run_dir / TIMING_FILE
+    data: dict[str, Any] = {"segments": []}
+    if path.exists():
+        data = json.loads(path.read_text())
+    data["segments"].append(segment)
+    segs = data["segments"]
+    wall = sum(s["wall_seconds"] for s in segs)
+    env_s = sum(s["env_seconds"] for s in segs)
+    data["total"] = {"wall_seconds": wall, "env_seconds": env_s, "env_share": env_s / wall if wall > 0 else None,
+                     "timesteps": segs[-1]["end_timesteps"]}
+    path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def config_from_run(run_dir: Path) -> RunConfig:
+    """The :class:`RunConfig` stored in a run directory's ``config.yml`` (used to resume with the same settings)."""
+    record = read_run_config(run_dir)
+    if not record:
+        raise FileNotFoundError(f"{run_dir} has no {CONFIG_FILE}")
+    env_kwargs = record["env_kwargs"]
+    return resolve(record["algo"], record["key"], dict(record["hyperparams"]), env_kwargs["scenario"],
+                   env_kwargs["action_mode"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--algo", choices=ALGOS, default="ppo")
+    parser.add_argument("--scenario", default="mixed", help="preset name, part of the YAML key (default: mixed)")
+    parser.add_argument("--action-mode", choices=("residual", "direct"), default="residual")
+    parser.add_argument("--seed", type=int, nargs="+", default=[0], help="one or more seeds, trained in turn")
+    parser.add_argument("--hyperparams", nargs="*", default=[], metavar="NAME=VALUE",
+                        help="override entries of the YAML file (values read as YAML)")
+    parser.add_argument("--hyperparams-dir", type=Path, default=None, help="folder of <algo>.yml files")
+    parser.add_argument("--log-folder", type=Path, default=Path("runs"))
+    parser.add_argument("--run-dir", type=Path, default=None, help="write here instead of the default layout")
+    parser.add_argument("--resume", type=Path, default=None, metavar="CHECKPOINT",
+                        help="continue the run of this checkpoint (.zip); settings come from its config.yml")
+    parser.add_argument("--save-freq", type=int, default=50_000, help="checkpoint period [env steps]")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1: small MLPs, shared CPU)")
+    parser.add_argument("--no-progress-bar", action="store_true")
+    parser.add_argument("--no-tensorboard", action="store_true")
+    parser.add_argument("-v", "--verbose", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
+    command = "python -m agents.train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    overrides = dict(parse_override(o) for o in args.hyperparams)
+    common = {"save_every": args.save_freq, "progress_bar": not args.no_progress_bar,
+              "tensorboard": not args.no_tensorboard, "verbose": args.verbose, "command": command}
+    if args.resume is not None:
+        run_dir, _, _ = _checkpoint_files(args.resume)
+        cfg = config_from_run(run_dir)
+        seed = int(read_run_config(run_dir)["seed"])
+        out = train(cfg, seed, resume=args.resume, **common)  # type: ignore[arg-type]
+        _report(out)
+        return 0
+    cfg = load_config(args.algo, args.scenario, args.action_mode, overrides, args.hyperparams_dir)
+    if args.run_dir is not None and len(args.seed) > 1:
+        parser.error("--run-dir takes a single --seed")
+    for seed in args.seed:
+        out = train(cfg, seed, log_folder=args.log_folder, run_dir=args.run_dir, **common)  # type: ignore[arg-type]
+        _report(out)
+    return 0
+
+
+def _report(run_dir: Path) -> None:
+    timing = json.loads((run_dir / TIMING_FILE).read_text())["total"]
+    share = timing["env_share"]
+    print(f"{run_dir}: {timing['timesteps']} timesteps in {timing['wall_seconds']:.1f} s wall, "
+          f"environment {100 * share:.1f}% of it" if share is not None else f"{run_dir}: done")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
