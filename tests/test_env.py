@@ -1,0 +1,198 @@
+"""PneumaticTeleop-v0: API checkers, determinism, bad input, SMC tracking."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import pneutele_gym  # noqa: F401
+from pneutele_gym.control import SMCPolicy
+from pneutele_gym.envs import OBS_INDEX
+from pneutele_gym.params import PneumaticParams
+from pneutele_gym.scenarios import FunctionForce, FunctionOperator, HumanForce, PeriodicMotion, Scenario, Spring
+
+# Documented bound (docs/environment.md): under the sampled SMC the slave follows the periodic master
+# motion of the spring scenarios with an RMS error below 0.5 mm and a peak below 1.5 mm (0.1 % / 0.3 %
+# of the stroke).
+RMS_BOUND = 0.5e-3
+PEAK_BOUND = 1.5e-3
+
+
+def run_episode(env, policy, seed):
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, info)]
+    done = False
+    while not done:
+        a, _ = policy.predict(obs, deterministic=True)
+        obs, r, term, trunc, info = env.step(a)
+        out.append((obs, r, info))
+        done = term or trunc
+    return out
+
+
+@pytest.mark.parametrize("mode", ["direct", "residual"])
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(mode):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("PneumaticTeleop-v0", action_mode=mode, episode_seconds=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("scenario", ["soft-spring", "stiff-spring"])
+def test_smc_follows_periodic_master_motion(scenario):
+    env = gym.make("PneumaticTeleop-v0", scenario=scenario, episode_seconds=10.0, action_mode="direct")
+    steps = run_episode(env, SMCPolicy("direct"), seed=0)
+    e = np.array([s[2]["e"] for s in steps])
+    x_m = np.array([s[2]["x_m"] for s in steps])
+    f = np.array([s[2]["F_ext"] for s in steps])
+    assert np.ptp(x_m) > 0.09  # the master really moved through 0.10 -> 0.20 m
+    assert f.min() < -50.0  # and the slave really pushed into the spring
+    assert np.sqrt(np.mean(e**2)) < RMS_BOUND
+    assert np.abs(e).max() < PEAK_BOUND
+
+
+def test_rendered_force_is_scaled_external_force_and_changes_the_master_motion():
+    env = gym.make("PneumaticTeleop-v0", scenario="stiff-spring", action_mode="direct", episode_seconds=4.0)
+    steps = run_episode(env, SMCPolicy("direct"), seed=0)
+    info = [s[2] for s in steps]
+    k_fs = env.unwrapped.params.K_fs
+    assert all(i["F_m"] == pytest.approx(k_fs * i["F_ext"], rel=1e-12, abs=1e-15) for i in info)
+    # in contact the master lags its intended position by about F_m / k_m (eq. 1 at low frequency)
+    i = min(info, key=lambda d: d["F_ext"])
+    assert i["x_d"] - i["x_m"] == pytest.approx(-i["F_m"] / 1000.0, rel=0.2)
+
+
+def test_same_seed_same_episode_bit_for_bit():
+    def trace(seed):
+        env = gym.make("PneumaticTeleop-v0", scenario="mixed", episode_seconds=1.0)
+        env.action_space.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        rows = [obs]
+        for _ in range(300):
+            obs, r, *_ = env.step(env.action_space.sample())
+            rows.append(np.append(obs, r))
+        return np.concatenate(rows)
+
+    a, b, c = trace(5), trace(5), trace(6)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_episode_length_and_truncation():
+    env = gym.make("PneumaticTeleop-v0", scenario="free-space", episode_seconds=0.1)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(1))[3] for _ in range(50)]
+    assert flags == [False] * 49 + [True]
+
+
+def test_info_carries_raw_signals_and_obs_scaling():
+    env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", action_mode="residual")
+    obs, info = env.reset(seed=0)
+    for _ in range(100):
+        obs, r, _, _, info = env.step(np.array([0.3]))
+    for key in ["x_m", "x_s", "v_m", "v_s", "P1", "P2", "x_v", "F_ext", "F_m", "u_smc", "u_applied", "S"]:
+        assert np.isfinite(info[key])
+    assert obs[OBS_INDEX["e"]] == pytest.approx((info["x_s"] - info["x_m"]) / 1e-2, rel=1e-5)
+    assert obs[OBS_INDEX["P1"]] == pytest.approx((info["P1"] - 3e5) / 2e5, rel=1e-5, abs=1e-6)
+    # residual mode: applied = SMC command + 0.2 * 5 V * a (clipped to 0..10 V); u_prev holds it
+    assert 0.0 <= info["u_applied"] <= 10.0
+    assert obs[OBS_INDEX["u_prev"]] == pytest.approx((info["u_applied"] - 5.0) / 5.0, rel=1e-5, abs=1e-6)
+
+
+def test_residual_command_is_smc_plus_scaled_action():
+    env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", action_mode="residual", residual_scale=0.1)
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        u_smc = 5.0 + 5.0 * float(obs[OBS_INDEX["u_smc"]])
+        obs, _, _, _, info = env.step(np.array([0.5]))
+        assert info["u_applied"] == pytest.approx(min(max(u_smc + 0.1 * 5.0 * 0.5, 0.0), 10.0), abs=1e-5)
+
+
+def test_action_outside_box_is_clipped():
+    def first_step(a):
+        env = gym.make("PneumaticTeleop-v0", scenario="free-space", action_mode="direct")
+        env.reset(seed=0)
+        return env.step(np.array([a], dtype=np.float32))
+
+    big, one = first_step(7.0), first_step(1.0)
+    assert np.array_equal(big[0], one[0]) and big[4]["u_applied"] == 10.0
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_raises(bad):
+    env = gym.make("PneumaticTeleop-v0", scenario="free-space")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.unwrapped.step(np.array([bad]))
+
+
+def test_wrong_action_shape_raises():
+    env = gym.make("PneumaticTeleop-v0", scenario="free-space")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.unwrapped.step(np.zeros(2))
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"scenario": "moon-landing"}, "unknown scenario"),
+        ({"operator": "telepathy"}, "unknown operator"),
+        ({"action_mode": "torque"}, "action_mode"),
+        ({"episode_seconds": 0.0}, "episode_seconds"),
+        ({"episode_seconds": float("nan")}, "episode_seconds"),
+        ({"residual_scale": -0.1}, "residual_scale"),
+        ({"reward_weights": {"tracking": -1.0}}, "tracking"),
+        ({"reward_weights": {"speed": 1.0}}, "unknown reward weight"),
+        ({"substeps": 0}, "substeps"),
+    ],
+)
+def test_bad_options_raise_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("PneumaticTeleop-v0", **kwargs)
+
+
+def test_bad_physical_parameters_raise_clear_errors():
+    with pytest.raises(ValueError, match="sigma_0"):
+        gym.make("PneumaticTeleop-v0", params=PneumaticParams().replace(sigma_0=0.0))
+    with pytest.raises(ValueError, match="stiffness"):
+        Spring(stiffness=-5.0)
+    with pytest.raises(ValueError, match="peak"):
+        HumanForce(peak=float("inf"))
+    with pytest.raises(ValueError, match="frequency"):
+        PeriodicMotion(frequency=0.0)
+    env = gym.make("PneumaticTeleop-v0", scenario=Scenario(PeriodicMotion(start=0.7), Spring()))
+    with pytest.raises(ValueError, match="outside the stroke"):
+        env.reset(seed=0)
+
+
+def test_user_force_functions_are_applied_and_checked():
+    push = FunctionForce(lambda t: 20.0 * np.sin(2 * np.pi * t))
+    hand = FunctionOperator(lambda t: np.full_like(t, 150.0), start=0.15)
+    env = gym.make("PneumaticTeleop-v0", scenario=Scenario(hand, push), action_mode="residual")
+    env.reset(seed=0)
+    for _ in range(125):  # t = 0.25 s: sin = 1
+        _, _, _, _, info = env.step(np.zeros(1))
+    assert info["F_ext"] == pytest.approx(20.0, rel=1e-9)
+    assert info["F_h"] == pytest.approx(150.0)
+    bad = gym.make("PneumaticTeleop-v0", scenario=Scenario(hand, FunctionForce(lambda t: t * np.nan)))
+    with pytest.raises(ValueError, match="force_fn"):
+        bad.reset(seed=0)
+
+
+def test_smc_policy_predict_interface():
+    env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", action_mode="direct")
+    obs, _ = env.reset(seed=0)
+    pol = SMCPolicy.for_env(env)
+    a, state = pol.predict(obs, deterministic=True)
+    assert a.shape == (1,) and state is None and env.action_space.contains(a)
+    batch, _ = pol.predict(np.stack([obs, obs]))
+    assert batch.shape == (2, 1)
+    assert np.all(SMCPolicy("residual").predict(obs)[0] == 0)
+    with pytest.raises(ValueError, match="shape"):
+        pol.predict(np.zeros(3))

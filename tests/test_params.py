@@ -1,0 +1,59 @@
+"""Table 1 in SI units, immutability, validation."""
+
+import dataclasses
+import math
+
+import pytest
+
+from pneutele_gym.params import PneumaticParams, SMCGains
+
+
+def test_table1_in_si_units():
+    p = PneumaticParams()
+    # Table 1 values converted: 10.6 cm^2, 0.25 mm/V, 4.2 ms, 22.6 mm^2/mm
+    assert p.A == pytest.approx(10.6e-4)
+    assert p.K_v == pytest.approx(0.25e-3)
+    assert p.tau == pytest.approx(4.2e-3)
+    assert p.w == pytest.approx(22.6e-3)
+    assert (p.V0, p.L, p.M, p.C, p.b) == (1.64e-4, 0.5, 1.91, 0.7, 0.2)
+    assert (p.alpha, p.gamma, p.R, p.T, p.P_a, p.P_s) == (1.2, 1.4, 287.0, 300.0, 1e5, 5e5)
+    assert (p.B, p.F_c, p.F_s, p.v_sv, p.sigma_0, p.sigma_1) == (70.0, 32.9, 38.5, 0.02, 4500.0, 93.13)
+    assert (p.m_m, p.b_m, p.k_m) == (0.4, 5.0, 1000.0)
+    g = SMCGains()
+    assert (g.delta, g.K_rb, g.a) == (60.0, 3000.0, 1e4)
+
+
+def test_gamma_bar_definition():
+    p = PneumaticParams()
+    expected = math.sqrt(1.4 / 287.0 * (2.0 / 2.4) ** (2.4 / 0.4))
+    assert p.gamma_bar == pytest.approx(expected, rel=1e-15)
+
+
+def test_immutable_and_copy_with_changes():
+    p = PneumaticParams()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.M = 3.0  # type: ignore[misc]
+    q = p.replace(M=3.0)
+    assert q.M == 3.0 and p.M == 1.91
+
+
+@pytest.mark.parametrize("name,value", [("M", 0.0), ("M", -1.0), ("V0", float("nan")), ("P_s", float("inf")),
+                                        ("tau", -4e-3)])
+def test_bad_parameters_rejected_by_name(name, value):
+    with pytest.raises(ValueError, match=name):
+        PneumaticParams().replace(**{name: value})
+
+
+def test_inconsistent_parameters_rejected():
+    with pytest.raises(ValueError, match="P_s"):
+        PneumaticParams(P_s=0.9e5)
+    with pytest.raises(ValueError, match="F_s"):
+        PneumaticParams(F_s=10.0)
+    with pytest.raises(ValueError, match="b"):
+        PneumaticParams(b=1.5)
+    with pytest.raises(ValueError, match="unknown"):
+        PneumaticParams().replace(mass=2.0)
+    with pytest.raises(TypeError, match="M"):
+        PneumaticParams(M="heavy")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="delta"):
+        SMCGains(delta=0.0)
