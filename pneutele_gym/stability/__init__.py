@@ -1,0 +1,22 @@
+"""The Lyapunov-exponent stability evaluator: spectra of flows, maps and closed loops under a policy.
+
+    from pneutele_gym.stability import lyapunov_spectrum
+    res = lyapunov_spectrum(f, x0, t_final=100.0, dt=1e-3, jacobian=J)
+    print(res.summary()); res.exponents; res.verdict
+
+See docs/stability.md for the method, the options and the verdict tolerance.
+"""
+
+from pneutele_gym.stability._common import NonFiniteError
+from pneutele_gym.stability.flow import NumbaSystem, lyapunov_spectrum
+from pneutele_gym.stability.maps import lyapunov_spectrum_map
+from pneutele_gym.stability.result import LyapunovResult, kaplan_yorke
+
+__all__ = [
+    "LyapunovResult",
+    "NonFiniteError",
+    "NumbaSystem",
+    "kaplan_yorke",
+    "lyapunov_spectrum",
+    "lyapunov_spectrum_map",
+]

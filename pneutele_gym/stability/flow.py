@@ -1,0 +1,600 @@
+"""Lyapunov spectrum of a continuous-time system dx/dt = f(x) (Benettin's algorithm with RK4 and QR).
+
+The state and the tangent frame ``Q`` (n x k) are advanced together by the *same* classical RK4 stages: at
+every stage the Jacobian is evaluated at that stage's state,
+
+    k1 = f(x),               K1 = J(x) Q
+    k2 = f(x + h/2 k1),      K2 = J(x + h/2 k1) (Q + h/2 K1)
+    k3 = f(x + h/2 k2),      K3 = J(x + h/2 k2) (Q + h/2 K2)
+    k4 = f(x + h k3),        K4 = J(x + h k3) (Q + h K3)
+    x+ = x + h/6 (k1 + 2k2 + 2k3 + k4),   Q+ = Q + h/6 (K1 + 2K2 + 2K3 + K4),
+
+so ``Q+`` is exactly the derivative of the RK4 map applied to ``Q`` (the tangent integration is the
+linearisation of the state integration, never a Jacobian frozen over the step). Every ``qr_interval`` the
+frame is re-orthonormalised by a Householder QR and ``ln R_ii`` are accumulated; exponent ``i`` is the
+accumulated sum over the elapsed time. The integral of ``trace J`` is accumulated with the same RK4 weights.
+
+Two back ends: a numba kernel for compiled right-hand sides (a numba ``@njit`` function ``f(x) -> dx``, or a
+:class:`NumbaSystem` in the in-place form ``rhs(x, *args, out)``), and a numpy loop for any Python callable.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+from numba.core.registry import CPUDispatcher
+
+from pneutele_gym.stability._common import (
+    MAX_STEPS_DEFAULT,
+    NonFiniteError,
+    as_scale,
+    as_state,
+    chunk_sizes,
+    initial_frame,
+    log_norm,
+    n_exponents,
+    nonnegative_time,
+    positive_int,
+    positive_time,
+    qr_update,
+)
+from pneutele_gym.stability.jacobians import (
+    REL_STEP_CENTRAL,
+    REL_STEP_FORWARD,
+    fd_jacobian_forward_inplace,
+    fd_jacobian_inplace,
+    gram_schmidt_inplace,
+    make_fd_jacobian,
+    torch_functions,
+)
+from pneutele_gym.stability.result import LyapunovResult, assemble_result
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class NumbaSystem:
+    """A compiled right-hand side in in-place form, for the numba back end.
+
+    Attributes:
+        rhs: numba ``@njit`` function ``rhs(x, *args, out)`` writing dx/dt into ``out`` (its return value is
+            ignored).
+        args: extra arguments of ``rhs`` (arrays, floats, ints, tuples of those).
+        jacobian: optional numba function ``jacobian(x, *jac_args, jac)`` writing the n x n Jacobian into
+            ``jac``; ``None`` means scaled central differences of ``rhs`` computed inside the kernel.
+        jac_args: extra arguments of ``jacobian``.
+    """
+
+    rhs: Any
+    args: tuple[Any, ...] = ()
+    jacobian: Any = None
+    jac_args: tuple[Any, ...] = ()
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        out = np.empty_like(np.asarray(x, dtype=np.float64))
+        self.rhs(np.asarray(x, dtype=np.float64), *self.args, out)
+        return out
+
+    def jac(self, x: FloatArray) -> FloatArray:
+        """The Jacobian at ``x`` (analytic if given, else central differences with unit scale)."""
+        xx = np.asarray(x, dtype=np.float64)
+        n = xx.size
+        out = np.empty((n, n))
+        if self.jacobian is None:
+            fd_jacobian_inplace(self.rhs, self.args, xx, np.maximum(np.abs(xx), 1.0), np.full(n, REL_STEP_CENTRAL),
+                                out, np.empty(n), np.empty(n), np.empty(n))
+        else:
+            self.jacobian(xx, *self.jac_args, out)
+        return out
+
+
+def is_numba_function(obj: Any) -> bool:
+    """Whether ``obj`` is a numba CPU dispatcher (an ``@njit`` function)."""
+    return isinstance(obj, CPUDispatcher)
+
+
+@lru_cache(maxsize=64)
+def _inplace_rhs(g: Any) -> Any:
+    @njit
+    def rhs(x, out):
+        r = g(x)
+        for i in range(out.shape[0]):
+            out[i] = r[i]
+
+    return rhs
+
+
+@lru_cache(maxsize=64)
+def _inplace_jac(g: Any) -> Any:
+    @njit
+    def jac(x, out):
+        r = g(x)
+        for i in range(out.shape[0]):
+            for j in range(out.shape[1]):
+                out[i, j] = r[i, j]
+
+    return jac
+
+
+# ----------------------------------------------------------------------------------------------- numba kernel
+@njit(cache=True)
+def _stage(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, xs, qs, kout, kq, jm, fp, fm, xx):
+    """One RK4 stage: kout = f(xs), kq = J(xs) qs; returns (status, trace J). status 1: f, 2: J non-finite.
+
+    Without an analytic ``jac``, J is a scaled difference of ``rhs``: central (``fd_mode`` 0) or forward
+    (``fd_mode`` 1, reusing ``kout``).
+    """
+    n = xs.shape[0]
+    k = qs.shape[1]
+    rhs(xs, *rargs, kout)
+    for i in range(n):
+        if not np.isfinite(kout[i]):
+            return 1, 0.0
+    if jac is None:
+        if fd_mode == 0:
+            fd_jacobian_inplace(rhs, rargs, xs, scale, rel_step, jm, fp, fm, xx)
+        else:
+            fd_jacobian_forward_inplace(rhs, rargs, xs, kout, scale, rel_step, jm, fp, xx)
+    else:
+        jac(xs, *jargs, jm)
+    tr = 0.0
+    for i in range(n):
+        tr += jm[i, i]
+        for j in range(n):
+            if not np.isfinite(jm[i, j]):
+                return 2, 0.0
+    for i in range(n):
+        for c in range(k):
+            acc = 0.0
+            for j in range(n):
+                acc += jm[i, j] * qs[j, c]
+            kq[i, c] = acc
+    return 0, tr
+
+
+@njit(cache=True)
+def _flow_chunk(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, x, q, h, steps_per_qr, n_qr, logs, bad):
+    """Advance ``n_qr`` QR intervals of ``steps_per_qr`` RK4 steps in place; add ln R_ii to ``logs``.
+
+    Returns (status, step index within the chunk, integral of trace J). status: 0 ok, 1 non-finite state,
+    2 non-finite Jacobian, 3 collapsed tangent frame; ``bad`` then holds the offending (stage) state.
+    """
+    n = x.shape[0]
+    k = q.shape[1]
+    kx = np.empty((4, n))
+    kq = np.empty((4, n, k))
+    xs = np.empty(n)
+    qs = np.empty((n, k))
+    jm = np.empty((n, n))
+    fp = np.empty(n)
+    fm = np.empty(n)
+    xx = np.empty(n)
+    gs_work = np.empty(k)
+    coef = (0.0, 0.5, 0.5, 1.0)
+    weight = (1.0, 2.0, 2.0, 1.0)
+    trace_int = 0.0
+    step = 0
+    for _ in range(n_qr):
+        for _s in range(steps_per_qr):
+            tr = 0.0
+            for s in range(4):
+                c = coef[s] * h
+                if s == 0:
+                    for i in range(n):
+                        xs[i] = x[i]
+                        for m in range(k):
+                            qs[i, m] = q[i, m]
+                else:
+                    for i in range(n):
+                        xs[i] = x[i] + c * kx[s - 1, i]
+                        for m in range(k):
+                            qs[i, m] = q[i, m] + c * kq[s - 1, i, m]
+                st, ts = _stage(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, xs, qs, kx[s], kq[s], jm, fp, fm,
+                                xx)
+                if st != 0:
+                    bad[:] = xs
+                    return st, step, trace_int
+                tr += weight[s] * ts
+            h6 = h / 6.0
+            for i in range(n):
+                x[i] += h6 * (kx[0, i] + 2.0 * kx[1, i] + 2.0 * kx[2, i] + kx[3, i])
+                for m in range(k):
+                    q[i, m] += h6 * (kq[0, i, m] + 2.0 * kq[1, i, m] + 2.0 * kq[2, i, m] + kq[3, i, m])
+            trace_int += h6 * tr
+            for i in range(n):
+                if not np.isfinite(x[i]):
+                    bad[:] = x
+                    return 1, step, trace_int
+            step += 1
+        if not gram_schmidt_inplace(q, logs, gs_work):
+            bad[:] = x
+            return 3, step, trace_int
+    return 0, step, trace_int
+
+
+# ------------------------------------------------------------------------------------------------ numpy loop
+def _python_chunk(
+    f: Callable[[FloatArray], FloatArray],
+    jac: Callable[[FloatArray], FloatArray],
+    x: FloatArray,
+    q: FloatArray,
+    h: float,
+    steps_per_qr: int,
+    n_qr: int,
+    logs: FloatArray,
+) -> tuple[int, int, float, FloatArray, FloatArray, FloatArray | None]:
+    """The numpy counterpart of :func:`_flow_chunk`; returns (status, step, trace, x, q, bad_state)."""
+    n = x.size
+    trace_int = 0.0
+    step = 0
+
+    def stage(xs: FloatArray, qs: FloatArray) -> tuple[int, FloatArray, FloatArray, float]:
+        kx = np.asarray(f(xs), dtype=np.float64)
+        if kx.shape != (n,):
+            raise ValueError(f"f(x) must return shape ({n},), got {kx.shape}")
+        if not np.all(np.isfinite(kx)):
+            return 1, kx, qs, 0.0
+        jm = np.asarray(jac(xs), dtype=np.float64)
+        if jm.shape != (n, n):
+            raise ValueError(f"the Jacobian must have shape ({n}, {n}), got {jm.shape}")
+        if not np.all(np.isfinite(jm)):
+            return 2, kx, qs, 0.0
+        return 0, kx, jm @ qs, float(np.trace(jm))
+
+    for _ in range(n_qr):
+        for _s in range(steps_per_qr):
+            st, k1, q1, t1 = stage(x, q)
+            if st:
+                return st, step, trace_int, x, q, x
+            xs = x + 0.5 * h * k1
+            st, k2, q2, t2 = stage(xs, q + 0.5 * h * q1)
+            if st:
+                return st, step, trace_int, x, q, xs
+            xs = x + 0.5 * h * k2
+            st, k3, q3, t3 = stage(xs, q + 0.5 * h * q2)
+            if st:
+                return st, step, trace_int, x, q, xs
+            xs = x + h * k3
+            st, k4, q4, t4 = stage(xs, q + h * q3)
+            if st:
+                return st, step, trace_int, x, q, xs
+            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            q = q + h / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+            trace_int += h / 6.0 * (t1 + 2.0 * t2 + 2.0 * t3 + t4)
+            if not np.all(np.isfinite(x)):
+                return 1, step, trace_int, x, q, x
+            step += 1
+        try:
+            q = qr_update(q, logs)
+        except (FloatingPointError, np.linalg.LinAlgError):
+            return 3, step, trace_int, x, q, x
+    return 0, step, trace_int, x, q, None
+
+
+_STATUS = {1: "state", 2: "jacobian", 3: "tangent"}
+
+
+def _resolve(
+    f: Any, jacobian: Any, backend: str, scale: FloatArray, fd_step: FloatArray, fd_scheme: str
+) -> tuple[str, str, Any, Any]:
+    """Decide the back end and return (backend, Jacobian label, f-like, jac-like).
+
+    For the numba back end the f-like is a :class:`NumbaSystem` and the jac-like its numba Jacobian (or
+    ``None`` for in-kernel differences); for the numpy back end both are plain callables.
+    """
+    if backend not in ("auto", "numba", "python"):
+        raise ValueError(f"backend must be 'auto', 'numba' or 'python', got {backend!r}")
+    if isinstance(jacobian, str) and jacobian not in ("fd", "torch"):
+        raise ValueError(f"jacobian must be a callable, 'fd', 'torch' or None, got {jacobian!r}")
+    if jacobian is not None and not isinstance(jacobian, str) and not callable(jacobian):
+        raise ValueError(f"jacobian must be a callable, 'fd', 'torch' or None, got {jacobian!r}")
+    if isinstance(jacobian, str) and jacobian == "torch":
+        if isinstance(f, NumbaSystem) or is_numba_function(f):
+            raise ValueError("jacobian='torch' needs f written with torch operations, not a numba function")
+        if backend == "numba":
+            raise ValueError("jacobian='torch' runs on the python back end")
+        f_np, j_np = torch_functions(f)
+        return "python", "torch autodiff", f_np, j_np
+    fd_label = f"finite differences ({fd_scheme}, scaled)"
+    compiled_f = isinstance(f, NumbaSystem) or is_numba_function(f)
+    system: NumbaSystem | None = None
+    if compiled_f and backend != "python":
+        system = f if isinstance(f, NumbaSystem) else NumbaSystem(_inplace_rhs(f))
+        if is_numba_function(jacobian):
+            system = NumbaSystem(system.rhs, system.args, _inplace_jac(jacobian), ())
+        elif isinstance(jacobian, str) and jacobian == "fd":
+            system = NumbaSystem(system.rhs, system.args, None, ())
+        elif jacobian is not None:
+            system = None  # a Python Jacobian: numpy loop
+    if backend == "numba" and system is None:
+        raise ValueError("backend='numba' needs a numba-compiled f and a numba Jacobian or none")
+    if system is not None:
+        label = "analytic (numba)" if system.jacobian is not None else fd_label
+        return "numba", label, system, system.jacobian
+    f_call: Callable[[FloatArray], FloatArray] = f
+    if callable(jacobian):
+        return "python", "analytic", f_call, jacobian
+    if isinstance(f, NumbaSystem) and f.jacobian is not None and jacobian is None:
+        return "python", "analytic (numba)", f_call, f.jac
+    j_call = make_fd_jacobian(f_call, scale, rel_step=fd_step, scheme=fd_scheme)
+    return "python", fd_label, f_call, j_call
+
+
+def rk4_tangent_matrix(jac: FloatArray, h: float, steps: int) -> FloatArray:
+    """The RK4 tangent map of ``steps`` steps of size ``h`` for a constant Jacobian ``jac``.
+
+    One RK4 step of dQ/dt = J Q with J constant is Q -> R(hJ) Q with R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24;
+    ``steps`` steps give R(hJ)^steps (binary powering). Used on a fixed point, where the stage Jacobians of
+    :func:`lyapunov_spectrum` are all equal, so this is the same tangent integration in closed form.
+    """
+    n = jac.shape[0]
+    z = h * jac
+    z2 = z @ z
+    r = np.eye(n) + z + z2 / 2.0 + z2 @ z / 6.0 + z2 @ z2 / 24.0
+    return np.linalg.matrix_power(r, int(steps))
+
+
+def _per_entry(value: Any, n: int, name: str, default: float) -> FloatArray:
+    if value is None:
+        return np.full(n, default)
+    arr = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else np.full(n, float(value))
+    if arr.shape != (n,) or not np.all(np.isfinite(arr) & (arr > 0)):
+        raise ValueError(f"{name} must be a positive number or {n} positive numbers, got {value!r}")
+    return arr
+
+
+def lyapunov_spectrum(
+    f: Any,
+    x0: Any,
+    t_final: float,
+    *,
+    jacobian: Any = None,
+    dt: float = 1e-2,
+    k: int | None = None,
+    qr_interval: float | None = None,
+    t_transient: float = 0.0,
+    q0: Any = None,
+    scale: Any = None,
+    fd_step: Any = None,
+    fd_scheme: str = "central",
+    fixed_point_tol: float | None = None,
+    n_records: int = 200,
+    n_batches: int = 20,
+    tol: float | None = None,
+    backend: str = "auto",
+    max_steps: int = MAX_STEPS_DEFAULT,
+    state_names: tuple[str, ...] | None = None,
+) -> LyapunovResult:
+    """Lyapunov spectrum of the flow ``dx/dt = f(x)`` by Benettin's method (RK4 + variational eq. + QR).
+
+    The run integrates from ``t = 0`` to ``t_final``; the exponents are the time averages over
+    ``[t_transient, t_final]`` (during the transient the state and the tangent frame are evolved and
+    re-orthonormalised, so that the frame aligns with the Oseledets directions, but nothing is accumulated).
+
+    Args:
+        f: the right-hand side, ``f(x) -> dx/dt`` (float64 arrays of shape (n,)); a Python callable, a numba
+            ``@njit`` function (fast back end), or a :class:`NumbaSystem`. With ``jacobian="torch"``, a
+            function of a torch tensor written with torch operations.
+        x0: initial state, shape (n,).
+        t_final: end time of the run [s], > 0.
+        jacobian: ``J(x) -> (n, n)`` supplied by the caller (analytic; numba or Python), ``"torch"`` for
+            automatic differentiation, or ``None``/``"fd"`` for scaled finite differences.
+        dt: RK4 step [s]; the step actually used divides ``t_final - t_transient`` into whole QR intervals.
+        k: number of exponents (the largest ``k``); default all ``n``.
+        qr_interval: time between re-orthonormalisations [s], rounded to a whole number of steps (default:
+            every step). Keep ``(lambda_1 - lambda_k) * qr_interval`` below ~ 10 so the frame stays well
+            conditioned.
+        t_transient: time skipped at the start [s], ``0 <= t_transient < t_final``.
+        q0: initial tangent frame (n x k); default a fixed-seed random orthonormal frame.
+        scale: typical magnitude of each state entry, for finite differences and norms (default
+            ``max(|x0|, 1)``); give it whenever entries differ by orders of magnitude.
+        fd_step: relative finite-difference step, scalar or one per entry; entry ``j`` moves by
+            ``fd_step_j * max(|x_j|, scale_j)`` (default ``eps^(1/3)`` central, ``sqrt(eps)`` forward).
+        fd_scheme: ``"central"`` (2n evaluations per Jacobian) or ``"forward"`` (n, reusing the stage value).
+        fixed_point_tol: if set, once ``max_j |f_j(x)| / scale_j`` falls below it at the end of a record, the
+            state is treated as a fixed point: the Jacobian is evaluated there once and the tangent is carried
+            to ``t_final`` by the same RK4 tangent map in closed form (:func:`rk4_tangent_matrix`), with QR
+            every ``10 / spread`` seconds. Exact when the state no longer moves; see docs/stability.md.
+        n_records: number of running estimates kept (the chunks of the accumulation period).
+        n_batches: batches for the batch-means standard error.
+        tol: fixed tolerance for "zero" exponents [1/s]; default automatic (see :mod:`.result`).
+        backend: ``"auto"`` (numba when f is compiled), ``"numba"`` or ``"python"``.
+        max_steps: ceiling on the number of RK4 steps (ValueError beyond).
+        state_names: names of the state entries, used in error messages.
+
+    Returns:
+        A :class:`~pneutele_gym.stability.result.LyapunovResult` (exponents in 1/s, largest first).
+
+    Raises:
+        ValueError: wrong shapes, non-positive times, inconsistent options.
+        NonFiniteError: the state or the Jacobian became non-finite (the message names time and state).
+    """
+    wall0 = _time.perf_counter()
+    x = as_state(x0)
+    n = x.size
+    kk = n_exponents(k, n)
+    T = positive_time(t_final, "t_final")
+    h0 = positive_time(dt, "dt")
+    ttr = nonnegative_time(t_transient, "t_transient")
+    if ttr >= T:
+        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
+    if h0 > T - ttr:
+        raise ValueError(f"dt ({h0}) exceeds the accumulation time t_final - t_transient ({T - ttr})")
+    n_records = positive_int(n_records, "n_records")
+    n_batches = positive_int(n_batches, "n_batches", minimum=2)
+    max_steps = positive_int(max_steps, "max_steps")
+    if tol is not None:
+        tol = nonnegative_time(tol, "tol")
+    if fd_scheme not in ("central", "forward"):
+        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {fd_scheme!r}")
+    default_rel = REL_STEP_CENTRAL if fd_scheme == "central" else REL_STEP_FORWARD
+    rel = _per_entry(fd_step, n, "fd_step", default_rel)
+    fp_tol = None if fixed_point_tol is None else positive_time(fixed_point_tol, "fixed_point_tol")
+    if state_names is not None and len(state_names) != n:
+        raise ValueError(f"state_names must have {n} entries, got {len(state_names)}")
+    sc = as_scale(scale, x)
+    qi = h0 if qr_interval is None else positive_time(qr_interval, "qr_interval")
+    steps_per_qr = max(1, int(round(qi / h0)))
+    n_qr_acc = max(1, int(round((T - ttr) / (steps_per_qr * h0))))
+    h = (T - ttr) / (n_qr_acc * steps_per_qr)
+    n_qr_tr = int(round(ttr / (steps_per_qr * h)))
+    total_steps = (n_qr_acc + n_qr_tr) * steps_per_qr
+    if total_steps > max_steps and fp_tol is None:
+        raise ValueError(f"t_final / dt = {total_steps} steps exceeds max_steps = {max_steps}")
+    q = initial_frame(n, kk, q0)
+    be, jlabel, fs, js = _resolve(f, jacobian, backend, sc, rel, fd_scheme)
+    fx0 = np.asarray(fs(x))
+    if fx0.shape != (n,):
+        raise ValueError(f"f(x0) must return shape ({n},), got {fx0.shape}")
+    if be == "python":
+        j0 = np.asarray(js(x))
+        if j0.shape != (n, n):
+            raise ValueError(f"the Jacobian must return shape ({n}, {n}), got {j0.shape}")
+    fd_mode = 0 if fd_scheme == "central" else 1
+    steps_done = 0
+
+    def run(n_qr: int, logs: FloatArray, t_start: float) -> float:
+        nonlocal x, q, steps_done
+        if steps_done + n_qr * steps_per_qr > max_steps:
+            raise ValueError(f"the run would exceed max_steps = {max_steps} RK4 steps")
+        if be == "numba":
+            bad = np.empty(n)
+            st, step, tr = _flow_chunk(fs.rhs, fs.args, js, fs.jac_args, sc, rel, fd_mode, x, q, h,
+                                       steps_per_qr, n_qr, logs, bad)
+            bad_state: FloatArray | None = bad if st else None
+        else:
+            st, step, tr, x, q, bad_state = _python_chunk(fs, js, x, q, h, steps_per_qr, n_qr, logs)
+        steps_done += int(step)
+        if st:
+            assert bad_state is not None
+            raise NonFiniteError(_STATUS[int(st)], t_start + step * h, bad_state, state_names)
+        return float(tr)
+
+    def jac_at(xp: FloatArray) -> FloatArray:
+        """The Jacobian this run uses, at one point."""
+        if be == "python":
+            return np.asarray(js(xp), dtype=np.float64)
+        jm = np.empty((n, n))
+        if js is not None:
+            js(xp, *fs.jac_args, jm)
+        elif fd_mode == 0:
+            fd_jacobian_inplace(fs.rhs, fs.args, xp, sc, rel, jm, np.empty(n), np.empty(n), np.empty(n))
+        else:
+            fd_jacobian_forward_inplace(fs.rhs, fs.args, xp, fs(xp), sc, rel, jm, np.empty(n), np.empty(n))
+        return jm
+
+    def stationary() -> bool:
+        if fp_tol is None:
+            return False
+        return bool(np.max(np.abs(np.asarray(fs(x)) / sc)) < fp_tol)
+
+    t_now = 0.0
+    t_fixed: float | None = None
+    for size in chunk_sizes(n_qr_tr, n_records) if n_qr_tr else []:
+        run(size, np.zeros(kk), t_now)
+        t_now += size * steps_per_qr * h
+    sizes = chunk_sizes(n_qr_acc, n_records)
+    chunk_logs = np.zeros((len(sizes), kk))
+    chunk_times = np.empty(len(sizes))
+    chunk_lognorm = np.empty(len(sizes))
+    trace_int = 0.0
+    tail_info: dict[str, Any] = {}
+    ci = 0
+    while ci < len(sizes):
+        if t_fixed is None and ci > 0 and stationary():
+            t_fixed = t_now
+            tr_tail = _fixed_point_tail(jac_at, x, q, h, sizes[ci:], steps_per_qr, chunk_logs[ci:],
+                                        chunk_times[ci:], state_names, t_now, tail_info)
+            trace_int += tr_tail
+            chunk_lognorm[ci:] = log_norm(x, sc)
+            q = tail_info.pop("q")
+            t_now += float(np.sum(chunk_times[ci:]))
+            break
+        trace_int += run(sizes[ci], chunk_logs[ci], t_now)
+        chunk_times[ci] = sizes[ci] * steps_per_qr * h
+        t_now += chunk_times[ci]
+        chunk_lognorm[ci] = log_norm(x, sc)
+        ci += 1
+    settings: dict[str, Any] = {
+        "dt": h,
+        "t_final": t_now,
+        "t_transient": n_qr_tr * steps_per_qr * h,
+        "qr_interval": steps_per_qr * h,
+        "n_steps": steps_done,
+        "jacobian": jlabel,
+        "backend": be,
+        "integrator": "classical RK4, tangent by the same stages",
+        "fd_scheme": fd_scheme,
+    }
+    if t_fixed is not None:
+        settings["fixed_point_from"] = t_fixed
+        settings.update(tail_info)
+    return assemble_result(
+        chunk_logs=chunk_logs,
+        chunk_times=chunk_times,
+        chunk_lognorm=chunk_lognorm,
+        trace_integral=trace_int,
+        n_state=n,
+        kind="flow",
+        units="1/s",
+        final_state=x,
+        tol=tol,
+        n_batches=n_batches,
+        settings=settings,
+        wall_time=_time.perf_counter() - wall0,
+        state_names=state_names,
+    )
+
+
+def _fixed_point_tail(
+    jac_at: Callable[[FloatArray], FloatArray],
+    x: FloatArray,
+    q: FloatArray,
+    h: float,
+    sizes: list[int],
+    steps_per_qr: int,
+    logs_out: FloatArray,
+    times_out: FloatArray,
+    state_names: tuple[str, ...] | None,
+    t_now: float,
+    info: dict[str, Any],
+) -> float:
+    """Carry the frame from a fixed point ``x`` to the end with the closed-form RK4 tangent map.
+
+    Fills ``logs_out``/``times_out`` for the remaining records (``sizes`` in QR intervals of the main run)
+    and returns the trace integral; the final frame is returned in ``info["q"]``.
+    """
+    n = x.size
+    jm = np.asarray(jac_at(x), dtype=np.float64)
+    if not np.all(np.isfinite(jm)):
+        raise NonFiniteError("jacobian", t_now, x, state_names)
+    ev = np.linalg.eigvals(jm)
+    spread = float(np.max(ev.real) - np.min(ev.real)) if n > 1 else abs(float(ev.real[0]))
+    # QR interval in the tail: an integer number of main QR intervals, ~10 / spread seconds.
+    main_qr = steps_per_qr * h
+    per = max(1, int((10.0 / max(spread, 1e-12)) // main_qr))
+    per = min(per, max(1, min(sizes)))
+    e_full = rk4_tangent_matrix(jm, h, steps_per_qr * per)
+    tr_j = float(np.trace(jm))
+    total = 0.0
+    for r, size in enumerate(sizes):
+        n_full, rest = divmod(size, per)
+        logs = logs_out[r]
+        for _ in range(n_full):
+            q = qr_update(e_full @ q, logs)
+        if rest:
+            q = qr_update(rk4_tangent_matrix(jm, h, steps_per_qr * rest) @ q, logs)
+        times_out[r] = size * main_qr
+        total += times_out[r]
+    info["q"] = q
+    info["fixed_point_qr_interval"] = per * main_qr
+    info["fixed_point_state"] = x.copy()
+    info["fixed_point_eigenvalues"] = ev
+    return tr_j * total
