@@ -45,8 +45,10 @@ class PneumaticTeleopEnv(gym.Env):
 
     ``Box(-1, 1, (1,), float32)``. In ``action_mode="direct"`` the action is the valve command,
     u = 5 V + 5 V * a. In ``action_mode="residual"`` (the default) it is added, scaled, to the SMC command of
-    this sample: u = u_SMC + residual_scale * 5 V * a. The applied command is clipped to [0, 10] V. Actions
-    outside [-1, 1] are clipped to it; a NaN or infinite action raises ``ValueError``.
+    this sample: u = u_SMC + residual_scale * 5 V * a, with u_SMC as the observation reports it (entry
+    ``u_smc``, rounded to float32 like every action), so a zero residual applies exactly the command that
+    ``SMCPolicy`` applies in direct mode. The applied command is clipped to [0, 10] V. Actions outside
+    [-1, 1] are clipped to it; a NaN or infinite action raises ``ValueError``.
 
     ## Observation Space
 
@@ -217,7 +219,10 @@ class PneumaticTeleopEnv(gym.Env):
         if self.action_mode == "direct":
             u = umax * a
         else:
-            u = min(max(u_smc + self.residual_scale * umax * a, -umax), umax)
+            # The SMC command as the observation reports it (entry u_smc, float32): a zero residual then applies
+            # exactly the command SMCPolicy applies in direct mode, bit for bit (a rounding below 2e-7 V).
+            u_ref = umax * float(np.float32(u_smc / umax))
+            u = min(max(u_ref + self.residual_scale * umax * a, -umax), umax)
         t = self._k * self.dt
         if self._real.has_python_forces:
             self._sample_python_forces(t)
