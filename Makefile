@@ -20,7 +20,7 @@ demo: $(VENV)/.installed
 	$(PY) -m pneutele_gym.cli demo --out demo-episode.png
 
 lint: $(VENV)/.installed
-	$(VENV)/bin/ruff check pneutele_gym agents baselines scripts tests
+	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 
 test: lint
