@@ -181,22 +181,26 @@ def train(
     )
     load_start = os.getloadavg()
     t0 = time.perf_counter()
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=callback, tb_log_name=cfg.algo,
-                    reset_num_timesteps=resume is None and start_steps == 0, progress_bar=progress_bar)
-    wall = time.perf_counter() - t0
-    env_s, env_steps = env_seconds(venv)
+    completed = False
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=callback, tb_log_name=cfg.algo,
+                        reset_num_timesteps=resume is None and start_steps == 0, progress_bar=progress_bar)
+        completed = True
+    finally:  # an interrupted segment is timed too (resume it from its last checkpoint)
+        wall = time.perf_counter() - t0
+        env_s, env_steps = env_seconds(venv)
+        _append_timing(run_dir, {
+            "segment": resume_count, "completed": completed, "start_timesteps": start_steps,
+            "end_timesteps": int(model.num_timesteps), "wall_seconds": wall, "env_seconds": env_s,
+            "env_steps": env_steps, "env_share": env_s / wall if wall > 0 else float("nan"),
+            "env_us_per_step": 1e6 * env_s / env_steps if env_steps else float("nan"),
+            "loadavg_start": list(load_start), "loadavg_end": list(os.getloadavg()), "cpu_count": os.cpu_count(),
+            "torch_threads": _torch_threads(),
+        })
     model.save(run_dir / MODEL_FILE)
     if isinstance(venv, VecNormalize):
         venv.save(str(run_dir / VECNORM_FILE))
-    _append_timing(run_dir, {
-        "segment": resume_count, "start_timesteps": start_steps, "end_timesteps": int(model.num_timesteps),
-        "wall_seconds": wall, "env_seconds": env_s, "env_steps": env_steps,
-        "env_share": env_s / wall if wall > 0 else float("nan"),
-        "env_us_per_step": 1e6 * env_s / env_steps if env_steps else float("nan"),
-        "loadavg_start": list(load_start), "loadavg_end": list(os.getloadavg()), "cpu_count": os.cpu_count(),
-        "torch_threads": _torch_threads(),
-    })
     venv.close()
     return run_dir
 
@@ -239,8 +243,9 @@ def _append_timing(run_dir: Path, segment: dict[str, Any]) -> None:
     segs = data["segments"]
     wall = sum(s["wall_seconds"] for s in segs)
     env_s = sum(s["env_seconds"] for s in segs)
+    # Sums over segments: the compute spent, including any steps redone after resuming from an older checkpoint.
     data["total"] = {"wall_seconds": wall, "env_seconds": env_s, "env_share": env_s / wall if wall > 0 else None,
-                     "timesteps": segs[-1]["end_timesteps"]}
+                     "timesteps": segs[-1]["end_timesteps"], "segments": len(segs)}
     path.write_text(json.dumps(data, indent=2) + "\n")
 
 

@@ -1,0 +1,293 @@
+"""The benchmark: every policy on the fixed held-out suite, tables (Markdown, CSV) and plots (PNG).
+
+    python -m baselines.benchmark                              # the full benchmark of docs/results.md
+    python -m baselines.benchmark --suite tiny --seeds 1       # seconds: the tests' version
+    python -m baselines.benchmark --policy smc --policy pid    # a subset
+    python -m baselines.benchmark --model mine=runs/ppo/mixed-residual/seed0   # add your own model(s)
+
+Policies (``--policy``, default all that exist):
+
+* ``smc``: the paper's SMC with the paper's gains (:mod:`baselines.smc`), direct mode.
+* ``pid``: PID + velocity feedforward with the tuned gains of ``baselines/pid_gains.yml``, direct mode.
+* ``ppo-residual``: the shipped residual PPO policies, ``agents/trained/ppo-residual-mixed/seed*/``, in the
+  residual mode and scale they were trained with.
+* ``ppo-direct``: the shipped pure PPO policies (no SMC underneath), ``agents/trained/ppo-direct-mixed/seed*/``.
+
+Every policy runs one deterministic episode per (member, scenario, evaluation seed); a learned policy's members
+are its training seeds, so its spread covers training seeds and evaluation seeds. The metrics are those of
+:mod:`agents.metrics`, plus the largest Lyapunov exponent of the closed loop,
+``pneutele_gym.stability.closed_loop_spectrum(env, policy, ...).exponents[0]`` [1/s], computed on the first
+evaluation seed of each (member, scenario) (``--lyapunov-seeds`` for more, ``--no-lyapunov`` to skip).
+
+Outputs (``--out``, default ``docs/benchmark``): ``episodes.csv`` (one row per episode), ``summary.csv`` (mean,
+standard deviation and count per policy and scenario), ``summary.md`` (the table of docs/results.md);
+``--figures`` (default ``docs/figures``): ``benchmark-<scenario>.png``, one typical episode (the first seed) of
+every policy: master and slave positions, tracking error, contact force, valve command (full and a zoom).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
+from agents.config import ENV_ID
+from agents.metrics import METRICS, Policy, Trace, episode_metrics, rollout
+from agents.policy import MODEL_FILE, LearnedPolicy
+from baselines.pid import PIDPolicy
+from baselines.smc import smc_policy
+from baselines.suite import EVAL_SEED_BASE, BenchScenario, suite
+
+REPO = Path(__file__).resolve().parents[1]
+TRAINED = REPO / "agents" / "trained"
+LEARNED = {"ppo-residual": "ppo-residual-mixed", "ppo-direct": "ppo-direct-mixed"}
+POLICY_ORDER = ("smc", "pid", "ppo-residual", "ppo-direct")
+LYAP = "lyapunov_max"
+COLUMNS = (*(m[0] for m in METRICS), LYAP)
+UNITS = {**{m[0]: m[1] for m in METRICS}, LYAP: "1/s"}
+#: Settings of ``closed_loop_spectrum`` for the benchmark and for the tiny suite.
+LYAPUNOV_SETTINGS: dict[str, dict[str, Any]] = {"held-out": {}, "tiny": {}}
+
+
+@dataclass
+class BenchPolicy:
+    """A policy of the benchmark: its members (training seeds; one for a fixed controller) and env options."""
+
+    name: str
+    members: list[tuple[str, Policy]]
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+def learned_members(folder: Path) -> list[tuple[str, Policy]]:
+    """Every model under ``folder`` (``folder/model.zip`` or ``folder/*/model.zip``) as (label, policy)."""
+    if (folder / MODEL_FILE).exists():
+        return [(folder.name, LearnedPolicy.load(folder))]
+    return [(d.name, LearnedPolicy.load(d)) for d in sorted(folder.iterdir()) if (d / MODEL_FILE).exists()] \
+        if folder.is_dir() else []
+
+
+def make_policy(name: str, trained: Path = TRAINED) -> BenchPolicy | None:
+    """A benchmark policy by name (None if a learned one has no shipped model)."""
+    if name == "smc":
+        return BenchPolicy("smc", [("paper-gains", smc_policy("direct"))], {"action_mode": "direct"})
+    if name == "pid":
+        return BenchPolicy("pid", [("tuned", PIDPolicy())], {"action_mode": "direct"})
+    if name in LEARNED:
+        return from_models(name, learned_members(trained / LEARNED[name]))
+    raise ValueError(f"unknown policy {name!r}; known: {POLICY_ORDER} (or --model NAME=PATH)")
+
+
+def from_models(name: str, members: list[tuple[str, Policy]]) -> BenchPolicy | None:
+    """A benchmark policy from loaded models (their env options must agree)."""
+    if not members:
+        return None
+    opts = [m.eval_env_kwargs() for _, m in members if isinstance(m, LearnedPolicy)]
+    if any(o != opts[0] for o in opts):
+        raise ValueError(f"the models of {name!r} were trained with different env options: {opts}")
+    return BenchPolicy(name, members, opts[0] if opts else {})
+
+
+def largest_lyapunov(env: gym.Env, policy: Policy, seed: int, settings: dict[str, Any]) -> float:
+    """The largest Lyapunov exponent [1/s] of ``policy``'s closed loop on ``env`` (reset with ``seed``), or NaN
+    if the stability evaluator is not available."""
+    try:
+        from pneutele_gym.stability import closed_loop_spectrum  # type: ignore[attr-defined]
+    except ImportError:
+        return math.nan
+    env.reset(seed=seed)
+    result = closed_loop_spectrum(env, policy, **settings)
+    return float(np.asarray(result.exponents)[0])
+
+
+def run(
+    scenarios: tuple[BenchScenario, ...],
+    policies: list[BenchPolicy],
+    seeds: list[int],
+    lyapunov_seeds: int = 1,
+    lyapunov_settings: dict[str, Any] | None = None,
+    log: Callable[[str], None] = print,
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, Trace]]]:
+    """Every (policy member, scenario, seed) episode: the rows, and the first seed's traces for the plots.
+
+    ``lyapunov_seeds`` is how many of the seeds also get the Lyapunov exponent (0 for none).
+    """
+    rows: list[dict[str, Any]] = []
+    traces: dict[str, dict[str, Trace]] = {}
+    for bs in scenarios:
+        traces[bs.name] = {}
+        for bp in policies:
+            env = gym.make(ENV_ID, scenario=bs.scenario, episode_seconds=bs.seconds, **bp.env_kwargs)
+            for label, policy in bp.members:
+                for k, seed in enumerate(seeds):
+                    t0 = time.perf_counter()
+                    trace = rollout(policy, env, seed=seed)
+                    row: dict[str, Any] = {"policy": bp.name, "member": label, "scenario": bs.name, "seed": seed,
+                                           **episode_metrics(trace)}
+                    row[LYAP] = (largest_lyapunov(env, policy, seed, lyapunov_settings or {})
+                                 if k < lyapunov_seeds else math.nan)
+                    rows.append(row)
+                    if k == 0 and bp.name not in traces[bs.name]:
+                        traces[bs.name][bp.name] = trace
+                    log(f"{bs.name:>18} {bp.name:>13} {label:>12} seed {seed}: rms {row['rms_error']:.3f} mm, "
+                        f"chattering {row['chattering']:.0f} V/s, LE {row[LYAP]:.3g} 1/s "
+                        f"({time.perf_counter() - t0:.1f} s)")
+            env.close()
+    return rows, traces
+
+
+def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mean, standard deviation (over all members and seeds) and count per (policy, scenario), in row order."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["policy"]), []).append(r)
+    out = []
+    for (scen, pol), rs in groups.items():
+        s: dict[str, Any] = {"scenario": scen, "policy": pol, "n": len(rs)}
+        for c in COLUMNS:
+            vals = np.array([r[c] for r in rs], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            s[f"{c}_mean"] = float(np.mean(vals)) if vals.size else math.nan
+            s[f"{c}_std"] = float(np.std(vals)) if vals.size else math.nan
+            s[f"{c}_n"] = int(vals.size)
+        out.append(s)
+    return out
+
+
+def _fmt(mean: float, std: float, n: int) -> str:
+    if not math.isfinite(mean):
+        return "n/a"
+    digits = 3 if abs(mean) < 100 else 0
+    if n <= 1:
+        return f"{mean:.{digits}f}" if digits else f"{mean:.0f}"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}" if digits else f"{mean:.0f} ± {std:.0f}"
+
+
+def markdown(summary: list[dict[str, Any]], scenarios: tuple[BenchScenario, ...], seeds: list[int]) -> str:
+    """The results table: one row per (scenario, policy), mean ± standard deviation over members and seeds."""
+    names = {"rms_error": "RMS e", "peak_error": "peak e", "transparency": "transp.", "chattering": "chatter",
+             "effort": "effort", "stop_hits": "stop hits", "mean_reward": "reward", LYAP: "λ_max"}
+    head = "| scenario | policy | n | " + " | ".join(f"{names[c]} [{UNITS[c]}]" for c in COLUMNS) + " |"
+    lines = [head, "|" + "---|" * (3 + len(COLUMNS))]
+    for s in summary:
+        cells = [_fmt(s[f"{c}_mean"], s[f"{c}_std"], s[f"{c}_n"]) for c in COLUMNS]
+        lines.append(f"| {s['scenario']} | {s['policy']} | {s['n']} | " + " | ".join(cells) + " |")
+    legend = [
+        "",
+        f"Evaluation seeds {seeds[0]}..{seeds[-1]}; n = members (training seeds) x evaluation seeds; "
+        "mean ± standard deviation over them; λ_max on the first evaluation seed of each member.",
+        "Held-out scenarios: " + "; ".join(f"`{b.name}`: {b.held_out}" for b in scenarios) + ".",
+    ]
+    return "\n".join(lines + legend) + "\n"
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def plot(traces: dict[str, Trace], title: str, path: Path, zoom: tuple[float, float] = (2.0, 2.1)) -> None:
+    """One typical episode per policy: positions, error, contact force, valve command (full and zoomed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=False)
+    colors = dict(zip(POLICY_ORDER, ("C0", "C1", "C2", "C3"), strict=True))
+    for i, (name, tr) in enumerate(traces.items()):
+        c = colors.get(name, f"C{4 + i}")
+        t = tr["t"]
+        if i == 0:
+            axes[0].plot(t, 1e3 * tr["x_m"], color="k", lw=1.0, ls="--", label=f"master ({name})")
+        axes[0].plot(t, 1e3 * tr["x_s"], color=c, lw=0.9, label=f"slave, {name}")
+        axes[1].plot(t, 1e3 * tr["e"], color=c, lw=0.7, label=name)
+        axes[2].plot(t, tr["F_ext"], color=c, lw=0.8, label=name)
+        axes[3].plot(t, tr["u_applied"], color=c, lw=0.4, label=name)
+        sel = (t >= zoom[0]) & (t <= zoom[1])
+        axes[4].step(t[sel], tr["u_applied"][sel], where="pre", color=c, lw=0.9, label=name)
+    axes[0].set_ylabel("position [mm]")
+    axes[1].set_ylabel("e = x_s - x_m [mm]")
+    axes[2].set_ylabel("F_ext [N]")
+    axes[3].set_ylabel("valve command [V]")
+    axes[4].set_ylabel("command, zoom [V]")
+    axes[4].set_xlabel("t [s]")
+    axes[3].set_ylim(-0.2, 10.2)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_title(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.benchmark", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--suite", default="held-out", choices=("held-out", "tiny"))
+    parser.add_argument("--policy", action="append", default=None, choices=POLICY_ORDER,
+                        help="policies to run (repeatable; default: all that exist)")
+    parser.add_argument("--model", action="append", default=[], metavar="NAME=PATH",
+                        help="add a learned policy: a model.zip, a run directory, or a folder of seed*/ runs")
+    parser.add_argument("--trained", type=Path, default=TRAINED, help="folder of the shipped models")
+    parser.add_argument("--seeds", type=int, default=3, help="evaluation seeds per scenario")
+    parser.add_argument("--seed-base", type=int, default=EVAL_SEED_BASE)
+    parser.add_argument("--lyapunov-seeds", type=int, default=1, help="seeds per member that get λ_max")
+    parser.add_argument("--no-lyapunov", action="store_true")
+    parser.add_argument("--out", type=Path, default=REPO / "docs" / "benchmark")
+    parser.add_argument("--figures", type=Path, default=REPO / "docs" / "figures")
+    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("-q", "--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds must be >= 1")
+
+    import torch
+
+    torch.set_num_threads(1)
+    names = args.policy or list(POLICY_ORDER)
+    policies = [p for p in (make_policy(n, args.trained) for n in names) if p is not None]
+    for spec in args.model:
+        if "=" not in spec:
+            parser.error(f"--model takes NAME=PATH, got {spec!r}")
+        name, path = spec.split("=", 1)
+        bp = from_models(name, learned_members(Path(path)) if Path(path).is_dir()
+                         else [(Path(path).stem, LearnedPolicy.load(path))])
+        if bp is None:
+            parser.error(f"no model found at {path}")
+        policies.append(bp)
+    missing = [n for n in names if n not in {p.name for p in policies}]
+    if missing:
+        print(f"skipping {missing}: no trained model under {args.trained}")
+    scenarios = suite(args.suite)
+    seeds = [args.seed_base + k for k in range(args.seeds)]
+    t0 = time.perf_counter()
+    rows, traces = run(scenarios, policies, seeds, 0 if args.no_lyapunov else args.lyapunov_seeds,
+                       LYAPUNOV_SETTINGS[args.suite], log=(lambda s: None) if args.quiet else print)
+    summary = summarize(rows)
+    write_csv(args.out / "episodes.csv", rows)
+    write_csv(args.out / "summary.csv", summary)
+    table = markdown(summary, scenarios, seeds)
+    (args.out / "summary.md").write_text(table)
+    if not args.no_plots:
+        for bs in scenarios:
+            plot(traces[bs.name], f"{bs.name}: {bs.held_out}", args.figures / f"benchmark-{bs.name}.png")
+    print(table)
+    print(f"{len(rows)} episodes in {time.perf_counter() - t0:.1f} s -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
