@@ -1,0 +1,129 @@
+"""Baselines and benchmark: the PID baseline, its tuning, the held-out suite and the benchmark command."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import pneutele_gym  # noqa: F401
+from agents.config import load_config
+from agents.envs import make_train_env
+from agents.metrics import episode_metrics, rollout
+from agents.train import build_model
+from baselines import benchmark, tune_pid
+from baselines.pid import PIDGains, PIDPolicy, load_gains
+from baselines.suite import EVAL_SEED_BASE, HELD_OUT, suite
+from pneutele_gym.envs.observation import N_OBS, OBS_INDEX
+from pneutele_gym.params import PneumaticParams
+from pneutele_gym.scenarios import ConstantForce, FreeSpace, Scenario
+
+torch.set_num_threads(1)
+
+
+def test_pid_is_the_documented_linear_law():
+    g = PIDGains(k_p=120.0, k_d=3.0, k_i=50.0, k_v=1.5)
+    pol = PIDPolicy(g)
+    obs = np.zeros(N_OBS, np.float32)
+    obs[OBS_INDEX["e"]] = 0.1  # e = 1 mm (scale 1 cm)
+    obs[OBS_INDEX["e_dot"]] = -0.5  # -0.05 m/s (scale 0.1 m/s)
+    obs[OBS_INDEX["int_e"]] = 2.0  # 2e-4 m s (scale 1e-4)
+    obs[OBS_INDEX["v_m"]] = 0.4  # 0.2 m/s (scale 0.5)
+    u = -(120.0 * 1e-3 + 3.0 * -0.05 + 50.0 * 2e-4) + 1.5 * 0.2
+    action, _ = pol.predict(obs)
+    assert action.shape == (1,) and action.dtype == np.float32
+    assert action[0] == pytest.approx(u / 5.0, rel=1e-6)
+    big = obs.copy()
+    big[OBS_INDEX["e"]] = -100.0  # a 1 m error saturates the valve
+    assert pol.predict(big)[0][0] == 1.0
+    batch, _ = pol.predict(np.stack([obs, big]))
+    assert batch.shape == (2, 1)
+
+
+def test_pid_holds_rest_at_rest():
+    """The hand holds the master against its spring (F_h = k_m x_m, eq. 1), nothing touches the slave, equal
+    chamber pressures: an equilibrium with e = 0, so the PID commands neutral and nothing moves."""
+    scen = Scenario(ConstantForce(PneumaticParams().k_m * 0.2), FreeSpace(), start=0.2)
+    env = gym.make("PneumaticTeleop-v0", scenario=scen, action_mode="direct", episode_seconds=0.1)
+    trace = rollout(PIDPolicy(PIDGains(k_p=100.0, k_d=1.0, k_i=100.0, k_v=1.4)), env, seed=0)
+    assert np.all(trace["u_applied"] == 5.0)
+    assert np.all(trace["e"] == 0.0) and np.all(trace["x_s"] == 0.2)
+
+
+def test_tuning_writes_loadable_gains(tmp_path: Path, monkeypatch):
+    monkeypatch.setattr(tune_pid, "STAGE1", {"k_p": [20.0, 40.0], "k_d": [0.5]})
+    monkeypatch.setattr(tune_pid, "STAGE2", {"k_v": [1.4], "k_i": [0.0]})
+    monkeypatch.setattr(tune_pid, "REFINE", (1.0,))
+    out = tmp_path / "gains.yml"
+    assert tune_pid.main(["--episodes", "1", "--seconds", "0.05", "--out", str(out), "-q"]) == 0
+    gains = load_gains(out)
+    best = max((tune_pid.objective(PIDGains(k_p=kp, k_d=0.5), 1, 0.05), kp) for kp in (20.0, 40.0))
+    assert gains.k_p == best[1] and gains.k_d == 0.5
+
+
+def test_held_out_suite_leaves_the_training_ranges():
+    """The mix draws springs of 300 N/m - 5 kN/m and human forces of 20-60 N (presets.py)."""
+    names = [b.name for b in HELD_OUT]
+    assert len(names) == len(set(names)) >= 5
+    for b in HELD_OUT:  # every scenario realizes inside the stroke and steps
+        env = gym.make("PneumaticTeleop-v0", scenario=b.scenario, episode_seconds=b.seconds)
+        env.reset(seed=EVAL_SEED_BASE)
+        env.step(np.zeros(1, np.float32))
+        assert b.held_out
+    stiff = {b.name: b for b in HELD_OUT}
+    assert stiff["stiff-10k"].scenario.environment.stiffness > 5000.0
+    assert stiff["soft-100"].scenario.environment.stiffness < 300.0
+    assert stiff["human-70"].scenario.environment.peak > 60.0
+
+
+def _zero_ppo(tmp_path: Path) -> Path:
+    """A freshly zero-initialized residual PPO saved as a run directory (no training)."""
+    cfg = load_config("ppo", overrides={"n_timesteps": 64, "n_envs": 1, "n_steps": 64, "batch_size": 64,
+                                        "env_kwargs": {"episode_seconds": 0.1}, "policy_kwargs": {"net_arch": [8]}})
+    venv = make_train_env(cfg, seed=0)
+    model = build_model(cfg, venv, seed=0, tensorboard_log=None, verbose=0)
+    run = tmp_path / "zero" / "seed0"
+    run.mkdir(parents=True)
+    model.save(run / "model.zip")
+    venv.save(str(run / "vecnormalize.pkl"))
+    (run / "config.yml").write_text("algo: ppo\nenv_kwargs: {scenario: mixed, action_mode: residual}\n")
+    venv.close()
+    return run.parent
+
+
+def test_benchmark_tiny_suite(tmp_path: Path):
+    """The benchmark command on the tiny suite; a zero-initialized residual PPO must score exactly as SMC."""
+    zero = _zero_ppo(tmp_path)
+    out, figs = tmp_path / "bench", tmp_path / "figs"
+    assert benchmark.main(["--suite", "tiny", "--seeds", "2", "--policy", "smc", "--policy", "pid",
+                           "--model", f"zero={zero}", "--out", str(out), "--figures", str(figs), "-q"]) == 0
+    with (out / "episodes.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3 * 2
+    assert {r["policy"] for r in rows} == {"smc", "pid", "zero"}
+    by = {(r["policy"], r["seed"]): r for r in rows}
+    metrics = [m for m in rows[0] if m not in ("policy", "member", "scenario", "seed", "lyapunov_max")]
+    for seed in ("900000", "900001"):
+        for m in metrics:
+            assert by[("zero", seed)][m] == by[("smc", seed)][m], m
+            assert np.isfinite(float(by[("pid", seed)][m]))
+    table = (out / "summary.md").read_text()
+    assert "| stiff-10k | smc | 2 |" in table and "λ_max" in table
+    assert (figs / "benchmark-stiff-10k.png").stat().st_size > 10_000
+
+
+def test_benchmark_rows_match_a_direct_rollout():
+    """The benchmark's numbers for SMC are those of an independent rollout of the same episode."""
+    bs = suite("tiny")
+    policy = benchmark.make_policy("smc")
+    assert policy is not None
+    rows, traces = benchmark.run(bs, [policy], [900_123], lyapunov_seeds=0, log=lambda s: None)
+    env = gym.make("PneumaticTeleop-v0", scenario=bs[0].scenario, episode_seconds=bs[0].seconds,
+                   action_mode="direct")
+    ref = episode_metrics(rollout(policy.members[0][1], env, seed=900_123))
+    assert {k: rows[0][k] for k in ref} == ref
+    assert set(traces[bs[0].name]) == {"smc"}
