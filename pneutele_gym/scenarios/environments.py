@@ -75,6 +75,8 @@ class Spring(SlaveEnvironment):
         check_positive("stiffness", self.stiffness)
         check_finite("contact", self.contact)
         check_nonnegative("damping", self.damping)
+        if not isinstance(self.one_sided, (bool, np.bool_)):
+            raise TypeError(f"one_sided must be a bool, got {type(self.one_sided).__name__} {self.one_sided!r}")
 
     def realize(self, rng, params, duration):
         return EnvironmentForce(
