@@ -126,18 +126,23 @@ def as_scale(scale: Any, x0: FloatArray) -> FloatArray:
     return sc
 
 
-def qr_update(q: FloatArray, logs: FloatArray) -> FloatArray:
-    """Re-orthonormalize the tangent frame in place of Gram-Schmidt (Householder QR); add ``ln |R_ii|``.
+def qr_update(q: FloatArray, logs: FloatArray, allow_zero: bool = False) -> FloatArray:
+    """Re-orthonormalize the tangent frame (Householder QR) and add ``ln |R_ii|`` to ``logs``.
 
-    Returns the new frame with columns signed so that ``R_ii > 0`` (the frame then evolves continuously).
-    Raises ``FloatingPointError`` if a column collapsed (``R_ii = 0``).
+    Returns the new frame with columns signed so that ``R_ii >= 0`` (the frame then evolves continuously).
+    A column annihilated by a singular map (``R_ii = 0``) adds ``-inf`` when ``allow_zero`` (the QR still
+    supplies an orthonormal replacement column); otherwise it raises ``FloatingPointError``.
     """
     qn, r = np.linalg.qr(q)
     d = np.diag(r).copy()
-    if np.any(d == 0.0) or not np.all(np.isfinite(d)):
-        raise FloatingPointError("tangent frame collapsed (R_ii = 0 or non-finite)")
-    logs += np.log(np.abs(d))
-    return np.ascontiguousarray(qn * np.sign(d))
+    if not np.all(np.isfinite(d)):
+        raise FloatingPointError("tangent frame became non-finite")
+    zero = d == 0.0
+    if zero.any() and not allow_zero:
+        raise FloatingPointError("tangent frame collapsed (R_ii = 0)")
+    with np.errstate(divide="ignore"):
+        logs += np.log(np.abs(d))
+    return np.ascontiguousarray(qn * np.where(d < 0, -1.0, 1.0))
 
 
 def chunk_sizes(n_units: int, n_records: int) -> list[int]:

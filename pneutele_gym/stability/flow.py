@@ -20,6 +20,7 @@ Two back ends: a numba kernel for compiled right-hand sides (a numba ``@njit`` f
 
 from __future__ import annotations
 
+import math
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -48,6 +49,7 @@ from pneutele_gym.stability._common import (
 from pneutele_gym.stability.jacobians import (
     REL_STEP_CENTRAL,
     REL_STEP_FORWARD,
+    fd_jacobian,
     fd_jacobian_forward_inplace,
     fd_jacobian_inplace,
     gram_schmidt_inplace,
@@ -365,6 +367,7 @@ def lyapunov_spectrum(
     fd_step: Any = None,
     fd_scheme: str = "central",
     fixed_point_tol: float | None = None,
+    fixed_point_check: float | None = None,
     n_records: int = 200,
     n_batches: int = 20,
     tol: float | None = None,
@@ -398,10 +401,13 @@ def lyapunov_spectrum(
         fd_step: relative finite-difference step, scalar or one per entry; entry ``j`` moves by
             ``fd_step_j * max(|x_j|, scale_j)`` (default ``eps^(1/3)`` central, ``sqrt(eps)`` forward).
         fd_scheme: ``"central"`` (2n evaluations per Jacobian) or ``"forward"`` (n, reusing the stage value).
-        fixed_point_tol: if set, once ``max_j |f_j(x)| / scale_j`` falls below it at the end of a record, the
-            state is treated as a fixed point: the Jacobian is evaluated there once and the tangent is carried
-            to ``t_final`` by the same RK4 tangent map in closed form (:func:`rk4_tangent_matrix`), with QR
-            every ``10 / spread`` seconds. Exact when the state no longer moves; see docs/stability.md.
+        fixed_point_tol: if set, the state is tested every ``fixed_point_check`` seconds; once it moved by less
+            than ``fixed_point_tol * scale_j`` in every entry since the last test, it is taken to sit on a fixed
+            point: the Jacobian is evaluated there once and the tangent frame is carried to ``t_final`` by the
+            exact exponential of that Jacobian (QR every ~10 / spread of its real parts). This is the same
+            variational equation with the state no longer moving; see docs/stability.md.
+        fixed_point_check: time between fixed-point tests [s] (default: the shorter of a record and 1000 QR
+            intervals).
         n_records: number of running estimates kept (the chunks of the accumulation period).
         n_batches: batches for the batch-means standard error.
         tol: fixed tolerance for "zero" exponents [1/s]; default automatic (see :mod:`.result`).
@@ -478,50 +484,63 @@ def lyapunov_spectrum(
         return float(tr)
 
     def jac_at(xp: FloatArray) -> FloatArray:
-        """The Jacobian this run uses, at one point."""
-        if be == "python":
-            return np.asarray(js(xp), dtype=np.float64)
-        jm = np.empty((n, n))
-        if js is not None:
-            js(xp, *fs.jac_args, jm)
-        elif fd_mode == 0:
-            fd_jacobian_inplace(fs.rhs, fs.args, xp, sc, rel, jm, np.empty(n), np.empty(n), np.empty(n))
-        else:
-            fd_jacobian_forward_inplace(fs.rhs, fs.args, xp, fs(xp), sc, rel, jm, np.empty(n), np.empty(n))
-        return jm
+        """The Jacobian at the fixed point: the run's own, but central if it is a difference quotient.
 
-    def stationary() -> bool:
-        if fp_tol is None:
-            return False
-        return bool(np.max(np.abs(np.asarray(fs(x)) / sc)) < fp_tol)
+        A forward quotient at a kink (LuGre's |v| at v = 0) returns the one-sided derivative of whichever
+        side the step points to; the central one returns the average of both sides (docs/stability.md).
+        """
+        if callable(js) and "finite differences" not in jlabel:
+            return np.asarray(js(xp), dtype=np.float64)
+        if be == "numba" and js is not None:
+            jm = np.empty((n, n))
+            js(xp, *fs.jac_args, jm)
+            return jm
+        if be == "numba":
+            jm = np.empty((n, n))
+            fd_jacobian_inplace(fs.rhs, fs.args, xp, sc, rel, jm, np.empty(n), np.empty(n), np.empty(n))
+            return jm
+        return fd_jacobian(fs, xp, sc, rel_step=rel, scheme="central")
 
     t_now = 0.0
-    t_fixed: float | None = None
     for size in chunk_sizes(n_qr_tr, n_records) if n_qr_tr else []:
         run(size, np.zeros(kk), t_now)
         t_now += size * steps_per_qr * h
     sizes = chunk_sizes(n_qr_acc, n_records)
     chunk_logs = np.zeros((len(sizes), kk))
-    chunk_times = np.empty(len(sizes))
+    chunk_times = np.array([size * steps_per_qr * h for size in sizes])
     chunk_lognorm = np.empty(len(sizes))
     trace_int = 0.0
     tail_info: dict[str, Any] = {}
-    ci = 0
-    while ci < len(sizes):
-        if t_fixed is None and ci > 0 and stationary():
-            t_fixed = t_now
-            tr_tail = _fixed_point_tail(jac_at, x, q, h, sizes[ci:], steps_per_qr, chunk_logs[ci:],
-                                        chunk_times[ci:], state_names, t_now, tail_info)
-            trace_int += tr_tail
-            chunk_lognorm[ci:] = log_norm(x, sc)
-            q = tail_info.pop("q")
-            t_now += float(np.sum(chunk_times[ci:]))
+    t_fixed: float | None = None
+    if fp_tol is not None:
+        check = min(sizes[0], 1000) if fixed_point_check is None else max(
+            1, int(round(positive_time(fixed_point_check, "fixed_point_check") / (steps_per_qr * h))))
+    else:
+        check = max(sizes)
+    x_prev = x.copy()
+    for ci, size in enumerate(sizes):
+        left = size
+        while left > 0:
+            m = min(left, check)
+            trace_int += run(m, chunk_logs[ci], t_now)
+            t_now += m * steps_per_qr * h
+            left -= m
+            if fp_tol is not None:
+                moved = float(np.max(np.abs(x - x_prev) / sc))
+                x_prev = x.copy()
+                if moved < fp_tol and (left > 0 or ci + 1 < len(sizes)):
+                    t_fixed = t_now
+                    pieces = [(chunk_logs[ci], left)]
+                    pieces += [(chunk_logs[cj], sizes[cj]) for cj in range(ci + 1, len(sizes))]
+                    trace_int += _fixed_point_tail(jac_at(x), x, q, steps_per_qr * h, pieces, state_names, t_now,
+                                                   tail_info)
+                    q = tail_info.pop("q")
+                    chunk_lognorm[ci:] = log_norm(x, sc)
+                    t_now = T
+                    break
+        if t_fixed is not None:
             break
-        trace_int += run(sizes[ci], chunk_logs[ci], t_now)
-        chunk_times[ci] = sizes[ci] * steps_per_qr * h
-        t_now += chunk_times[ci]
         chunk_lognorm[ci] = log_norm(x, sc)
-        ci += 1
     settings: dict[str, Any] = {
         "dt": h,
         "t_final": t_now,
@@ -553,48 +572,57 @@ def lyapunov_spectrum(
     )
 
 
+def expm(a: FloatArray) -> FloatArray:
+    """Matrix exponential by scaling and squaring of a degree-18 Taylor polynomial (double precision)."""
+    norm = float(np.max(np.sum(np.abs(a), axis=0))) if a.size else 0.0
+    s = max(0, int(math.ceil(math.log2(norm / 0.25)))) if norm > 0.25 else 0
+    b = a / (2.0**s)
+    n = a.shape[0]
+    term = np.eye(n)
+    out = np.eye(n)
+    for i in range(1, 19):
+        term = term @ b / i
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
 def _fixed_point_tail(
-    jac_at: Callable[[FloatArray], FloatArray],
+    jm: FloatArray,
     x: FloatArray,
     q: FloatArray,
-    h: float,
-    sizes: list[int],
-    steps_per_qr: int,
-    logs_out: FloatArray,
-    times_out: FloatArray,
+    qr_time: float,
+    pieces: list[tuple[FloatArray, int]],
     state_names: tuple[str, ...] | None,
     t_now: float,
     info: dict[str, Any],
 ) -> float:
-    """Carry the frame from a fixed point ``x`` to the end with the closed-form RK4 tangent map.
+    """Carry the frame from the fixed point ``x`` to the end with ``expm(J t)``; returns the trace integral.
 
-    Fills ``logs_out``/``times_out`` for the remaining records (``sizes`` in QR intervals of the main run)
-    and returns the trace integral; the final frame is returned in ``info["q"]``.
+    ``pieces`` are (log accumulator, number of main-run QR intervals) for the rest of the run; the final
+    frame is returned in ``info["q"]``.
     """
     n = x.size
-    jm = np.asarray(jac_at(x), dtype=np.float64)
     if not np.all(np.isfinite(jm)):
         raise NonFiniteError("jacobian", t_now, x, state_names)
     ev = np.linalg.eigvals(jm)
     spread = float(np.max(ev.real) - np.min(ev.real)) if n > 1 else abs(float(ev.real[0]))
-    # QR interval in the tail: an integer number of main QR intervals, ~10 / spread seconds.
-    main_qr = steps_per_qr * h
-    per = max(1, int((10.0 / max(spread, 1e-12)) // main_qr))
-    per = min(per, max(1, min(sizes)))
-    e_full = rk4_tangent_matrix(jm, h, steps_per_qr * per)
-    tr_j = float(np.trace(jm))
+    per = max(1, int((10.0 / max(spread, 1e-12)) // qr_time))
+    per = min(per, max(1, max(units for _, units in pieces)))
+    e_full = expm(jm * (per * qr_time))
     total = 0.0
-    for r, size in enumerate(sizes):
-        n_full, rest = divmod(size, per)
-        logs = logs_out[r]
+    for logs, units in pieces:
+        n_full, rest = divmod(units, per)
         for _ in range(n_full):
             q = qr_update(e_full @ q, logs)
         if rest:
-            q = qr_update(rk4_tangent_matrix(jm, h, steps_per_qr * rest) @ q, logs)
-        times_out[r] = size * main_qr
-        total += times_out[r]
+            q = qr_update(expm(jm * (rest * qr_time)) @ q, logs)
+        total += units * qr_time
     info["q"] = q
-    info["fixed_point_qr_interval"] = per * main_qr
+    info["fixed_point_qr_interval"] = per * qr_time
     info["fixed_point_state"] = x.copy()
     info["fixed_point_eigenvalues"] = ev
-    return tr_j * total
+    return float(np.trace(jm)) * total
+
+

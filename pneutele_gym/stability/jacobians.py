@@ -105,9 +105,10 @@ def torch_functions(f_torch: Callable[[Any], Any]) -> tuple[Callable[[FloatArray
     Evaluation runs on the CPU in float64.
     """
     import torch
-    from torch.func import jacrev
+    from torch.autograd.functional import jacobian as _jacobian
 
-    jfn = jacrev(f_torch)
+    def jfn(x: Any) -> Any:
+        return _jacobian(f_torch, x)
 
     def f(x: FloatArray) -> FloatArray:
         with torch.no_grad():
@@ -162,8 +163,9 @@ def gram_schmidt_inplace(q, logs, work):
     """Re-orthonormalise the columns of ``q`` (n x k) in place; add ``ln R_ii`` to ``logs``.
 
     Modified Gram-Schmidt applied twice ("twice is enough", Giraud et al. 2005), which keeps the columns
-    orthonormal to working precision unless the frame is numerically rank deficient. Returns False if a
-    column collapsed (R_ii = 0 or non-finite). ``work`` is a scratch vector of length k.
+    orthonormal to working precision unless the frame is numerically rank deficient. A column that is
+    exactly zero (a singular map annihilated it) adds ``-inf`` and is replaced by a unit vector orthogonal
+    to the previous ones. Returns False if the frame became non-finite. ``work`` is scratch of length k.
     """
     n = q.shape[0]
     k = q.shape[1]
@@ -181,8 +183,26 @@ def gram_schmidt_inplace(q, logs, work):
             for i in range(n):
                 nrm += q[i, c] * q[i, c]
             nrm = np.sqrt(nrm)
-            if not (nrm > 0.0) or not np.isfinite(nrm):
+            if not np.isfinite(nrm):
                 return False
+            if nrm == 0.0:
+                work[c] = -np.inf
+                for m in range(n):  # a basis vector with a component outside the previous columns
+                    for i in range(n):
+                        q[i, c] = 1.0 if i == m else 0.0
+                    for p in range(c):
+                        s = q[m, p]
+                        for i in range(n):
+                            q[i, c] -= s * q[i, p]
+                    nrm = 0.0
+                    for i in range(n):
+                        nrm += q[i, c] * q[i, c]
+                    nrm = np.sqrt(nrm)
+                    if nrm > 0.5:
+                        break
+                for i in range(n):
+                    q[i, c] /= nrm
+                continue
             work[c] += np.log(nrm)
             inv = 1.0 / nrm
             for i in range(n):
@@ -190,3 +210,61 @@ def gram_schmidt_inplace(q, logs, work):
     for c in range(k):
         logs[c] += work[c]
     return True
+
+
+def select_fd_steps(
+    f: VecFn,
+    x: FloatArray,
+    scale: FloatArray,
+    *,
+    candidates: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Per-entry relative steps for central differences, chosen where the difference quotient is stable.
+
+    For each entry ``j`` the column ``df/dx_j`` is computed with every relative step in ``candidates``
+    (largest first); the step kept is the one whose column changes least (relative, in the scaled norm
+    ``||diag(1/scale) df/dx_j||``) when the step is divided by the next candidate ratio. Too large a step
+    shows up as a change of O(h^2 f'''), too small a step as round-off noise; the plateau in between is the
+    usable range. This matters when a steep nonlinearity hides behind a large state: with the paper's
+    tanh(a S), a = 1e4, a pressure step of 6e-6 * 3e5 Pa moves a S by ~10 and the quotient is 10x off.
+
+    Args:
+        f: vector function; x: point; scale: (n,) typical magnitudes (also the row scaling of the norm).
+        candidates: decreasing relative steps to try (default 1e-3 ... 1e-13, one per decade).
+
+    Returns:
+        ``(rel_steps, change)``: the chosen relative step per entry and the relative change of its column
+        at that step (a rough error estimate of the column).
+    """
+    cand = np.asarray(10.0 ** -np.arange(3, 14) if candidates is None else candidates, dtype=np.float64)
+    if cand.ndim != 1 or cand.size < 2 or not np.all(cand > 0) or not np.all(np.diff(cand) < 0):
+        raise ValueError("candidates must be a decreasing sequence of at least two positive steps")
+    n = x.size
+    rel = np.empty(n)
+    change = np.empty(n)
+    base = np.maximum(np.abs(x), scale)
+    for j in range(n):
+        cols = []
+        for c in cand:
+            hj = (x[j] + c * base[j]) - x[j]
+            if hj == 0.0:
+                cols.append(np.full(n, np.nan))
+                continue
+            xp = x.copy()
+            xm = x.copy()
+            xp[j] += hj
+            xm[j] -= hj
+            col = (np.asarray(f(xp), dtype=np.float64) - np.asarray(f(xm), dtype=np.float64)) / (2.0 * hj)
+            cols.append(col * scale[j] / scale)
+        best = (np.inf, 0)
+        for m in range(len(cols) - 1):
+            a, b = cols[m], cols[m + 1]
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+                continue
+            nb = max(float(np.linalg.norm(b)), 1e-300)
+            d = float(np.linalg.norm(a - b)) / nb
+            if d < best[0]:
+                best = (d, m + 1)
+        rel[j] = cand[best[1]]
+        change[j] = best[0]
+    return rel, change

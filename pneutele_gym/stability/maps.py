@@ -118,7 +118,7 @@ def _python_map_chunk(
         x = xn
         if (it + 1) % qr_every == 0 or it == n_iter - 1:
             try:
-                q = qr_update(q, logs)
+                q = qr_update(q, logs, allow_zero=True)
             except (FloatingPointError, np.linalg.LinAlgError):
                 return 3, it, logdet, x, q
     return 0, n_iter, logdet, x, q

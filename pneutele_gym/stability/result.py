@@ -76,7 +76,8 @@ def kaplan_yorke(exponents: FloatArray) -> float:
     non-negative; 0 if ``lambda_1 < 0`` and ``len(exponents)`` if every partial sum is non-negative.
     """
     lam = np.sort(np.asarray(exponents, dtype=np.float64))[::-1]
-    csum = np.cumsum(lam)
+    with np.errstate(invalid="ignore"):
+        csum = np.cumsum(lam)
     if lam.size == 0 or csum[0] < 0:
         return 0.0
     j = int(np.nonzero(csum >= 0)[0].max()) + 1  # number of exponents in the non-negative partial sum
@@ -214,6 +215,8 @@ def assemble_result(
         chunk_lognorm: (R,) ``ln ||x / scale||`` at the end of each chunk (for the boundedness check).
         trace_integral: integral of ``trace(J)`` (or sum of ``ln |det DF|``) over the accumulation period.
     """
+    if not np.all(np.isfinite(chunk_times)) or np.any(chunk_times <= 0):
+        raise ValueError("chunk durations must be positive")
     times = np.cumsum(chunk_times)
     total = float(times[-1])
     cum = np.cumsum(chunk_logs, axis=0)
@@ -222,12 +225,17 @@ def assemble_result(
     order = np.argsort(-raw, kind="stable")
     running = running_raw[:, order]
     lam = raw[order]
-    batch, se = batch_means(chunk_logs[:, order], chunk_times, n_batches)
+    finite = np.isfinite(lam)  # -inf: a direction annihilated by a singular map
+    with np.errstate(invalid="ignore"):
+        batch, se = batch_means(np.where(np.isfinite(chunk_logs), chunk_logs, 0.0)[:, order], chunk_times,
+                                n_batches)
+    se = np.where(finite, se, 0.0)
     # Estimate at half time, interpolated on the records.
     half = 0.5 * total
     if times.size >= 2 and times[0] <= half:
-        lam_half = np.array([np.interp(half, times, running[:, i]) for i in range(lam.size)])
-        drift = np.abs(lam - lam_half)
+        lam_half = np.array([np.interp(half, times, running[:, i]) if finite[i] else 0.0
+                             for i in range(lam.size)])
+        drift = np.abs(np.where(finite, lam, 0.0) - lam_half)
     else:
         drift = np.full(lam.size, np.nan)
     # An exponent whose cumulative effect over the run is below one e-fold cannot be told from zero.
