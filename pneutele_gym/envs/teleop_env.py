@@ -113,6 +113,11 @@ class PneumaticTeleopEnv(gym.Env):
     * ``reward_weights``: dict with any of ``tracking``, ``chattering``, ``transparency``.
     * ``params``: ``PneumaticParams`` (Table 1 by default); ``gains``: ``SMCGains`` (paper gains).
     * ``substeps``: RK4 substeps per 2 ms (default from the convergence study, docs/numerics.md).
+    * ``render_mode``: ``None``, ``"rgb_array"`` (``render()`` returns an (H, W, 3) uint8 frame) or ``"human"``
+      (a pygame window, updated every 10 steps, i.e. at ``metadata["render_fps"] = 50`` frames per simulated
+      second). The frame shows the cylinder with both chambers shaded by pressure, the piston, rod and handle,
+      the spring and its contact, the haptic handle with the operator's intended position, and arrows for F_ext
+      and the rendered force F_m. Needs pygame (``pip install pneutele-gym[render]``).
 
     ``info`` carries the raw physical signals at the end of the step (SI units, volts for commands):
     ``t, x_m, x_s, v_m, v_s, a_m, a_s, P1, P2, x_v, z, F_ext, F_m, F_h, F_env_master, u_smc, u_smc_raw,
@@ -124,7 +129,7 @@ class PneumaticTeleopEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -170,6 +175,8 @@ class PneumaticTeleopEnv(gym.Env):
             supported = self.metadata["render_modes"]
             raise ValueError(f"render_mode {render_mode!r} is not supported; supported: {supported}")
         self.render_mode = render_mode
+        self._renderer: Any = None
+        self._last_info: dict[str, Any] = {}
         self.dt = CONTROL_PERIOD
 
         self._par = self.params.as_array()
@@ -208,7 +215,11 @@ class PneumaticTeleopEnv(gym.Env):
         self._ext[:] = 0.0
         self._dext[:] = 0.0
         self._refresh_signals()
-        return self._obs.copy(), self._info(0.0)
+        info = self._info(0.0)
+        self._last_info = info
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), info
 
     def step(self, action):
         if self._real is None:
@@ -236,7 +247,44 @@ class PneumaticTeleopEnv(gym.Env):
         reward = self._reward(du)
         truncated = self._k >= self.max_steps
         info = self._info(u)
+        self._last_info = info
+        if self.render_mode == "human" and self._k % self._frame_skip == 0:
+            self.render()
         return self._obs.copy(), reward, False, truncated, info
+
+    # ------------------------------------------------------------------ rendering
+    @property
+    def _frame_skip(self) -> int:
+        return max(1, int(round(1.0 / (self.metadata["render_fps"] * self.dt))))
+
+    def render(self):
+        """``rgb_array``: the present frame as an (H, W, 3) uint8 array; ``human``: draw it in a window."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._real is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from pneutele_gym.envs.rendering import TeleopRenderer
+
+            self._renderer = TeleopRenderer(self.params, self.render_mode, self.metadata["render_fps"])
+        env = self._real.environment
+        spring = (env.K, env.x_c) if env.K > 0 else None
+        self._renderer.draw(self._last_info, spring)
+        if self.render_mode == "human":
+            self._renderer.show()
+            return None
+        return self._renderer.frame()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # pygame surfaces do not pickle; a copy draws afresh
+        return state
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     # ------------------------------------------------------------------ helpers
     def _check_action(self, action: Any) -> float:
