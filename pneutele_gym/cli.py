@@ -14,15 +14,17 @@ from typing import Any
 import numpy as np
 
 
-def run_smc_episode(scenario: str, seconds: float, seed: int) -> dict[str, Any]:
-    """One episode under the paper's SMC (direct mode); returns the time series of ``info`` signals."""
+def run_episode(env_kwargs: dict[str, Any], policy: Any, seed: int) -> dict[str, np.ndarray]:
+    """One deterministic episode of ``policy`` (anything with ``predict``) on ``PneumaticTeleop-v0``.
+
+    Returns the time series of every ``info`` signal (sample 0 is the reset state, whose ``u_applied`` is the
+    SMC command at t = 0) and ``reward`` (the return, one entry).
+    """
     import gymnasium as gym
 
     import pneutele_gym  # noqa: F401
-    from pneutele_gym.control import SMCPolicy
 
-    env = gym.make("PneumaticTeleop-v0", scenario=scenario, episode_seconds=seconds, action_mode="direct")
-    policy = SMCPolicy.for_env(env)
+    env = gym.make("PneumaticTeleop-v0", **env_kwargs)
     obs, info = env.reset(seed=seed)
     rows = [info | {"u_applied": info["u_smc"]}]
     total_reward = 0.0
@@ -33,12 +35,21 @@ def run_smc_episode(scenario: str, seconds: float, seed: int) -> dict[str, Any]:
         total_reward += float(reward)
         rows.append(info)
         done = terminated or truncated
+    env.close()
     series = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     series["reward"] = np.array([total_reward])
     return series
 
 
-def summarize(s: dict[str, Any]) -> str:
+def run_smc_episode(scenario: str, seconds: float, seed: int) -> dict[str, np.ndarray]:
+    """One episode under the paper's SMC (direct mode); see :func:`run_episode`."""
+    from pneutele_gym.control import SMCPolicy
+
+    kwargs = {"scenario": scenario, "episode_seconds": seconds, "action_mode": "direct"}
+    return run_episode(kwargs, SMCPolicy("direct"), seed)
+
+
+def summarize(s: dict[str, np.ndarray]) -> str:
     e = s["e"]
     u = s["u_applied"][1:]
     lines = [
@@ -57,7 +68,7 @@ def summarize(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot_episode(s: dict[str, Any], path: str, title: str) -> None:
+def plot_episode(s: dict[str, np.ndarray], path: str, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,0 +1,146 @@
+"""Regenerate the paper's figures in simulation (docs/figures/*.png).
+
+* Figs. 2, 3 -- the simulated bilateral step task (``paper-step``): master side (F_h, F_m, x_m, F_ext) and
+  slave side (x_s, e, P1/P2, u), under the sampled SMC at 500 Hz, with the continuous-time closed loop of eq. 31
+  (``paper_closed_loop``) drawn over it.
+* Figs. 5, 6, 7 -- the experiments in simulation: soft spring, stiff spring, human resistive/assistive force;
+  panels (a) tracking, (b) external force, (c) error, (d) controller output, as in the paper. Each under SMC and,
+  when a trained residual policy is given (``--residual``, default: the shipped one if present), under it too.
+
+    python scripts/paper_figures.py [--out docs/figures] [--residual agents/trained/ppo-residual-mixed]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from pneutele_gym.analysis import paper_closed_loop
+from pneutele_gym.cli import run_episode
+from pneutele_gym.control import SMCPolicy
+
+SHIPPED = Path("agents/trained/ppo-residual-mixed")
+
+
+def fig23(out: Path, seconds: float = 1.5) -> list[Path]:
+    s = run_episode({"scenario": "paper-step", "episode_seconds": seconds, "action_mode": "direct"},
+                    SMCPolicy("direct"), seed=0)
+    sys = paper_closed_loop()
+    tc, xc = sys.simulate(seconds, h=1e-5, every=20)
+    t = s["t"]
+    x_m_c = xc[:, 0] - xc[:, 7]
+    f_ext_c = -sys.K_ext * xc[:, 0]
+    u_c = np.array([sys.control(x)[0] for x in xc]) + 5.0
+
+    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
+    ax[0, 0].plot(t, s["F_h"])
+    ax[0, 0].set(title="(a) force of operator's hand F_h", ylabel="N")
+    ax[0, 1].plot(t, s["F_m"], label="sampled SMC")
+    ax[0, 1].plot(tc, sys.params.K_fs * f_ext_c, "--", label="continuous (eq. 31)")
+    ax[0, 1].set(title="(b) force of master manipulator F_m", ylabel="N")
+    ax[0, 1].legend()
+    ax[1, 0].plot(t, 1e3 * s["x_m"])
+    ax[1, 0].plot(tc, 1e3 * x_m_c, "--")
+    ax[1, 0].set(title="(c) displacement of master x_m", ylabel="mm", xlabel="time [s]")
+    ax[1, 1].plot(t, s["F_ext"])
+    ax[1, 1].plot(tc, f_ext_c, "--")
+    ax[1, 1].set(title="(d) external force F_ext", ylabel="N", xlabel="time [s]")
+    fig.suptitle("Fig. 2 in simulation: bilateral step task, master side (F_h = 1 N, K_ext = 100 N/m)")
+    fig.tight_layout()
+    p2 = out / "fig2_step_master.png"
+    fig.savefig(p2, dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
+    ax[0, 0].plot(t, 1e3 * s["x_s"], label="sampled SMC, 500 Hz")
+    ax[0, 0].plot(tc, 1e3 * xc[:, 0], "--", label="continuous (eq. 31)")
+    ax[0, 0].axhline(1e3 * sys.steady_position(), color="k", lw=0.6, ls=":", label="eq. 40")
+    ax[0, 0].set(title="(a) displacement of slave x_s", ylabel="mm")
+    ax[0, 0].legend()
+    ax[0, 1].plot(t, 1e3 * s["e"])
+    ax[0, 1].plot(tc, 1e3 * xc[:, 7], "--")
+    ax[0, 1].set(title="(b) tracking error e = x_s - x_m", ylabel="mm")
+    ax[1, 0].plot(t, s["P1"] / 1e5, label="P1")
+    ax[1, 0].plot(t, s["P2"] / 1e5, label="P2")
+    ax[1, 0].plot(tc, xc[:, 2] / 1e5, "--", label="P1 (eq. 31)")
+    ax[1, 0].plot(tc, xc[:, 3] / 1e5, "--", label="P2 (eq. 31)")
+    ax[1, 0].set(title="(c) chamber pressures", ylabel="bar", xlabel="time [s]")
+    ax[1, 0].legend(fontsize=8)
+    ax[1, 1].plot(t, s["u_applied"], lw=0.6)
+    ax[1, 1].plot(tc, np.clip(u_c, 0.0, 10.0), "--", lw=0.6)
+    ax[1, 1].set(title="(d) control signal u", ylabel="V", xlabel="time [s]", ylim=(-0.2, 10.2))
+    fig.suptitle("Fig. 3 in simulation: bilateral step task, slave side")
+    fig.tight_layout()
+    p3 = out / "fig3_step_slave.png"
+    fig.savefig(p3, dpi=100)
+    plt.close(fig)
+    return [p2, p3]
+
+
+def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: dict[str, tuple[Any, str]],
+                   seconds: float = 12.0) -> Path:
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    for k, (label, (policy, mode)) in enumerate(policies.items()):
+        s = run_episode({"scenario": scenario, "episode_seconds": seconds, "action_mode": mode}, policy, seed=0)
+        t = s["t"]
+        style = "-" if k == 0 else "--"
+        if k == 0:
+            ax[0].plot(t, 1e3 * s["x_m"], color="k", lw=1.0, label="master x_m")
+        ax[0].plot(t, 1e3 * s["x_s"], style, lw=0.9, label=f"slave x_s ({label})")
+        ax[1].plot(t, s["F_ext"], style, lw=0.9, label=label)
+        rms = 1e3 * np.sqrt(np.mean(s["e"] ** 2))
+        ax[2].plot(t, 1e3 * s["e"], style, lw=0.6, label=f"{label}: RMS {rms:.3f} mm")
+        tv = np.sum(np.abs(np.diff(s["u_applied"][1:])))
+        ax[3].plot(t, s["u_applied"], style, lw=0.5, label=f"{label}: total variation {tv:.0f} V")
+    ax[0].set(title="(a) tracking response", ylabel="mm")
+    ax[1].set(title="(b) external force", ylabel="N")
+    ax[2].set(title="(c) position error between master and slave", ylabel="mm")
+    ax[3].set(title="(d) actuator controller output", ylabel="V", xlabel="time [s]", ylim=(-0.2, 10.2))
+    for a in ax:
+        a.legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"Fig. {number} in simulation: {title}")
+    fig.tight_layout()
+    path = out / f"fig{number}_{scenario}.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def load_residual(path: Path | None) -> Any:
+    if path is None or not path.exists():
+        return None
+    from agents.policy import LearnedPolicy  # the repository's agents package (run from the repo root)
+
+    return LearnedPolicy.load(path)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("docs/figures"))
+    ap.add_argument("--residual", type=Path, default=SHIPPED if SHIPPED.exists() else None)
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    written = fig23(args.out)
+    policies: dict[str, tuple[Any, str]] = {"SMC": (SMCPolicy("direct"), "direct")}
+    residual = load_residual(args.residual)
+    if residual is not None:
+        policies["SMC + PPO residual"] = (residual, "residual")
+    written.append(fig_experiment(args.out, 5, "soft-spring", "periodic tracking against a soft spring (1.2 kN/m)",
+                                  policies))
+    written.append(fig_experiment(args.out, 6, "stiff-spring", "periodic tracking against a stiff spring (10 kN/m)",
+                                  policies))
+    written.append(fig_experiment(args.out, 7, "human-force",
+                                  "tracking under an arbitrary resistive/assistive human force (70 N peak)", policies))
+    for p in written:
+        print(f"wrote {p}")
+
+
+if __name__ == "__main__":
+    main()
