@@ -67,6 +67,14 @@ def fd_jacobian(
     h = _steps(x, scale, rel_step)
     jac = np.empty((n, n))
     xx = x.copy()
+    with np.errstate(all="ignore"):  # non-finite entries are reported by the caller
+        return _fd_columns(f, x, xx, h, jac, scheme, f0)
+
+
+def _fd_columns(
+    f: VecFn, x: FloatArray, xx: FloatArray, h: FloatArray, jac: FloatArray, scheme: str, f0: FloatArray | None
+) -> FloatArray:
+    n = x.shape[0]
     if scheme == "forward":
         base = np.asarray(f(x), dtype=np.float64) if f0 is None else f0
         for j in range(n):
