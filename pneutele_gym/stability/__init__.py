@@ -8,15 +8,24 @@ See docs/stability.md for the method, the options and the verdict tolerance.
 """
 
 from pneutele_gym.stability._common import NonFiniteError
+from pneutele_gym.stability.closed_loop import EnvMap, closed_loop_spectrum
 from pneutele_gym.stability.flow import NumbaSystem, lyapunov_spectrum
+from pneutele_gym.stability.jacobians import fd_jacobian, select_fd_steps, torch_functions
 from pneutele_gym.stability.maps import lyapunov_spectrum_map
+from pneutele_gym.stability.plot import convergence_plot
 from pneutele_gym.stability.result import LyapunovResult, kaplan_yorke
 
 __all__ = [
+    "EnvMap",
     "LyapunovResult",
     "NonFiniteError",
     "NumbaSystem",
+    "closed_loop_spectrum",
+    "convergence_plot",
+    "fd_jacobian",
     "kaplan_yorke",
     "lyapunov_spectrum",
     "lyapunov_spectrum_map",
+    "select_fd_steps",
+    "torch_functions",
 ]

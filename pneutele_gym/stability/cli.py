@@ -1,0 +1,150 @@
+"""Command line of the LE evaluator (wired as ``pneutele stability ...``).
+
+    pneutele stability closed-loop --scenario paper-step --policy smc --seconds 10 --out le.png
+    pneutele stability closed-loop --policy agents/models/ppo_residual.zip --algo ppo --action-mode residual
+    pneutele stability table2 --out table2.png        # the paper's Table 2 (eq. 31, continuous time)
+    pneutele stability appendix1                      # the paper's Appendix 1
+    pneutele stability lorenz | henon                 # validation against published spectra
+
+Each prints a table (exponents, standard errors, zero tolerances, trace check, verdict) and, with ``--out``,
+writes a convergence plot (PNG); ``--json`` writes the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pneutele_gym.stability.result import LyapunovResult
+
+SB3_ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``pneutele stability``."""
+    p = argparse.ArgumentParser(prog="pneutele stability", description="Lyapunov-exponent stability evaluator")
+    sub = p.add_subparsers(dest="target")
+
+    def common(sp: argparse.ArgumentParser, png: str | None) -> None:
+        sp.add_argument("--out", default=png, help="convergence plot (PNG); '' for none")
+        sp.add_argument("--json", default=None, help="write the result as JSON to this path")
+        sp.add_argument("--tol", type=float, default=None, help="fixed zero tolerance [1/s] (default: automatic)")
+
+    cl = sub.add_parser("closed-loop", help="the environment under a policy, as a map at the 2 ms period")
+    cl.add_argument("--scenario", default="paper-step", help="scenario preset name (default paper-step)")
+    cl.add_argument("--policy", default="smc", help="'smc' or the path of a stable-baselines3 model (.zip)")
+    cl.add_argument("--algo", default="ppo", choices=SB3_ALGOS, help="SB3 algorithm of the model file")
+    cl.add_argument("--action-mode", default=None, choices=("direct", "residual"),
+                    help="environment action mode (default: direct for smc, residual for a model)")
+    cl.add_argument("--seconds", type=float, default=10.0, help="simulated time [s] (default 10)")
+    cl.add_argument("--transient", type=float, default=0.0, help="simulated time skipped first [s]")
+    cl.add_argument("--seed", type=int, default=0)
+    cl.add_argument("--fd-step", type=float, default=None, help="FD step relative to state_scales()")
+    cl.add_argument("--fd-scheme", default="forward", choices=("forward", "central"))
+    cl.add_argument("-k", type=int, default=None, help="number of exponents (default all)")
+    common(cl, "stability-closed-loop.png")
+
+    t2 = sub.add_parser("table2", help="the paper's Table 2 (eq. 31 in continuous time)")
+    t2.add_argument("--t-final", type=float, default=5000.0)
+    t2.add_argument("--dt", type=float, default=1e-5)
+    common(t2, "stability-table2.png")
+
+    a1 = sub.add_parser("appendix1", help="the paper's Appendix 1 (nonlinear mass-spring-damper)")
+    common(a1, "stability-appendix1.png")
+    for name in ("lorenz", "henon"):
+        sp = sub.add_parser(name, help=f"validation: the {name} system against its published spectrum")
+        common(sp, f"stability-{name}.png")
+    return p
+
+
+def _load_policy(args: argparse.Namespace, env: Any) -> Any:
+    if args.policy == "smc":
+        from pneutele_gym.control import SMCPolicy
+
+        return SMCPolicy.for_env(env)
+    path = Path(args.policy)
+    if not path.exists():
+        raise SystemExit(f"policy file not found: {path}")
+    import stable_baselines3 as sb3
+
+    cls = getattr(sb3, args.algo.upper())
+    return cls.load(str(path), device="cpu")
+
+
+def _report(res: LyapunovResult, args: argparse.Namespace, title: str, reference: Any = None) -> None:
+    print(res.summary())
+    if args.out:
+        from pneutele_gym.stability.plot import convergence_plot
+
+        path = convergence_plot(res, args.out, title=title, reference=reference)
+        print(f"convergence plot: {path}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(res.to_dict(), indent=2, default=str))
+        print(f"json: {args.json}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``pneutele stability``; returns the exit status (0 on success)."""
+    parser = build_parser()
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.target is None:
+        parser.print_help()
+        return 2
+    if args.target == "closed-loop":
+        import gymnasium as gym
+
+        import pneutele_gym.envs  # noqa: F401  (registers PneumaticTeleop-v0)
+        from pneutele_gym.stability.closed_loop import CLOSED_LOOP_FD_STEP, closed_loop_spectrum
+
+        mode = args.action_mode or ("direct" if args.policy == "smc" else "residual")
+        env = gym.make("PneumaticTeleop-v0", scenario=args.scenario, action_mode=mode,
+                       episode_seconds=args.seconds + 1.0)
+        policy = _load_policy(args, env)
+        res = closed_loop_spectrum(env, policy, t_final=args.seconds, t_transient=args.transient, k=args.k,
+                                   seed=args.seed, fd_step=args.fd_step or CLOSED_LOOP_FD_STEP,
+                                   fd_scheme=args.fd_scheme, tol=args.tol)
+        _report(res, args, f"{args.scenario}, policy {args.policy} ({mode}): {res.verdict}")
+        return 0
+    if args.target == "table2":
+        from pneutele_gym.stability.paper import PAPER_TABLE2, format_table2, table2
+
+        t2 = table2(t_final=args.t_final, dt=args.dt)
+        print(format_table2(t2))
+        _report(t2.result, args, f"Table 2 (eq. 31): {t2.result.verdict}", reference=PAPER_TABLE2)
+        return 0
+    if args.target == "appendix1":
+        from pneutele_gym.stability.paper import PAPER_A1_EXPONENTS, PAPER_A5_X1, appendix1
+
+        a1 = appendix1()
+        print(f"x1 after one RK4 step of 0.01 s: {np.round(a1.x1_single_step, 5)} (paper {PAPER_A5_X1}); "
+              f"exact solution {np.round(a1.x1_accurate, 5)}")
+        print(f"psi1 (correct Jacobian):\n{np.round(a1.psi1_correct, 4)}\npsi1 (eq. A.4):\n"
+              f"{np.round(a1.psi1_paper_jacobian, 4)}")
+        print(f"exponents after 100 s, correct Jacobian: {np.round(a1.result_correct.exponents, 3)}; "
+              f"with eq. A.4: {np.round(a1.result_paper_jacobian.exponents, 3)}; paper {PAPER_A1_EXPONENTS}")
+        _report(a1.result_correct, args, "Appendix 1 (correct Jacobian)")
+        return 0
+    from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
+    from pneutele_gym.stability import systems as S
+
+    if args.target == "lorenz":
+        res = lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 1010.0, dt=0.01, jacobian=S.lorenz_jacobian,
+                                t_transient=10.0, tol=args.tol)
+        _report(res, args, "Lorenz", reference=S.LORENZ_SPECTRUM)
+        print(f"published (Sprott 2003): {S.LORENZ_SPECTRUM}")
+        return 0
+    res = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 1_000_000, jacobian=S.henon_jacobian, n_transient=1000,
+                                tol=args.tol)
+    _report(res, args, "Henon", reference=S.HENON_SPECTRUM)
+    print(f"published (Sprott 2003): {S.HENON_SPECTRUM}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
