@@ -55,7 +55,9 @@ LYAP = "lyapunov_max"
 COLUMNS = (*(m[0] for m in METRICS), LYAP)
 UNITS = {**{m[0]: m[1] for m in METRICS}, LYAP: "1/s"}
 #: Settings of ``closed_loop_spectrum`` for the benchmark and for the tiny suite.
-LYAPUNOV_SETTINGS: dict[str, dict[str, Any]] = {"held-out": {}, "tiny": {}}
+#: Keyword options of ``closed_loop_spectrum`` per suite (``t_final`` is the episode length, ``seed`` the
+#: episode's): the three largest exponents, forward differences, the evaluator's default steps.
+LYAPUNOV_SETTINGS: dict[str, dict[str, Any]] = {"held-out": {"k": 3}, "tiny": {"k": 1, "n_records": 20}}
 
 
 @dataclass
@@ -96,16 +98,26 @@ def from_models(name: str, members: list[tuple[str, Policy]]) -> BenchPolicy | N
     return BenchPolicy(name, members, opts[0] if opts else {})
 
 
-def largest_lyapunov(env: gym.Env, policy: Policy, seed: int, settings: dict[str, Any]) -> float:
-    """The largest Lyapunov exponent [1/s] of ``policy``'s closed loop on ``env`` (reset with ``seed``), or NaN
-    if the stability evaluator is not available."""
+def _closed_loop_spectrum() -> Callable[..., Any] | None:
     try:
         from pneutele_gym.stability import closed_loop_spectrum  # type: ignore[attr-defined]
     except ImportError:
-        return math.nan
-    env.reset(seed=seed)
-    result = closed_loop_spectrum(env, policy, **settings)
-    return float(np.asarray(result.exponents)[0])
+        try:
+            from pneutele_gym.stability.closed_loop import closed_loop_spectrum
+        except ImportError:
+            return None
+    return closed_loop_spectrum  # type: ignore[no-any-return]
+
+
+def largest_lyapunov(env: gym.Env, policy: Policy, seed: int, t_final: float,
+                     settings: dict[str, Any]) -> tuple[float, str]:
+    """The largest Lyapunov exponent [1/s] of ``policy``'s closed loop on ``env`` over the episode reset with
+    ``seed`` (``t_final`` seconds), and the evaluator's verdict; (NaN, "n/a") without the evaluator."""
+    spectrum = _closed_loop_spectrum()
+    if spectrum is None:
+        return math.nan, "n/a"
+    result = spectrum(env, policy, t_final=t_final, seed=seed, reset=True, **settings)
+    return float(np.asarray(result.exponents)[0]), str(getattr(result, "verdict", ""))
 
 
 def run(
@@ -132,8 +144,9 @@ def run(
                     trace = rollout(policy, env, seed=seed)
                     row: dict[str, Any] = {"policy": bp.name, "member": label, "scenario": bs.name, "seed": seed,
                                            **episode_metrics(trace)}
-                    row[LYAP] = (largest_lyapunov(env, policy, seed, lyapunov_settings or {})
-                                 if k < lyapunov_seeds else math.nan)
+                    row[LYAP], row["verdict"] = (
+                        largest_lyapunov(env, policy, seed, bs.seconds, lyapunov_settings or {})
+                        if k < lyapunov_seeds else (math.nan, ""))
                     rows.append(row)
                     if k == 0 and bp.name not in traces[bs.name]:
                         traces[bs.name][bp.name] = trace
@@ -158,6 +171,9 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             s[f"{c}_mean"] = float(np.mean(vals)) if vals.size else math.nan
             s[f"{c}_std"] = float(np.std(vals)) if vals.size else math.nan
             s[f"{c}_n"] = int(vals.size)
+        verdicts = [str(r.get("verdict", "")) for r in rs if r.get("verdict") not in (None, "")]
+        s["verdicts"] = "; ".join(f"{v} ({verdicts.count(v)})" if len(set(verdicts)) > 1 or len(verdicts) > 1
+                                  else v for v in dict.fromkeys(verdicts))
         out.append(s)
     return out
 
@@ -175,11 +191,13 @@ def markdown(summary: list[dict[str, Any]], scenarios: tuple[BenchScenario, ...]
     """The results table: one row per (scenario, policy), mean ± standard deviation over members and seeds."""
     names = {"rms_error": "RMS e", "peak_error": "peak e", "transparency": "transp.", "chattering": "chatter",
              "effort": "effort", "stop_hits": "stop hits", "mean_reward": "reward", LYAP: "λ_max"}
-    head = "| scenario | policy | n | " + " | ".join(f"{names[c]} [{UNITS[c]}]" for c in COLUMNS) + " |"
-    lines = [head, "|" + "---|" * (3 + len(COLUMNS))]
+    head = ("| scenario | policy | n | " + " | ".join(f"{names[c]} [{UNITS[c]}]" for c in COLUMNS)
+            + " | stability verdict |")
+    lines = [head, "|" + "---|" * (4 + len(COLUMNS))]
     for s in summary:
         cells = [_fmt(s[f"{c}_mean"], s[f"{c}_std"], s[f"{c}_n"]) for c in COLUMNS]
-        lines.append(f"| {s['scenario']} | {s['policy']} | {s['n']} | " + " | ".join(cells) + " |")
+        lines.append(f"| {s['scenario']} | {s['policy']} | {s['n']} | " + " | ".join(cells)
+                     + f" | {s['verdicts'] or 'n/a'} |")
     legend = [
         "",
         f"Evaluation seeds {seeds[0]}..{seeds[-1]}; n = members (training seeds) x evaluation seeds; "

@@ -57,7 +57,7 @@ def test_pid_holds_rest_at_rest():
 def test_tuning_writes_loadable_gains(tmp_path: Path, monkeypatch):
     monkeypatch.setattr(tune_pid, "STAGE1", {"k_p": [20.0, 40.0], "k_d": [0.5]})
     monkeypatch.setattr(tune_pid, "STAGE2", {"k_v": [1.4], "k_i": [0.0]})
-    monkeypatch.setattr(tune_pid, "REFINE", (1.0,))
+    monkeypatch.setattr(tune_pid, "MAX_ROUNDS", 0)
     out = tmp_path / "gains.yml"
     assert tune_pid.main(["--episodes", "1", "--seconds", "0.05", "--out", str(out), "-q"]) == 0
     gains = load_gains(out)
