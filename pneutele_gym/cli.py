@@ -2,6 +2,7 @@
 
     pneutele demo [--scenario soft-spring] [--seconds 10] [--seed 0] [--out demo-episode.png]
     pneutele stability ...      (Lyapunov spectrum of a closed loop; see docs/stability.md)
+    pneutele map --system env --x K_rb 300,1000,3000 --y stiffness 1200,5000,10000 [--backend processes|ray]
 """
 
 from __future__ import annotations
@@ -109,6 +110,30 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+
+
+def _map(args: argparse.Namespace) -> int:
+    from pneutele_gym.stability.sweep import stability_map
+
+    fixed: dict[str, Any] = {"t_final": args.t_final}
+    if args.system == "env":
+        fixed["scenario"] = args.scenario
+        if args.policy:
+            fixed["policy_path"] = args.policy
+    m = stability_map(args.system, x=(args.x[0], _floats(args.x[1])), y=(args.y[0], _floats(args.y[1])),
+                      backend=args.backend, n_workers=args.workers, **fixed)
+    print(m.summary())
+    m.plot(args.out)
+    m.to_csv(args.out.rsplit(".", 1)[0] + ".csv")
+    print(f"heat map written to {args.out} (and .csv)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="pneutele", description="pneutele-gym command line")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -118,11 +143,21 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", default="demo-episode.png")
     sub.add_parser("stability", help="Lyapunov spectrum of a closed loop (see docs/stability.md)", add_help=False)
+    mp = sub.add_parser("map", help="largest Lyapunov exponent over a grid of two parameters (heat map)")
+    mp.add_argument("--system", choices=["env", "paper"], default="env")
+    mp.add_argument("--x", nargs=2, metavar=("NAME", "VALUES"), default=["K_rb", "300,1000,3000"])
+    mp.add_argument("--y", nargs=2, metavar=("NAME", "VALUES"), default=["stiffness", "1200,5000,10000"])
+    mp.add_argument("--scenario", default="soft-spring")
+    mp.add_argument("--policy", default=None, help="a trained residual (directory or model.zip) instead of SMC")
+    mp.add_argument("--t-final", type=float, default=4.0)
+    mp.add_argument("--backend", choices=["serial", "processes", "ray"], default="processes")
+    mp.add_argument("--workers", type=int, default=None)
+    mp.add_argument("--out", default="stability-map.png")
     args, rest = ap.parse_known_args(argv)
-    if args.cmd == "demo":
+    if args.cmd in ("demo", "map"):
         if rest:
             ap.error(f"unrecognized arguments: {' '.join(rest)}")
-        return _demo(args)
+        return _demo(args) if args.cmd == "demo" else _map(args)
     from pneutele_gym.stability.cli import main as stability_main
 
     return int(stability_main(rest) or 0)

@@ -1,0 +1,242 @@
+"""Stability maps: the largest Lyapunov exponent over a grid of two parameters, computed in parallel.
+
+    from pneutele_gym.stability.sweep import stability_map
+    m = stability_map("env", x=("K_rb", [300, 1000, 3000]), y=("stiffness", [1200, 5000, 10000]),
+                      scenario="soft-spring", t_final=2.0, backend="processes")
+    m.plot("map.png"); m.to_csv("map.csv")
+
+Every grid point is one call of a module-level *point function* with the two parameter values as keywords,
+returning ``(largest exponent [1/s], its standard error)``. The same point function runs serially, in local
+processes (``backend="processes"``, :class:`concurrent.futures.ProcessPoolExecutor`) or on Ray
+(``backend="ray"``, an optional extra: ``pip install pneutele-gym[ray]``), so results do not depend on the
+backend. Two point functions ship:
+
+* ``"env"`` (:func:`env_point`): the sampled closed loop of ``PneumaticTeleop-v0`` under SMC (or a residual
+  policy loaded from a path), via :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`. A parameter
+  name may be an SMC gain (``delta``, ``K_rb``, ``a``), any ``PneumaticParams`` field, ``stiffness`` or
+  ``contact`` of the scenario's spring, or an environment option such as ``residual_scale``.
+* ``"paper"`` (:func:`paper_point`): the continuous closed loop of eq. 31 with keyword overrides
+  (``paper_closed_loop(**overrides)``), via :func:`~pneutele_gym.stability.flow.lyapunov_spectrum`.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pneutele_gym.params import PneumaticParams, SMCGains, check_positive
+
+BACKENDS = ("serial", "processes", "ray")
+_GAIN_NAMES = {f.name for f in dataclasses.fields(SMCGains)}
+_PARAM_NAMES = {f.name for f in dataclasses.fields(PneumaticParams)}
+_SPRING_NAMES = {"stiffness", "contact"}
+
+
+def env_point(
+    *,
+    scenario: str = "soft-spring",
+    t_final: float = 2.0,
+    t_transient: float = 0.0,
+    seed: int = 0,
+    policy_path: str | None = None,
+    **values: Any,
+) -> tuple[float, float]:
+    """Largest exponent [1/s] and its standard error of the sampled closed loop with ``values`` applied."""
+    import gymnasium as gym
+
+    import pneutele_gym  # noqa: F401
+    from pneutele_gym.control import SMCPolicy
+    from pneutele_gym.scenarios import Scenario, Spring, make_scenario
+    from pneutele_gym.stability.closed_loop import closed_loop_spectrum
+
+    gains = {k: v for k, v in values.items() if k in _GAIN_NAMES}
+    params = {k: v for k, v in values.items() if k in _PARAM_NAMES}
+    spring = {k: v for k, v in values.items() if k in _SPRING_NAMES}
+    options = {k: v for k, v in values.items() if k not in _GAIN_NAMES | _PARAM_NAMES | _SPRING_NAMES}
+    scen = make_scenario(scenario)
+    if spring:
+        env0 = scen.environment
+        if not isinstance(env0, Spring):
+            raise ValueError(f"scenario {scenario!r} has no single spring to set {sorted(spring)} on")
+        scen = Scenario(scen.operator, dataclasses.replace(env0, **spring), scen.start, scen.pressure, scen.name)
+    mode = "direct" if policy_path is None else "residual"
+    env = gym.make(
+        "PneumaticTeleop-v0",
+        scenario=scen,
+        episode_seconds=t_final + 0.01,
+        action_mode=mode,
+        gains=SMCGains().replace(**gains),
+        params=PneumaticParams().replace(**params),
+        **options,
+    )
+    if policy_path is None:
+        policy: Any = SMCPolicy("direct")
+    else:
+        from agents.policy import LearnedPolicy  # the repository's agents package
+
+        policy = LearnedPolicy.load(policy_path)
+    res = closed_loop_spectrum(env, policy, t_final=t_final, t_transient=t_transient, k=1, seed=seed)
+    return float(res.exponents[0]), float(np.asarray(res.stderr)[0])
+
+
+def paper_point(*, t_final: float = 5.0, dt: float = 2e-5, t_transient: float = 0.0, **overrides: Any
+                ) -> tuple[float, float]:
+    """Largest exponent [1/s] and its standard error of eq. 31 with ``overrides`` (paper_closed_loop)."""
+    from pneutele_gym.analysis import paper_closed_loop
+    from pneutele_gym.stability.flow import lyapunov_spectrum
+
+    sys = paper_closed_loop(**overrides)
+    res = lyapunov_spectrum(sys.rhs, sys.x0, t_final, jacobian=sys.jacobian, dt=dt, k=1,
+                            t_transient=t_transient, scale=sys.state_scales)
+    return float(res.exponents[0]), float(np.asarray(res.stderr)[0])
+
+
+POINT_FUNCTIONS: dict[str, Callable[..., tuple[float, float]]] = {"env": env_point, "paper": paper_point}
+
+
+@dataclass
+class StabilityMap:
+    """The largest exponent over a grid: ``lambda_max[i, j]`` at ``y_values[i]``, ``x_values[j]``."""
+
+    x_name: str
+    x_values: np.ndarray
+    y_name: str
+    y_values: np.ndarray
+    lambda_max: np.ndarray
+    stderr: np.ndarray
+    backend: str
+    wall_time: float
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        head = f"{self.y_name} \\ {self.x_name}".ljust(18) + "".join(f"{x:>14.4g}" for x in self.x_values)
+        rows = [head]
+        for i, y in enumerate(self.y_values):
+            cells = "".join(f"{self.lambda_max[i, j]:>8.3g}+-{self.stderr[i, j]:<4.2g}"
+                            for j in range(len(self.x_values)))
+            rows.append(f"{y:<18.4g}{cells}")
+        rows.append(f"largest exponent [1/s] +- standard error; backend {self.backend}, "
+                    f"wall time {self.wall_time:.1f} s")
+        return "\n".join(rows)
+
+    def to_csv(self, path: str) -> None:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow([self.y_name, self.x_name, "lambda_max_per_s", "stderr_per_s"])
+            for i, y in enumerate(self.y_values):
+                for j, x in enumerate(self.x_values):
+                    w.writerow([y, x, self.lambda_max[i, j], self.stderr[i, j]])
+
+    def plot(self, path: str, title: str | None = None) -> None:
+        """Heat map of the largest exponent (diverging colours centred on zero), values written in the cells."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from matplotlib.colors import TwoSlopeNorm
+
+        lam = self.lambda_max
+        lim = float(np.nanmax(np.abs(lam))) or 1.0
+        fig, ax = plt.subplots(figsize=(1.4 * len(self.x_values) + 3, 1.0 * len(self.y_values) + 2.2))
+        im = ax.imshow(lam, origin="lower", cmap="coolwarm", norm=TwoSlopeNorm(0.0, -lim, lim), aspect="auto")
+        ax.set_xticks(range(len(self.x_values)), [f"{v:g}" for v in self.x_values])
+        ax.set_yticks(range(len(self.y_values)), [f"{v:g}" for v in self.y_values])
+        ax.set_xlabel(self.x_name)
+        ax.set_ylabel(self.y_name)
+        for i in range(lam.shape[0]):
+            for j in range(lam.shape[1]):
+                ax.text(j, i, f"{lam[i, j]:.2g}\n+-{self.stderr[i, j]:.1g}", ha="center", va="center", fontsize=8)
+        fig.colorbar(im, ax=ax, label="largest Lyapunov exponent [1/s]")
+        ax.set_title(title or f"largest exponent over {self.x_name} x {self.y_name}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+
+
+def _call(fn: Callable[..., tuple[float, float]], kwargs: dict[str, Any]) -> tuple[float, float]:
+    return fn(**kwargs)
+
+
+def _run(fn: Callable[..., tuple[float, float]], jobs: list[dict[str, Any]], backend: str, n_workers: int
+         ) -> list[tuple[float, float]]:
+    if backend == "serial":
+        return [_call(fn, kw) for kw in jobs]
+    if backend == "processes":
+        with ProcessPoolExecutor(max_workers=n_workers) as pool:
+            return list(pool.map(_call, [fn] * len(jobs), jobs))
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("backend='ray' needs Ray: pip install 'pneutele-gym[ray]'") from exc
+    started = False
+    if not ray.is_initialized():
+        ray.init(num_cpus=n_workers, include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        remote = ray.remote(_call)
+        return list(ray.get([remote.remote(fn, kw) for kw in jobs]))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def stability_map(
+    system: str | Callable[..., tuple[float, float]],
+    *,
+    x: tuple[str, Sequence[float]],
+    y: tuple[str, Sequence[float]],
+    backend: str = "processes",
+    n_workers: int | None = None,
+    **fixed: Any,
+) -> StabilityMap:
+    """The largest Lyapunov exponent at every point of the grid ``x`` x ``y``.
+
+    Args:
+        system: ``"env"``, ``"paper"`` or a module-level point function ``f(**kwargs) -> (lambda, stderr)``
+            (it must pickle, to run in processes or on Ray).
+        x, y: ``(parameter name, values)``.
+        backend: ``"serial"``, ``"processes"`` (local, default) or ``"ray"``.
+        n_workers: processes / Ray CPUs (default: the machine's cores).
+        fixed: keyword arguments passed to every point (e.g. ``scenario=``, ``t_final=``).
+    """
+    fn = POINT_FUNCTIONS.get(system) if isinstance(system, str) else system
+    if fn is None or not callable(fn):
+        raise ValueError(f"system must be one of {sorted(POINT_FUNCTIONS)} or a callable, got {system!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    axes = []
+    for label, axis in (("x", x), ("y", y)):
+        if not (isinstance(axis, tuple) and len(axis) == 2 and isinstance(axis[0], str)):
+            raise ValueError(f"{label} must be a (name, values) pair, got {axis!r}")
+        vals = np.asarray(axis[1], dtype=np.float64)
+        if vals.ndim != 1 or vals.size == 0 or not np.all(np.isfinite(vals)):
+            raise ValueError(f"{label} values must be a non-empty 1-D sequence of finite numbers, got {axis[1]!r}")
+        axes.append((axis[0], vals))
+    (xn, xv), (yn, yv) = axes
+    if xn == yn:
+        raise ValueError(f"x and y must name different parameters, both are {xn!r}")
+    import os
+
+    workers = int(n_workers) if n_workers is not None else (os.cpu_count() or 1)
+    check_positive("n_workers", workers)
+    jobs = [fixed | {xn: float(a), yn: float(b)} for b in yv for a in xv]
+    t0 = time.perf_counter()
+    out = _run(fn, jobs, backend, workers)
+    wall = time.perf_counter() - t0
+    lam = np.array([o[0] for o in out]).reshape(len(yv), len(xv))
+    err = np.array([o[1] for o in out]).reshape(len(yv), len(xv))
+    if np.any(np.isnan(lam)):
+        bad = [jobs[i] for i in np.flatnonzero(np.isnan(lam.ravel()))]
+        raise FloatingPointError(f"grid point(s) returned NaN: {bad}")
+    return StabilityMap(xn, xv, yn, yv, lam, err, backend, wall, {"system": getattr(fn, "__name__", str(fn)),
+                                                                  "n_workers": workers, **fixed})
+
+
+__all__ = ["stability_map", "StabilityMap", "env_point", "paper_point", "POINT_FUNCTIONS", "BACKENDS"]
