@@ -196,3 +196,12 @@ def test_smc_policy_predict_interface():
     assert np.all(SMCPolicy("residual").predict(obs)[0] == 0)
     with pytest.raises(ValueError, match="shape"):
         pol.predict(np.zeros(3))
+
+
+def test_operator_override_starts_at_its_own_position():
+    env = gym.make("PneumaticTeleop-v0", scenario="paper-step", operator="periodic")
+    _, info = env.reset(seed=0)
+    assert info["x_m"] == 0.10 and info["x_s"] == 0.10  # PeriodicMotion's default start, not paper-step's 0
+    env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", operator="constant-force")
+    _, info = env.reset(seed=0)
+    assert info["x_m"] == 0.10  # a constant force has no start of its own: the scenario's is kept

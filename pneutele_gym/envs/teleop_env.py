@@ -205,7 +205,10 @@ class PneumaticTeleopEnv(gym.Env):
         rng = self.np_random
         scen = self.scenario.sample(rng)
         if self.operator_override is not None:
-            scen = Scenario(self.operator_override, scen.environment, scen.start, scen.pressure, scen.name)
+            # the overriding operator's own start position wins: its motion begins at rest there
+            own = self.operator_override.start_position()
+            start = scen.initial_position() if own is None else own
+            scen = Scenario(self.operator_override, scen.environment, start, scen.pressure, scen.name)
         self._real = scen.realize(rng, self.params, self.episode_seconds)
         self._x[:] = self._real.initial_state
         self._ctl[:] = 0.0
