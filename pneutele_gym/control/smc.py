@@ -65,15 +65,11 @@ G_A = 2
 _PX_FLOOR = 1.0
 
 
-@njit(cache=True)
-def smc_law(t, x, int_e, par, gains, scen, fh_extra, fe_extra, dfh_extra, dfe_extra, stops, direction, dx):
-    """The SMC command and sliding variable at one instant: returns (u [V about neutral], S [m/s^2]).
-
-    ``x`` is the plant state, ``int_e`` the integral of the error [m s]; the ``*_extra`` arguments are user
-    forces (and their rates) added to F_h and F_ext; ``dx`` is scratch of length NX (overwritten with the
-    plant's dx/dt at zero command). ``u`` is not saturated here.
-    """
-    plant_rhs(t, x, 0.0, par, scen, fh_extra, fe_extra, stops, dx)
+@njit(cache=True, inline="always")
+def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, direction):
+    """:func:`smc_law` given ``dx``, the plant's dx/dt at ``x`` and zero command (as :func:`smc_law`
+    computes it first): returns (u [V about neutral], S [m/s^2]). Callers that already evaluated the
+    right-hand side at this instant (the environments' signal update) use it to avoid a second one."""
     a_s = dx[X_VS]
     a_m = dx[X_VM]
     x_s = x[X_XS]
@@ -112,6 +108,18 @@ def smc_law(t, x, int_e, par, gains, scen, fh_extra, fe_extra, dfh_extra, dfe_ex
         # No authority in this direction: command the valve fully open toward the wanted motion.
         return math.copysign(1.0e3, num), S
     return num / (wkv * P_x), S
+
+
+@njit(cache=True)
+def smc_law(t, x, int_e, par, gains, scen, fh_extra, fe_extra, dfh_extra, dfe_extra, stops, direction, dx):
+    """The SMC command and sliding variable at one instant: returns (u [V about neutral], S [m/s^2]).
+
+    ``x`` is the plant state, ``int_e`` the integral of the error [m s]; the ``*_extra`` arguments are user
+    forces (and their rates) added to F_h and F_ext; ``dx`` is scratch of length NX (overwritten with the
+    plant's dx/dt at zero command). ``u`` is not saturated here.
+    """
+    plant_rhs(t, x, 0.0, par, scen, fh_extra, fe_extra, stops, dx)
+    return smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, direction)
 
 
 class SMCPolicy:

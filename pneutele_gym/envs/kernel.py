@@ -2,17 +2,24 @@
 
 The signal vector ``sig`` (layout: the ``SIG_*`` indices) holds every physical quantity the environment
 reports, at the sample instant that ends the step; the observation is built from it.
+
+:func:`copy_step` and :func:`copy_refresh` are one whole step (action -> command -> physics -> observation,
+reward, info) and the signal refresh after a reset, for one copy of the environment. The single environment
+calls them directly; the vector environment calls them for every copy inside one parallel loop
+(:func:`pneutele_gym.envs.vector_env.vector_step`), so both run the same compiled code.
+The kernels are compiled by :func:`pneutele_gym.physics.jit.kernel` (no reference counting, see there).
 """
 
 from __future__ import annotations
 
-from numba import njit
+import numpy as np
 
-from pneutele_gym.control.smc import smc_law
+from pneutele_gym.control.smc import DIRECTION_COMMAND, smc_command
 from pneutele_gym.params import P_K_fs, P_u_max
 from pneutele_gym.physics.integrator import rk4_period
-from pneutele_gym.physics.loads import env_force
-from pneutele_gym.physics.plant import plant_rhs
+from pneutele_gym.physics.jit import kernel
+from pneutele_gym.physics.loads import env_force_at, profile_value, time_loads
+from pneutele_gym.physics.plant import plant_rhs_at
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 
 SIG_NAMES = (
@@ -24,13 +31,33 @@ N_SIG = len(SIG_NAMES)
 _S_XS, _S_VS, _S_AS, _S_P1, _S_P2, _S_XV, _S_Z, _S_XM, _S_VM, _S_AM = range(10)
 _S_FEXT, _S_FM, _S_FH, _S_FENVM, _S_USMC, _S_URAW, _S_S, _S_INTE, _S_E, _S_HITS = range(10, 20)
 
+#: Keys of the environments' ``info`` (in this order; the values live in an info row, see :func:`fill_info`).
+INFO_NAMES = (
+    "t", "x_m", "x_s", "v_m", "v_s", "a_m", "a_s", "P1", "P2", "x_v", "z", "F_ext", "F_m", "F_h", "F_env_master",
+    "u_smc", "u_smc_raw", "u_applied", "S", "int_e", "e", "x_d", "stop_hits",
+)
+N_INFO = len(INFO_NAMES)
+#: Signals copied unchanged into the info row: (info index, signal index).
+_INFO_FROM_SIG = tuple(
+    (INFO_NAMES.index(n), SIG[n]) for n in INFO_NAMES if n in SIG and not n.startswith("u_") and n != "stop_hits"
+)
+_I_T, _I_USMC, _I_URAW, _I_UAPP, _I_XD, _I_HITS = (INFO_NAMES.index(n) for n in
+                                                     ("t", "u_smc", "u_smc_raw", "u_applied", "x_d", "stop_hits"))
 
-@njit(cache=True)
+#: Per-step configuration of a copy (float64 vector, built by :func:`step_config`).
+C_DT, C_MODE, C_RSCALE, C_W_TRACK, C_W_CHATTER, C_W_TRANSP, C_S_TRACK, C_S_CHATTER, C_S_TRANSP = range(9)
+N_CFG = 9
+MODE_DIRECT = 0.0
+MODE_RESIDUAL = 1.0
+
+
+@kernel
 def fill_signals(t, x, int_e, par, gains, scen, fh_x, fe_x, dfh_x, dfe_x, direction, work, sig):
     """Evaluate the SMC and every reported signal at time ``t`` for plant state ``x``."""
     dx = work[0]
-    F_ext, F_h, _ = plant_rhs(t, x, 0.0, par, scen, fh_x, fe_x, True, dx)
-    u_raw, S = smc_law(t, x, int_e, par, gains, scen, fh_x, fe_x, dfh_x, dfe_x, True, direction, work[1])
+    a_t, h_t, r_t = time_loads(t, scen)
+    F_ext, F_h, _ = plant_rhs_at(x, 0.0, par, scen, a_t, h_t, r_t, fh_x, fe_x, True, dx)
+    u_raw, S = smc_command(t, x, dx, int_e, par, gains, scen, dfh_x, dfe_x, direction)
     umax = par[P_u_max]
     sig[_S_XS] = x[X_XS]
     sig[_S_VS] = x[X_VS]
@@ -45,7 +72,7 @@ def fill_signals(t, x, int_e, par, gains, scen, fh_x, fe_x, dfh_x, dfe_x, direct
     sig[_S_FEXT] = F_ext
     sig[_S_FM] = par[P_K_fs] * F_ext
     sig[_S_FH] = F_h
-    sig[_S_FENVM] = env_force(t, x[X_XM], x[X_VM], scen) + fe_x
+    sig[_S_FENVM] = env_force_at(x[X_XM], x[X_VM], h_t, r_t, scen) + fe_x
     sig[_S_URAW] = u_raw
     sig[_S_USMC] = min(max(u_raw, -umax), umax)
     sig[_S_S] = S
@@ -53,7 +80,7 @@ def fill_signals(t, x, int_e, par, gains, scen, fh_x, fe_x, dfh_x, dfe_x, direct
     sig[_S_E] = x[X_XS] - x[X_XM]
 
 
-@njit(cache=True)
+@kernel
 def env_step(t, x, ctl, u_applied, par, gains, scen, ext, dext, dt, n_sub, direction, work, sig):
     """Hold ``u_applied`` [V about neutral] for ``dt`` from ``t``, then refresh ``ctl`` and ``sig``.
 
@@ -71,7 +98,7 @@ def env_step(t, x, ctl, u_applied, par, gains, scen, ext, dext, dt, n_sub, direc
     sig[_S_HITS] = hits
 
 
-@njit(cache=True)
+@kernel
 def fill_obs(sig, u_prev, offset, scale, obs):
     """The observation (float32) from the signals, in the order of ``envs.observation.OBS_NAMES``."""
     obs[0] = (sig[_S_E] - offset[0]) / scale[0]
@@ -91,4 +118,106 @@ def fill_obs(sig, u_prev, offset, scale, obs):
     obs[14] = (u_prev - offset[14]) / scale[14]
 
 
-__all__ = ["env_step", "fill_signals", "fill_obs", "SIG", "SIG_NAMES", "N_SIG", "NX"]
+def step_config(dt: float, action_mode: str, residual_scale: float, weights: dict[str, float],
+                scales: dict[str, float]) -> np.ndarray:
+    """The configuration vector that :func:`copy_step` reads (layout: the ``C_*`` indices)."""
+    cfg = np.empty(N_CFG)
+    cfg[C_DT] = dt
+    cfg[C_MODE] = MODE_DIRECT if action_mode == "direct" else MODE_RESIDUAL
+    cfg[C_RSCALE] = residual_scale
+    cfg[C_W_TRACK], cfg[C_W_CHATTER], cfg[C_W_TRANSP] = (weights[k] for k in ("tracking", "chattering", "transparency"))
+    cfg[C_S_TRACK], cfg[C_S_CHATTER], cfg[C_S_TRANSP] = (scales[k] for k in ("tracking", "chattering", "transparency"))
+    return cfg
+
+
+@kernel
+def applied_command(a, sig, par, cfg):
+    """The valve command [V about neutral] that action ``a`` (finite, in [-1, 1]) applies over the next period.
+
+    ``direct``: u_max a. ``residual``: the SMC command as the observation reports it (float32), plus
+    residual_scale u_max a, clipped to [-u_max, u_max].
+    """
+    umax = par[P_u_max]
+    if cfg[C_MODE] == MODE_DIRECT:
+        return umax * a
+    u_ref = umax * np.float64(np.float32(sig[_S_USMC] / umax))
+    return min(max(u_ref + cfg[C_RSCALE] * umax * a, -umax), umax)
+
+
+@kernel
+def step_reward(sig, du, par, cfg):
+    """r = -(w_track (e / 1 mm)^2 + w_chatter (du / 1 V)^2 + w_transp (e_F / 1 N)^2) (see the env docstring)."""
+    e = sig[_S_E] / cfg[C_S_TRACK]
+    c = du / cfg[C_S_CHATTER]
+    r = cfg[C_W_TRACK] * e * e + cfg[C_W_CHATTER] * c * c
+    if cfg[C_W_TRANSP] > 0.0:
+        ef = sig[_S_FM] / par[P_K_fs] - sig[_S_FENVM]
+        ef /= cfg[C_S_TRANSP]
+        r += cfg[C_W_TRANSP] * ef * ef
+    return -r
+
+
+@kernel
+def fill_info(t, sig, u_applied, par, xd, info):
+    """The info row at time ``t``: signals, commands in 0-10 V and the operator's intended position.
+
+    ``xd`` is the intended position's profile (:meth:`pneutele_gym.scenarios.Profile.pack`), or ``[nan, 0, 0]``.
+    """
+    umax = par[P_u_max]
+    for pair in _INFO_FROM_SIG:
+        info[pair[0]] = sig[pair[1]]
+    info[_I_T] = t
+    info[_I_USMC] = umax + sig[_S_USMC]
+    info[_I_URAW] = umax + sig[_S_URAW]
+    info[_I_UAPP] = umax + u_applied
+    info[_I_XD] = profile_value(xd, 0, t)
+    info[_I_HITS] = sig[_S_HITS]
+
+
+@kernel
+def obs_inside(obs, low, high) -> bool:
+    """True if every entry of ``obs`` lies in [low, high] (False for NaN)."""
+    for j in range(obs.shape[0]):
+        if not (obs[j] >= low[j] and obs[j] <= high[j]):
+            return False
+    return True
+
+
+@kernel
+def copy_step(a, k, x, ctl, sig, obs, info, par, gains, scen, xd, ext, dext, cfg, n_sub, offset, scale, low, high,
+              work):
+    """One step of one environment copy from sample ``k``: returns (reward, observation inside its bounds).
+
+    ``a`` is the action (finite, clipped to [-1, 1]); ``ctl`` = [integral of e, previous e, previous command];
+    ``ext``/``dext`` hold user force samples for this period (zeros for compiled scenarios). Updates the plant
+    state ``x``, ``ctl``, the signals ``sig``, the observation ``obs`` and the ``info`` row in place.
+    """
+    dt = cfg[C_DT]
+    u = applied_command(a, sig, par, cfg)
+    env_step(k * dt, x, ctl, u, par, gains, scen, ext, dext, dt, n_sub, DIRECTION_COMMAND, work, sig)
+    du = u - ctl[2]
+    ctl[2] = u
+    fill_obs(sig, u, offset, scale, obs)
+    inside = obs_inside(obs, low, high)
+    reward = step_reward(sig, du, par, cfg)
+    fill_info((k + 1) * dt, sig, u, par, xd, info)
+    return reward, inside
+
+
+@kernel
+def copy_refresh(k, x, ctl, sig, obs, info, par, gains, scen, xd, ext, dext, cfg, offset, scale, work):
+    """Signals, SMC command, observation and info of one copy at sample ``k`` for its present state (after a
+    reset or a restored state); user force samples at that instant are in the last row of ``ext``."""
+    t = k * cfg[C_DT]
+    last = ext.shape[0] - 1
+    fill_signals(t, x, ctl[0], par, gains, scen, ext[last, 0], ext[last, 1], dext[0], dext[1], DIRECTION_COMMAND,
+                 work, sig)
+    sig[_S_HITS] = 0.0  # no period was integrated
+    fill_obs(sig, ctl[2], offset, scale, obs)
+    fill_info(t, sig, ctl[2], par, xd, info)
+
+
+__all__ = [
+    "env_step", "fill_signals", "fill_obs", "copy_step", "copy_refresh", "step_config", "SIG", "SIG_NAMES", "N_SIG",
+    "INFO_NAMES", "N_INFO", "NX",
+]

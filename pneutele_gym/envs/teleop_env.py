@@ -9,8 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pneutele_gym.control.smc import DIRECTION_COMMAND
-from pneutele_gym.envs.kernel import N_SIG, SIG, env_step, fill_obs, fill_signals
+from pneutele_gym.envs.kernel import INFO_NAMES, N_INFO, N_SIG, copy_refresh, copy_step, step_config
 from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_bounds, obs_offset_scale
 from pneutele_gym.params import PneumaticParams, SMCGains, check_nonnegative, check_positive
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
@@ -25,6 +24,32 @@ DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "chattering": 0.02, "transparency": 0
 #: Reference magnitudes that make each reward term dimensionless: 1 mm, 1 V per sample, 1 N.
 REWARD_SCALES = {"tracking": 1e-3, "chattering": 1.0, "transparency": 1.0}
 _FD_EPS = 1e-6  # [s] central-difference step for the rates of users' force functions
+_NO_PROFILE = np.array([np.nan, 0.0, 0.0])  # packed profile whose value is NaN (no intended position)
+
+
+def pack_intended(real: Realization) -> np.ndarray:
+    """The operator's intended position x_d(t) as a packed profile for the kernels (value NaN if it has none)."""
+    xd = real.operator.x_d
+    return _NO_PROFILE if xd is None else xd.pack()
+
+
+def sample_python_forces(
+    real: Realization, t: float, dt: float, stage_offsets: np.ndarray, ext: np.ndarray, dext: np.ndarray
+) -> None:
+    """Evaluate a realization's Python force functions for the period from ``t``: the samples at the RK4 stage
+    times ``t + stage_offsets`` go into ``ext`` (columns F_h, F_ext), their rates at ``t + dt`` into ``dext``."""
+    ts = t + stage_offsets
+    t1 = t + dt
+    for col, fn, name in ((0, real.fh_fn, "operator force_fn"), (1, real.fe_fn, "force_fn")):
+        if fn is None:
+            continue
+        vals = np.asarray(fn(ts), dtype=np.float64)
+        if vals.shape != ts.shape or not np.all(np.isfinite(vals)):
+            raise ValueError(f"{name} must return finite values of shape {ts.shape} for times {ts[:2]}..., "
+                             f"got {vals!r}")
+        ext[:, col] = vals
+        pair = np.asarray(fn(np.array([t1 - _FD_EPS, t1 + _FD_EPS])), dtype=np.float64)
+        dext[col] = (pair[1] - pair[0]) / (2.0 * _FD_EPS)
 
 
 class PneumaticTeleopEnv(gym.Env):
@@ -187,15 +212,17 @@ class PneumaticTeleopEnv(gym.Env):
         self.observation_space = spaces.Box(low, high, (N_OBS,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
 
+        self._cfg = step_config(self.dt, self.action_mode, self.residual_scale, self.reward_weights, REWARD_SCALES)
         self._x = np.zeros(NX)
-        self._ctl = np.zeros(2)
+        self._ctl = np.zeros(3)  # integral of e [m s], e at the previous sample [m], last command [V about neutral]
         self._sig = np.zeros(N_SIG)
+        self._info_row = np.zeros(N_INFO)
+        self._xd = _NO_PROFILE
         self._work = np.zeros((5, NX))
         self._obs = np.zeros(N_OBS, dtype=np.float32)
         self._ext = np.zeros((2 * self.substeps + 1, 2))
         self._dext = np.zeros(2)
         self._stage_offsets = np.arange(2 * self.substeps + 1) * (0.5 * self.dt / self.substeps)
-        self._u_prev = 0.0  # applied command of the last period [V about neutral]
         self._k = 0
         self._real: Realization | None = None
 
@@ -211,14 +238,14 @@ class PneumaticTeleopEnv(gym.Env):
             scen = Scenario(self.operator_override, scen.environment, start, scen.pressure, scen.name)
         self._real = scen.realize(rng, self.params, self.episode_seconds)
         self._x[:] = self._real.initial_state
+        self._xd = pack_intended(self._real)
         self._ctl[:] = 0.0
         self._ctl[1] = self._x[X_XS] - self._x[X_XM]
-        self._u_prev = 0.0
         self._k = 0
         self._ext[:] = 0.0
         self._dext[:] = 0.0
         self._refresh_signals()
-        info = self._info(0.0)
+        info = self._info()
         self._last_info = info
         if self.render_mode == "human":
             self.render()
@@ -228,28 +255,18 @@ class PneumaticTeleopEnv(gym.Env):
         if self._real is None:
             raise RuntimeError("call reset() before step()")
         a = self._check_action(action)
-        u_smc = self._sig[SIG["u_smc"]]
-        umax = self.params.u_max
-        if self.action_mode == "direct":
-            u = umax * a
-        else:
-            # The SMC command as the observation reports it (entry u_smc, float32): a zero residual then applies
-            # exactly the command SMCPolicy applies in direct mode, bit for bit (a rounding below 2e-7 V).
-            u_ref = umax * float(np.float32(u_smc / umax))
-            u = min(max(u_ref + self.residual_scale * umax * a, -umax), umax)
-        t = self._k * self.dt
         if self._real.has_python_forces:
-            self._sample_python_forces(t)
-        env_step(t, self._x, self._ctl, u, self._par, self._gains, self._real.packed, self._ext, self._dext,
-                 self.dt, self.substeps, DIRECTION_COMMAND, self._work, self._sig)
-        du = u - self._u_prev
-        self._u_prev = u
+            self._sample_python_forces(self._k * self.dt)
+        reward, inside = copy_step(
+            a, self._k, self._x, self._ctl, self._sig, self._obs, self._info_row, self._par, self._gains,
+            self._real.packed, self._xd, self._ext, self._dext, self._cfg, self.substeps, self._obs_offset,
+            self._obs_scale, self._obs_low, self._obs_high, self._work,
+        )
         self._k += 1
-        fill_obs(self._sig, self._u_prev, self._obs_offset, self._obs_scale, self._obs)
-        self._check_obs()
-        reward = self._reward(du)
+        if not inside:
+            self._raise_outside()
         truncated = self._k >= self.max_steps
-        info = self._info(u)
+        info = self._info()
         self._last_info = info
         if self.render_mode == "human" and self._k % self._frame_skip == 0:
             self.render()
@@ -291,77 +308,43 @@ class PneumaticTeleopEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def _check_action(self, action: Any) -> float:
-        arr = np.asarray(action, dtype=np.float64)
-        if arr.size != 1:
-            raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
-        a = float(arr.reshape(-1)[0])
+        if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+            a = float(action[0])  # the common case, without a conversion
+        else:
+            arr = np.asarray(action, dtype=np.float64)
+            if arr.size != 1:
+                raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
+            a = float(arr.reshape(-1)[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a!r}")
         return min(max(a, -1.0), 1.0)  # documented: actions outside the Box are clipped
 
-    def _check_obs(self) -> None:
+    def _raise_outside(self) -> None:
         inside = (self._obs >= self._obs_low) & (self._obs <= self._obs_high)
-        if not np.all(inside):  # also catches NaN
-            i = int(np.flatnonzero(~inside)[0])
-            raise FloatingPointError(
-                f"observation {OBS_NAMES[i]!r} = {self._obs[i]!r} left its bound "
-                f"{self._obs_high[i]!r} at t = {self._k * self.dt:.4f} s (plant state {self._x!r}): "
-                "the simulation has left the physical range"
-            )
-
-    def _reward(self, du: float) -> float:
-        w = self.reward_weights
-        e = self._sig[SIG["e"]] / REWARD_SCALES["tracking"]
-        c = du / REWARD_SCALES["chattering"]
-        r = w["tracking"] * e * e + w["chattering"] * c * c
-        if w["transparency"] > 0.0:
-            ef = (self._sig[SIG["F_m"]] / self.params.K_fs - self._sig[SIG["F_env_master"]])
-            ef /= REWARD_SCALES["transparency"]
-            r += w["transparency"] * ef * ef
-        return -float(r)
+        i = int(np.flatnonzero(~inside)[0])  # also catches NaN
+        raise FloatingPointError(
+            f"observation {OBS_NAMES[i]!r} = {self._obs[i]!r} left its bound "
+            f"{self._obs_high[i]!r} at t = {self._k * self.dt:.4f} s (plant state {self._x!r}): "
+            "the simulation has left the physical range"
+        )
 
     def _sample_python_forces(self, t: float) -> None:
         assert self._real is not None
-        ts = t + self._stage_offsets
-        t1 = t + self.dt
-        for col, fn, name in ((0, self._real.fh_fn, "operator force_fn"), (1, self._real.fe_fn, "force_fn")):
-            if fn is None:
-                continue
-            vals = np.asarray(fn(ts), dtype=np.float64)
-            if vals.shape != ts.shape or not np.all(np.isfinite(vals)):
-                raise ValueError(f"{name} must return finite values of shape {ts.shape} for times {ts[:2]}..., "
-                                 f"got {vals!r}")
-            self._ext[:, col] = vals
-            pair = np.asarray(fn(np.array([t1 - _FD_EPS, t1 + _FD_EPS])), dtype=np.float64)
-            self._dext[col] = (pair[1] - pair[0]) / (2.0 * _FD_EPS)
+        sample_python_forces(self._real, t, self.dt, self._stage_offsets, self._ext, self._dext)
 
     def _refresh_signals(self) -> None:
-        """Recompute the SMC command, signals and observation for the present state and time."""
+        """Recompute the SMC command, signals, observation and info for the present state and time."""
         assert self._real is not None
-        t = self._k * self.dt
-        fh = fe = 0.0
         if self._real.has_python_forces:
-            self._sample_python_forces(t - self.dt)  # puts the samples at t in the last row
-            fh, fe = self._ext[-1]
-        fill_signals(t, self._x, self._ctl[0], self._par, self._gains, self._real.packed, fh, fe,
-                     self._dext[0], self._dext[1], DIRECTION_COMMAND, self._work, self._sig)
-        fill_obs(self._sig, self._u_prev, self._obs_offset, self._obs_scale, self._obs)
+            self._sample_python_forces(self._k * self.dt - self.dt)  # puts the samples at t in the last row
+        copy_refresh(self._k, self._x, self._ctl, self._sig, self._obs, self._info_row, self._par, self._gains,
+                     self._real.packed, self._xd, self._ext, self._dext, self._cfg, self._obs_offset, self._obs_scale,
+                     self._work)
 
-    def _info(self, u_applied: float) -> dict[str, Any]:
-        s = self._sig
-        v = self.params.u_max
-        assert self._real is not None
-        t = self._k * self.dt
-        return {
-            "t": t,
-            "x_m": s[SIG["x_m"]], "x_s": s[SIG["x_s"]], "v_m": s[SIG["v_m"]], "v_s": s[SIG["v_s"]],
-            "a_m": s[SIG["a_m"]], "a_s": s[SIG["a_s"]], "P1": s[SIG["P1"]], "P2": s[SIG["P2"]],
-            "x_v": s[SIG["x_v"]], "z": s[SIG["z"]], "F_ext": s[SIG["F_ext"]], "F_m": s[SIG["F_m"]],
-            "F_h": s[SIG["F_h"]], "F_env_master": s[SIG["F_env_master"]],
-            "u_smc": v + s[SIG["u_smc"]], "u_smc_raw": v + s[SIG["u_smc_raw"]], "u_applied": v + u_applied,
-            "S": s[SIG["S"]], "int_e": s[SIG["int_e"]], "e": s[SIG["e"]],
-            "x_d": float(self._real.intended_position(t)), "stop_hits": int(s[SIG["stop_hits"]]),
-        }
+    def _info(self) -> dict[str, Any]:
+        info = dict(zip(INFO_NAMES, self._info_row.tolist(), strict=True))
+        info["stop_hits"] = int(info["stop_hits"])
+        return info
 
     # ------------------------------------------------------------------ state access (analysis)
     @property
@@ -379,7 +362,7 @@ class PneumaticTeleopEnv(gym.Env):
     def get_state(self) -> np.ndarray:
         """A copy of the sampled closed loop's state: plant (x_s, v_s, P1, P2, x_v, z, x_m, v_m), then the
         controller's integral of e [m s] and the last applied command [V about neutral]."""
-        return np.concatenate([self._x, [self._ctl[0], self._u_prev]])
+        return np.concatenate([self._x, [self._ctl[0], self._ctl[2]]])
 
     def set_state(self, state: np.ndarray) -> None:
         """Restore a state from :meth:`get_state` at the present time (SMC and observation recomputed)."""
@@ -391,7 +374,7 @@ class PneumaticTeleopEnv(gym.Env):
         self._x[:] = arr[:NX]
         self._ctl[0] = arr[NX]
         self._ctl[1] = self._x[X_XS] - self._x[X_XM]
-        self._u_prev = float(arr[NX + 1])
+        self._ctl[2] = arr[NX + 1]
         self._refresh_signals()
 
     def state_scales(self) -> np.ndarray:

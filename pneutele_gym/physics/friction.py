@@ -23,9 +23,16 @@ def bristle_rate(v: float, z: float, par) -> float:
 
 
 @njit(cache=True, inline="always")
+def lugre(v: float, z: float, par):
+    """(F_f [N], dz/dt [m/s]) of eqs. 3, 4, 32 with one evaluation of the Stribeck curve."""
+    dz = bristle_rate(v, z, par)
+    return par[P_sigma_0] * z + par[P_sigma_1] * dz, dz
+
+
+@njit(cache=True, inline="always")
 def friction_force(v: float, z: float, par) -> float:
     """F_f = sigma_0 z + sigma_1 dz/dt [N] (eqs. 3, 32)."""
-    return par[P_sigma_0] * z + par[P_sigma_1] * bristle_rate(v, z, par)
+    return lugre(v, z, par)[0]
 
 
 def steady_state_friction(v: float, par) -> float:

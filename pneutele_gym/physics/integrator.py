@@ -10,39 +10,49 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from pneutele_gym.physics.plant import plant_rhs, project_stops
+from pneutele_gym.physics.jit import kernel
+from pneutele_gym.physics.loads import time_loads
+from pneutele_gym.physics.plant import plant_rhs_at, project_stops
 from pneutele_gym.physics.state import NX
 
 DEFAULT_SUBSTEPS = 15  #: RK4 substeps per 2 ms control period (docs/numerics.md)
 
 
-@njit(cache=True)
+@kernel
 def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
 
     ``ext`` has shape (2 n_sub + 1, 2): extra (F_h, F_ext) samples at the RK4 stage times
     t0 + j h/2 (j = 0 .. 2 n_sub). ``work`` is scratch of shape (5, NX).
+
+    Each substep evaluates the time profiles of the scenario once per distinct stage time (t, t + h/2,
+    t + h) and the right-hand side four times, at x, x + h/2 k1, x + h/2 k2 and x + h k3.
     """
     h = dt / n_sub
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
     xt = work[4]
     hits = 0
     for i in range(n_sub):
         t = t0 + i * h
         j = 2 * i
-        plant_rhs(t, x, u_volts, par, scen, ext[j, 0], ext[j, 1], stops, k1)
-        for q in range(NX):
-            xt[q] = x[q] + 0.5 * h * k1[q]
-        plant_rhs(t + 0.5 * h, xt, u_volts, par, scen, ext[j + 1, 0], ext[j + 1, 1], stops, k2)
-        for q in range(NX):
-            xt[q] = x[q] + 0.5 * h * k2[q]
-        plant_rhs(t + 0.5 * h, xt, u_volts, par, scen, ext[j + 1, 0], ext[j + 1, 1], stops, k3)
-        for q in range(NX):
-            xt[q] = x[q] + h * k3[q]
-        plant_rhs(t + h, xt, u_volts, par, scen, ext[j + 2, 0], ext[j + 2, 1], stops, k4)
+        a_t = h_t = r_t = 0.0
+        for s in range(4):  # stages at t, t + h/2, t + h/2, t + h
+            if s == 0:
+                for q in range(NX):
+                    xt[q] = x[q]
+            else:
+                c = h if s == 3 else 0.5 * h
+                kp = work[s - 1]
+                for q in range(NX):
+                    xt[q] = x[q] + c * kp[q]
+            if s != 2:  # the time profiles at the stage's time (stages 2 and 3 share theirs)
+                ts = t if s == 0 else (t + h if s == 3 else t + 0.5 * h)
+                a_t, h_t, r_t = time_loads(ts, scen)
+            e = j + (s + 1) // 2  # row of ext at this stage's time
+            plant_rhs_at(xt, u_volts, par, scen, a_t, h_t, r_t, ext[e, 0], ext[e, 1], stops, work[s])
+        k1 = work[0]
+        k2 = work[1]
+        k3 = work[2]
+        k4 = work[3]
         for q in range(NX):
             x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         if stops and project_stops(x, par):

@@ -37,7 +37,7 @@ S_OFF_R = 9  #: offset of the resistive magnitude R(t)
 S_HEADER = 10
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def profile_value(scen, off: int, t: float) -> float:
     """Value of the time profile stored at ``off`` at time ``t``."""
     val = scen[off]
@@ -55,7 +55,7 @@ def profile_value(scen, off: int, t: float) -> float:
     return val
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def profile_rate(scen, off: int, t: float) -> float:
     """Time derivative of the profile at ``off`` (steps contribute nothing between their instants)."""
     nh = int(scen[off + 1])
@@ -74,19 +74,40 @@ def _in_contact(x_s: float, scen) -> bool:
     return scen[S_ONE_SIDED] == 0.0 or x_s > scen[S_X_C]
 
 
-@njit(cache=True)
-def env_force(t: float, x_s: float, v_s: float, scen) -> float:
-    """F_ext at the slave [N], positive in the +x_s direction (without user extras)."""
-    f = profile_value(scen, int(scen[S_OFF_H]), t)
+@njit(cache=True, inline="always")
+def time_loads(t: float, scen):
+    """The three time profiles at ``t``: (A(t) of the operator, H(t) and R(t) of the environment).
+
+    They depend on time only, so the integrator evaluates them once per distinct stage time and passes
+    them to :func:`env_force_at` and :func:`operator_force_at` (the trigonometric terms of the profiles
+    are most of the cost of a right-hand side with many harmonics).
+    """
+    a_t = profile_value(scen, int(scen[S_OFF_A]), t)
+    h_t = profile_value(scen, int(scen[S_OFF_H]), t)
+    r_t = profile_value(scen, int(scen[S_OFF_R]), t)
+    return a_t, h_t, r_t
+
+
+@njit(cache=True, inline="always")
+def env_force_at(x_s: float, v_s: float, h_t: float, r_t: float, scen) -> float:
+    """F_ext at the slave [N] from the profile values ``h_t`` = H(t), ``r_t`` = R(t) (without user extras)."""
+    f = h_t
     if _in_contact(x_s, scen):
         f -= scen[S_K_ENV] * (x_s - scen[S_X_C]) + scen[S_D_ENV] * v_s
-    r = profile_value(scen, int(scen[S_OFF_R]), t)
-    if r != 0.0:
-        f -= r * math.tanh(v_s / scen[S_V_REF])
+    if r_t != 0.0:
+        f -= r_t * math.tanh(v_s / scen[S_V_REF])
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def env_force(t: float, x_s: float, v_s: float, scen) -> float:
+    """F_ext at the slave [N], positive in the +x_s direction (without user extras)."""
+    h_t = profile_value(scen, int(scen[S_OFF_H]), t)
+    r_t = profile_value(scen, int(scen[S_OFF_R]), t)
+    return env_force_at(x_s, v_s, h_t, r_t, scen)
+
+
+@njit(cache=True, inline="always")
 def env_force_rate(t: float, x_s: float, v_s: float, a_s: float, scen) -> float:
     """dF_ext/dt along the motion [N/s], given the slave acceleration ``a_s``."""
     df = profile_rate(scen, int(scen[S_OFF_H]), t)
@@ -102,13 +123,19 @@ def env_force_rate(t: float, x_s: float, v_s: float, a_s: float, scen) -> float:
     return df
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def operator_force_at(x_m: float, v_m: float, a_t: float, scen) -> float:
+    """F_h at the master [N] from the profile value ``a_t`` = A(t) (without user extras)."""
+    return a_t - scen[S_K_H] * x_m - scen[S_B_H] * v_m
+
+
+@njit(cache=True, inline="always")
 def operator_force(t: float, x_m: float, v_m: float, scen) -> float:
     """F_h at the master [N] (without user extras)."""
-    return profile_value(scen, int(scen[S_OFF_A]), t) - scen[S_K_H] * x_m - scen[S_B_H] * v_m
+    return operator_force_at(x_m, v_m, profile_value(scen, int(scen[S_OFF_A]), t), scen)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def operator_force_rate(t: float, v_m: float, a_m: float, scen) -> float:
     """dF_h/dt [N/s], given the master acceleration ``a_m``."""
     return profile_rate(scen, int(scen[S_OFF_A]), t) - scen[S_K_H] * v_m - scen[S_B_H] * a_m

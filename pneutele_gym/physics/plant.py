@@ -27,8 +27,8 @@ from pneutele_gym.params import (
     P_k_m,
     P_m_m,
 )
-from pneutele_gym.physics.friction import bristle_rate, friction_force
-from pneutele_gym.physics.loads import env_force, operator_force
+from pneutele_gym.physics.friction import lugre
+from pneutele_gym.physics.loads import env_force_at, operator_force_at, time_loads
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.physics.valve import mass_flows, spool_rate
 
@@ -39,13 +39,10 @@ def chamber_volumes(x_s: float, par):
     return par[P_V0] + par[P_A] * x_s, par[P_V0] + par[P_A] * (par[P_L] - x_s)
 
 
-@njit(cache=True)
-def plant_rhs(t, x, u_volts, par, scen, fh_extra, fe_extra, stops, dx):
-    """Write dx/dt of the plant state ``x`` into ``dx``; return (F_ext, F_h, F_f).
-
-    ``u_volts`` is the valve command relative to neutral [V] (already saturated by the caller),
-    ``fh_extra``/``fe_extra`` are forces added to F_h/F_ext [N], ``stops`` enables the end stops.
-    """
+@njit(cache=True, inline="always")
+def plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, dx):
+    """:func:`plant_rhs` with the time profiles already evaluated: ``(a_t, h_t, r_t)`` from
+    :func:`pneutele_gym.physics.loads.time_loads` at the instant of interest."""
     x_s = x[X_XS]
     v_s = x[X_VS]
     P1 = x[X_P1]
@@ -57,8 +54,8 @@ def plant_rhs(t, x, u_volts, par, scen, fh_extra, fe_extra, stops, dx):
     A = par[P_A]
     V1, V2 = chamber_volumes(x_s, par)
     mdot1, mdot2 = mass_flows(P1, P2, x_v, par)
-    F_ext = env_force(t, x_s, v_s, scen) + fe_extra
-    F_f = friction_force(v_s, z, par)
+    F_ext = env_force_at(x_s, v_s, h_t, r_t, scen) + fe_extra
+    F_f, dz = lugre(v_s, z, par)
     a_s = (A * (P1 - P2) + F_ext - F_f - par[P_B] * v_s) / par[P_M]
     if stops:
         L = par[P_L]
@@ -71,11 +68,22 @@ def plant_rhs(t, x, u_volts, par, scen, fh_extra, fe_extra, stops, dx):
     dx[X_P1] = (grt * mdot1 - ag * P1) / V1
     dx[X_P2] = (-grt * mdot2 + ag * P2) / V2
     dx[X_XV] = spool_rate(x_v, u_volts, par)
-    dx[X_Z] = bristle_rate(v_s, z, par)
-    F_h = operator_force(t, x_m, v_m, scen) + fh_extra
+    dx[X_Z] = dz
+    F_h = operator_force_at(x_m, v_m, a_t, scen) + fh_extra
     dx[X_XM] = v_m
     dx[X_VM] = (F_h + par[P_K_fs] * F_ext - par[P_b_m] * v_m - par[P_k_m] * x_m) / par[P_m_m]
     return F_ext, F_h, F_f
+
+
+@njit(cache=True, inline="always")
+def plant_rhs(t, x, u_volts, par, scen, fh_extra, fe_extra, stops, dx):
+    """Write dx/dt of the plant state ``x`` into ``dx``; return (F_ext, F_h, F_f).
+
+    ``u_volts`` is the valve command relative to neutral [V] (already saturated by the caller),
+    ``fh_extra``/``fe_extra`` are forces added to F_h/F_ext [N], ``stops`` enables the end stops.
+    """
+    a_t, h_t, r_t = time_loads(t, scen)
+    return plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, dx)
 
 
 @njit(cache=True, inline="always")

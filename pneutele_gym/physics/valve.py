@@ -42,11 +42,13 @@ def orifice_flux(p_up: float, p_down: float, par) -> float:
 def signed_flux(p_a: float, p_b: float, par) -> float:
     """Flux per unit area from ``p_a`` to ``p_b``; negative when the flow runs from ``p_b`` to ``p_a``."""
     if p_a >= p_b:
-        return orifice_flux(p_a, p_b, par)
-    return -orifice_flux(p_b, p_a, par)
+        p_up, p_down, sign = p_a, p_b, 1.0
+    else:
+        p_up, p_down, sign = p_b, p_a, -1.0
+    return sign * orifice_flux(p_up, p_down, par)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def chamber_fluxes(P1: float, P2: float, forward: bool, par):
     """The paper's phi_1, phi_2 (eq. 10) for one flow direction, signed as in eq. 9.
 
@@ -55,11 +57,13 @@ def chamber_fluxes(P1: float, P2: float, forward: bool, par):
     (mdot_i = w x_v phi_i) and eqs. 5, 6, mdot_1 > 0 fills chamber 1 and mdot_2 > 0 empties chamber 2.
     """
     if forward:
-        return signed_flux(par[P_P_s], P1, par), signed_flux(P2, par[P_P_a], par)
-    return signed_flux(P1, par[P_P_a], par), signed_flux(par[P_P_s], P2, par)
+        a1, b1, a2, b2 = par[P_P_s], P1, P2, par[P_P_a]
+    else:
+        a1, b1, a2, b2 = P1, par[P_P_a], par[P_P_s], P2
+    return signed_flux(a1, b1, par), signed_flux(a2, b2, par)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_flows(P1: float, P2: float, x_v: float, par):
     """(mdot_1, mdot_2) [kg/s] of eq. 9: mdot_1 enters chamber 1, mdot_2 leaves chamber 2."""
     phi1, phi2 = chamber_fluxes(P1, P2, x_v >= 0.0, par)

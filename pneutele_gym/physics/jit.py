@@ -1,0 +1,30 @@
+"""How the compute kernels are compiled: :func:`kernel` and :func:`parallel_kernel`.
+
+The physics helpers (right-hand side, valve, friction, loads) are ``@njit(inline="always")`` functions, inlined
+into the few kernels that run a whole control period, a step or a batch of steps. Those kernels allocate
+nothing, so they are compiled without numba's reference counting (its private ``_nrt=False`` option): with it,
+every array handed to an inlined helper costs an atomic increment and decrement of the array's reference
+count, which was most of the cost of a right-hand side and would make the threads of the vector kernel
+contend for the same counters. The numbers are the same either way; only the bookkeeping goes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from numba import njit
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+
+
+def kernel(fn: F) -> F:
+    """Compile ``fn`` (cached, no reference counting); ``fn`` must not allocate arrays."""
+    return njit(cache=True, **_NO_REFCOUNT)(fn)
+
+
+def parallel_kernel(fn: F) -> F:
+    """Like :func:`kernel`, with ``numba.prange`` loops run in parallel threads."""
+    return njit(cache=True, parallel=True, **_NO_REFCOUNT)(fn)
