@@ -116,14 +116,29 @@ def paper_numba_system(system: Any) -> NumbaSystem | None:
         return None
 
 
-def paper_fd_steps(system: Any, probe_time: float = 0.5, h: float = 1e-5) -> FloatArray:
-    """Relative central-difference steps for eq. 31, chosen by :func:`select_fd_steps` on the trajectory.
+def equilibrium_probe(system: Any, pressure: float = 3.05e5) -> FloatArray:
+    """A state on the equilibrium set of eq. 31 (eq. 40, corrected: errata E8), nudged off the switches.
 
-    The probe state is the paper's trajectory at ``probe_time`` (the tanh(a S) term is then in its linear
-    range, where the step requirement is strictest).
+    x_1 = F_h / (k_m + K_fs K_ext), x_6 = 0, P1 - P2 = K_ext x_1 / A (eq. 41) around ``pressure``; the
+    velocity and the spool are set to tiny non-zero values so that no difference quotient straddles the
+    LuGre kink or the spool-sign switch. There S = 0: tanh(a S) is in its steep linear range, where the
+    finite-difference steps are hardest to choose.
     """
-    _, xs = system.simulate(probe_time, h=h, every=int(round(probe_time / h)))
-    rel, _ = select_fd_steps(system.rhs, xs[-1], np.asarray(system.state_scales, dtype=np.float64))
+    p = system.params
+    x1 = system.F_h / (p.k_m + p.K_fs * system.K_ext)
+    dp = system.K_ext * x1 / p.A
+    x = np.zeros(9)
+    x[0] = x1
+    x[1] = 1e-7
+    x[2] = pressure + 0.5 * dp
+    x[3] = pressure - 0.5 * dp
+    x[4] = 1e-9
+    return x
+
+
+def paper_fd_steps(system: Any) -> FloatArray:
+    """Relative central-difference steps for eq. 31, chosen by :func:`select_fd_steps` at an equilibrium."""
+    rel, _ = select_fd_steps(system.rhs, equilibrium_probe(system), np.asarray(system.state_scales, dtype=np.float64))
     return rel
 
 
@@ -143,7 +158,7 @@ def table2(
     *,
     t_final: float = 5000.0,
     dt: float = 4e-6,
-    fixed_point_tol: float = 1e-6,
+    fixed_point_tol: float = 1e-9,
     fd_steps: Any = None,
     fd_scheme: str = "forward",
     n_records: int = 500,
