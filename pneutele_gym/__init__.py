@@ -14,6 +14,7 @@ from pneutele_gym.params import PAPER_GAINS, PAPER_PARAMS, PneumaticParams, SMCG
 __version__ = "0.1.0"
 
 if "PneumaticTeleop-v0" not in registry:
-    register(id="PneumaticTeleop-v0", entry_point="pneutele_gym.envs.teleop_env:PneumaticTeleopEnv")
+    register(id="PneumaticTeleop-v0", entry_point="pneutele_gym.envs.teleop_env:PneumaticTeleopEnv",
+             vector_entry_point="pneutele_gym.envs.vector_env:PneumaticTeleopVectorEnv")
 
 __all__ = ["PneumaticParams", "SMCGains", "PAPER_PARAMS", "PAPER_GAINS", "__version__"]

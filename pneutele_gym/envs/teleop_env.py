@@ -229,14 +229,7 @@ class PneumaticTeleopEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        rng = self.np_random
-        scen = self.scenario.sample(rng)
-        if self.operator_override is not None:
-            # the overriding operator's own start position wins: its motion begins at rest there
-            own = self.operator_override.start_position()
-            start = scen.initial_position() if own is None else own
-            scen = Scenario(self.operator_override, scen.environment, start, scen.pressure, scen.name)
-        self._real = scen.realize(rng, self.params, self.episode_seconds)
+        self._real = self.draw_realization(self.np_random)
         self._x[:] = self._real.initial_state
         self._xd = pack_intended(self._real)
         self._ctl[:] = 0.0
@@ -250,6 +243,16 @@ class PneumaticTeleopEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), info
+
+    def draw_realization(self, rng: np.random.Generator) -> Realization:
+        """The scenario of a new episode, its random draws made with ``rng`` (what :meth:`reset` starts)."""
+        scen = self.scenario.sample(rng)
+        if self.operator_override is not None:
+            # the overriding operator's own start position wins: its motion begins at rest there
+            own = self.operator_override.start_position()
+            start = scen.initial_position() if own is None else own
+            scen = Scenario(self.operator_override, scen.environment, start, scen.pressure, scen.name)
+        return scen.realize(rng, self.params, self.episode_seconds)
 
     def step(self, action):
         if self._real is None:

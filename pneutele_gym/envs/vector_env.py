@@ -1,0 +1,313 @@
+"""``PneumaticTeleop-v0`` natively vectorized: N copies stepped by one parallel compiled kernel.
+
+``gym.make_vec("PneumaticTeleop-v0", num_envs=N, vectorization_mode="vector_entry_point")`` builds a
+:class:`PneumaticTeleopVectorEnv`. Every copy runs :func:`pneutele_gym.envs.kernel.copy_step`, the kernel the
+single environment runs, inside one ``numba.prange`` loop over copies, so N copies give the same trajectories as
+N single environments seeded ``seed, seed + 1, ..., seed + N - 1`` (gymnasium's ``SyncVectorEnv`` convention).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from numba import prange
+
+from pneutele_gym.envs.kernel import INFO_NAMES, N_INFO, N_SIG, copy_refresh, copy_step
+from pneutele_gym.envs.observation import N_OBS, OBS_NAMES
+from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv, pack_intended, sample_python_forces
+from pneutele_gym.physics.jit import kernel, parallel_kernel
+from pneutele_gym.physics.state import NX, X_XM, X_XS
+from pneutele_gym.scenarios.scenario import Realization
+
+#: Below this many stepping copies the serial kernel is used (starting the threads costs more than it saves).
+PARALLEL_MIN_COPIES = 8
+_I_HITS = INFO_NAMES.index("stop_hits")
+
+
+@parallel_kernel
+def vector_step(active, actions, ks, X, CTL, SIG, OBS, INFO, REW, INSIDE, par, gains, SCEN, XD, EXT, DEXT, cfg, n_sub,
+                offset, scale, low, high, WORK):
+    """:func:`pneutele_gym.envs.kernel.copy_step` for every copy where ``active`` is true, in parallel threads.
+
+    Every array has one row per copy (the single environment's per-copy arrays stacked); ``REW`` and ``INSIDE``
+    receive the reward and the bounds check of each stepped copy.
+    """
+    for i in prange(X.shape[0]):
+        if active[i]:
+            REW[i], INSIDE[i] = copy_step(actions[i], ks[i], X[i], CTL[i], SIG[i], OBS[i], INFO[i], par, gains,
+                                          SCEN[i], XD[i], EXT[i], DEXT[i], cfg, n_sub, offset, scale, low, high,
+                                          WORK[i])
+
+
+@kernel
+def vector_step_serial(active, actions, ks, X, CTL, SIG, OBS, INFO, REW, INSIDE, par, gains, SCEN, XD, EXT, DEXT, cfg,
+                       n_sub, offset, scale, low, high, WORK):
+    """:func:`vector_step` in the calling thread (for a few copies, where starting threads costs more)."""
+    for i in range(X.shape[0]):
+        if active[i]:
+            REW[i], INSIDE[i] = copy_step(actions[i], ks[i], X[i], CTL[i], SIG[i], OBS[i], INFO[i], par, gains,
+                                          SCEN[i], XD[i], EXT[i], DEXT[i], cfg, n_sub, offset, scale, low, high,
+                                          WORK[i])
+
+
+@kernel
+def vector_refresh(mask, ks, X, CTL, SIG, OBS, INFO, par, gains, SCEN, XD, EXT, DEXT, cfg, offset, scale, WORK):
+    """:func:`pneutele_gym.envs.kernel.copy_refresh` for the copies where ``mask`` is true (after a reset)."""
+    for i in range(X.shape[0]):
+        if mask[i]:
+            copy_refresh(ks[i], X[i], CTL[i], SIG[i], OBS[i], INFO[i], par, gains, SCEN[i], XD[i], EXT[i], DEXT[i],
+                         cfg, offset, scale, WORK[i])
+
+
+class PneumaticTeleopVectorEnv(VectorEnv):
+    """
+    ## Description
+
+    ``num_envs`` independent copies of :class:`pneutele_gym.envs.PneumaticTeleopEnv` (same model, scenarios,
+    operators, rewards, observation and info), stepped together by one compiled kernel that runs the copies in
+    parallel threads (``numba.prange``; the thread count is numba's, ``NUMBA_NUM_THREADS``). Each copy executes
+    the single environment's own step kernel, so copy ``i`` reset with seed ``s + i`` follows exactly the
+    trajectory of a single environment reset with that seed and given the same actions.
+
+    ## Action Space
+
+    ``Box(-1, 1, (num_envs, 1), float32)``, each row as in the single environment. An array of shape
+    ``(num_envs, 1)`` or ``(num_envs,)``; actions outside [-1, 1] are clipped; a wrong shape, or a NaN or infinite
+    action for a copy that steps, raises ``ValueError`` naming the copies.
+
+    ## Observation Space
+
+    ``Box(-bound, bound, (num_envs, 15), float32)``, one row per copy, as in the single environment.
+
+    ## Rewards, Starting State, Episode End
+
+    As in the single environment, per copy. Copies are never terminated; each is truncated after
+    ``episode_seconds``.
+
+    ## Autoreset
+
+    ``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP`` (gymnasium 1.x's default, as ``SyncVectorEnv``): the
+    step after a copy's episode ended resets that copy instead of stepping it, ignoring its action, and returns
+    its first observation, reward 0, ``terminated = truncated = False`` and its reset info. ``reset(options=
+    {"reset_mask": mask})`` resets only the copies where ``mask`` is true (entries of the other copies in the
+    returned info keep their present values; the ``_key`` masks say which copies were reset).
+
+    ## Seeding
+
+    ``reset(seed=s)`` seeds copy ``i`` with ``s + i``; a list seeds each copy; ``None`` keeps each copy's generator
+    (a fresh random one the first time). Autoresets continue each copy's generator, as a single environment does.
+
+    ## Info
+
+    A dict of arrays over copies, gymnasium's vector convention: for every key of the single environment's info
+    (``t, x_m, ..., x_d, stop_hits``) an array of shape ``(num_envs,)``, and a boolean mask ``_key``.
+
+    ## Scenarios with Python force functions
+
+    Scenarios whose forces are Python callables (``FunctionOperator``, ``FunctionForce``) are supported: before
+    each step their functions are sampled in Python at the RK4 stage times, exactly as the single environment
+    does, and the copies are then stepped in the kernel with the others. This costs a Python call per such copy
+    and step, so vectorizing them gains little.
+
+    ## Arguments
+
+    ``num_envs`` and every keyword argument of the single environment (``scenario, operator, episode_seconds,
+    action_mode, residual_scale, reward_weights, params, gains, substeps``); ``render_mode`` must be ``None``.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError(f"the vector environment does not render; render_mode must be None, got {render_mode!r}")
+        #: The single environment that validates the options and draws each copy's scenario.
+        self.template = PneumaticTeleopEnv(**kwargs)
+        env = self.template
+        n = int(num_envs)
+        self.num_envs = n
+        self.render_mode = None
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = spaces.Box(np.tile(env._obs_low, (n, 1)), np.tile(env._obs_high, (n, 1)),
+                                            dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (n, 1), np.float32)
+        self.max_steps = env.max_steps
+        self.dt = env.dt
+
+        n_stage = 2 * env.substeps + 1
+        self._ks = np.zeros(n, dtype=np.int64)
+        self._x = np.zeros((n, NX))
+        self._ctl = np.zeros((n, 3))
+        self._sig = np.zeros((n, N_SIG))
+        self._obs = np.zeros((n, N_OBS), dtype=np.float32)
+        self._info_rows = np.zeros((n, N_INFO))
+        self._rew = np.zeros(n)
+        self._inside = np.ones(n, dtype=np.bool_)
+        self._scen = np.zeros((n, 64))  # packed scenarios, one per row, zero-padded (widened when needed)
+        self._xd = np.zeros((n, 3))  # packed intended-position profiles, likewise
+        self._ext = np.zeros((n, n_stage, 2))
+        self._dext = np.zeros((n, 2))
+        self._work = np.zeros((n, 5, NX))
+        self._actions = np.zeros(n)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._reals: list[Realization | None] = [None] * n
+        self._python_copies: list[int] = []  # copies whose scenario has Python force functions
+        self._autoreset = np.zeros(n, dtype=np.bool_)
+        self._started = False
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        elif isinstance(seed, (list, tuple)):
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of {n} seeds, got a list of {len(seeds)}")
+        else:
+            raise TypeError(f"seed must be None, an int or a list of {n} seeds, got {type(seed).__name__}")
+        options = dict(options) if options else {}
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=np.bool_)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},), got {mask!r}")
+            if not self._started and not mask.all():
+                raise RuntimeError("the first reset() must reset every copy")
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; known: ['reset_mask']")
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        self._reset_copies(mask)
+        self._autoreset[mask] = False
+        self._started = True
+        return self._obs.copy(), self._info_dict(mask)
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_envs
+        arr = np.asarray(actions, dtype=np.float64)
+        if arr.shape not in ((n, 1), (n,)):
+            raise ValueError(f"actions must have shape ({n}, 1) (one action per copy), got shape {arr.shape}")
+        arr = arr.reshape(n)
+        resetting = self._autoreset.copy()
+        active = ~resetting
+        bad = active & ~np.isfinite(arr)
+        if bad.any():
+            idx = np.flatnonzero(bad)
+            raise ValueError(f"actions must be finite; copies {idx[:10].tolist()} got {arr[idx[:10]].tolist()}")
+        np.clip(arr, -1.0, 1.0, out=self._actions)  # documented: actions outside the Box are clipped
+
+        for i in self._python_copies:
+            if active[i]:
+                real = self._reals[i]
+                assert real is not None
+                sample_python_forces(real, self._ks[i] * self.dt, self.dt, self.template._stage_offsets,
+                                     self._ext[i], self._dext[i])
+        env = self.template
+        step = vector_step if int(active.sum()) >= PARALLEL_MIN_COPIES else vector_step_serial
+        step(active, self._actions, self._ks, self._x, self._ctl, self._sig, self._obs, self._info_rows, self._rew,
+             self._inside, env._par, env._gains, self._scen, self._xd, self._ext, self._dext, env._cfg, env.substeps,
+             env._obs_offset, env._obs_scale, env._obs_low, env._obs_high, self._work)
+        self._ks[active] += 1
+        if not self._inside[active].all():
+            self._raise_outside(active)
+        truncated = active & (self._ks >= self.max_steps)
+        if resetting.any():
+            self._reset_copies(resetting)
+            self._rew[resetting] = 0.0
+        self._autoreset = truncated.copy()
+        terminated = np.zeros(n, dtype=np.bool_)
+        return self._obs.copy(), self._rew.copy(), terminated, truncated, self._info_dict(None)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.template.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _reset_copies(self, mask: np.ndarray) -> None:
+        """Draw a new episode for every copy in ``mask`` (with its own generator) and compute its first signals."""
+        env = self.template
+        for i in np.flatnonzero(mask).tolist():
+            rng = self._rngs[i]
+            assert rng is not None
+            real = env.draw_realization(rng)
+            self._reals[i] = real
+            self._put_row("_scen", i, real.packed)
+            self._put_row("_xd", i, pack_intended(real))
+            self._x[i] = real.initial_state
+            self._ctl[i] = 0.0
+            self._ctl[i, 1] = self._x[i, X_XS] - self._x[i, X_XM]
+            self._ks[i] = 0
+            self._ext[i] = 0.0
+            self._dext[i] = 0.0
+            if real.has_python_forces:
+                sample_python_forces(real, -self.dt, self.dt, env._stage_offsets, self._ext[i], self._dext[i])
+        self._python_copies = [i for i, r in enumerate(self._reals) if r is not None and r.has_python_forces]
+        vector_refresh(mask, self._ks, self._x, self._ctl, self._sig, self._obs, self._info_rows, env._par, env._gains,
+                       self._scen, self._xd, self._ext, self._dext, env._cfg, env._obs_offset, env._obs_scale,
+                       self._work)
+
+    def _put_row(self, name: str, i: int, packed: np.ndarray) -> None:
+        """Store copy ``i``'s packed array in row ``i`` of the 2-D array ``name``, widening it if needed."""
+        table: np.ndarray = getattr(self, name)
+        if packed.shape[0] > table.shape[1]:
+            wider = np.zeros((table.shape[0], max(packed.shape[0], 2 * table.shape[1])))
+            wider[:, : table.shape[1]] = table
+            table = wider
+            setattr(self, name, table)
+        table[i, : packed.shape[0]] = packed
+        table[i, packed.shape[0]:] = 0.0
+
+    def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
+        cols = self._info_rows.T.copy()
+        info: dict[str, Any] = {}
+        for j, name in enumerate(INFO_NAMES):
+            info[name] = cols[j].astype(np.int64) if j == _I_HITS else cols[j]
+            info["_" + name] = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask.copy()
+        return info
+
+    def _raise_outside(self, active: np.ndarray) -> None:
+        i = int(np.flatnonzero(active & ~self._inside)[0])
+        env = self.template
+        obs = self._obs[i]
+        j = int(np.flatnonzero(~((obs >= env._obs_low) & (obs <= env._obs_high)))[0])
+        raise FloatingPointError(
+            f"copy {i}: observation {OBS_NAMES[j]!r} = {obs[j]!r} left its bound {env._obs_high[j]!r} at "
+            f"t = {self._ks[i] * self.dt:.4f} s (plant state {self._x[i]!r}): the simulation has left the physical "
+            "range"
+        )
+
+    # ------------------------------------------------------------------ access
+    @property
+    def realizations(self) -> list[Realization | None]:
+        """The realized scenario of each copy's present episode."""
+        return list(self._reals)
+
+    @property
+    def np_random_seeds(self) -> list[int | None]:
+        """The seed of each copy's generator (as ``np_random_seed`` of a single environment)."""
+        return list(self._seeds)
+
+    @property
+    def times(self) -> np.ndarray:
+        """Simulated time of each copy's present sample [s]."""
+        return self._ks * self.dt

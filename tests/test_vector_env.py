@@ -1,0 +1,198 @@
+"""The natively vectorized PneumaticTeleop-v0: equal to N single environments, gymnasium and SB3 interfaces.
+
+The reference for every expected value is the single environment (``gym.make("PneumaticTeleop-v0")``) seeded
+``seed + i`` and given the same actions: the vector env runs the same compiled step for each copy, so the
+comparison is exact (``np.array_equal``), which is well within "floating-point tolerance".
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import pneutele_gym  # noqa: F401
+from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv
+from pneutele_gym.scenarios import FunctionForce, FunctionOperator, Scenario, Spring
+
+SHORT = 0.03  # [s] 15 steps: several autoresets in a short test
+
+
+def make_vec(n: int, **kwargs) -> PneumaticTeleopVectorEnv:
+    venv = gym.make_vec("PneumaticTeleop-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(venv, PneumaticTeleopVectorEnv)
+    return venv
+
+
+def python_force_scenario() -> Scenario:
+    return Scenario(
+        FunctionOperator(force_fn=lambda t: 2.0 * np.sin(3.0 * t)),
+        Spring(800.0, contact=0.05) + FunctionForce(lambda t: 5.0 * np.cos(7.0 * t)),
+        start=0.04,
+    )
+
+
+def assert_same_as_singles(n: int, steps: int, seed: int, **kwargs) -> None:
+    """Step a vector env and n single envs (NEXT_STEP autoreset emulated) with the same random actions."""
+    venv = make_vec(n, **kwargs)
+    singles = [gym.make("PneumaticTeleop-v0", **kwargs) for _ in range(n)]
+    obs, info = venv.reset(seed=seed)
+    for i, env in enumerate(singles):
+        o, inf = env.reset(seed=seed + i)
+        assert np.array_equal(obs[i], o)
+        for key, value in inf.items():
+            np.testing.assert_array_equal(info[key][i], value)
+    rng = np.random.default_rng(seed)
+    pending_reset = np.zeros(n, dtype=bool)
+    resets = 0
+    for _ in range(steps):
+        actions = rng.uniform(-1.2, 1.2, (n, 1)).astype(np.float32)  # some outside the Box: clipped alike
+        obs, rew, term, trunc, info = venv.step(actions)
+        for i, env in enumerate(singles):
+            if pending_reset[i]:
+                o, inf = env.reset()
+                r, te, tr = 0.0, False, False
+                resets += 1
+            else:
+                o, r, te, tr, inf = env.step(actions[i])
+            pending_reset[i] = te or tr
+            assert np.array_equal(obs[i], o)
+            assert rew[i] == r and term[i] == te and trunc[i] == tr
+            for key, value in inf.items():
+                np.testing.assert_array_equal(info[key][i], value)
+                assert info["_" + key][i]
+    assert resets >= n  # the comparison crossed autoreset boundaries
+
+
+@pytest.mark.parametrize(
+    ("scenario", "mode"),
+    [("mixed", "residual"), ("mixed", "direct"), ("human-force", "residual"), ("paper-step", "direct")],
+)
+def test_trajectories_equal_single_envs_across_autoresets(scenario, mode):
+    assert_same_as_singles(3, 40, seed=7, scenario=scenario, action_mode=mode, episode_seconds=SHORT,
+                           reward_weights={"transparency": 0.5})
+
+
+def test_parallel_kernel_equals_single_envs():
+    """Enough copies for the threaded kernel (the tests above use the serial one)."""
+    assert_same_as_singles(PARALLEL_MIN_COPIES + 2, 20, seed=100, episode_seconds=SHORT)
+
+
+def test_python_force_functions_are_sampled_like_the_single_env():
+    assert_same_as_singles(2, 25, seed=3, scenario=python_force_scenario(), action_mode="direct",
+                           episode_seconds=SHORT)
+
+
+def test_make_vec_uses_the_native_env_by_default_and_follows_the_vector_conventions():
+    venv = gym.make_vec("PneumaticTeleop-v0", num_envs=4, episode_seconds=SHORT)
+    assert isinstance(venv, PneumaticTeleopVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert venv.observation_space.shape == (4, 15) and venv.action_space.shape == (4, 1)
+    obs, info = venv.reset(seed=0)
+    assert obs.shape == (4, 15) and obs.dtype == np.float32 and venv.observation_space.contains(obs)
+    obs, rew, term, trunc, info = venv.step(venv.action_space.sample())
+    assert rew.shape == term.shape == trunc.shape == (4,)
+    assert info["x_s"].shape == (4,) and info["_x_s"].all() and info["stop_hits"].dtype == np.int64
+    venv.close()
+
+
+def test_seeding_follows_sync_vector_env():
+    kwargs = {"scenario": "mixed", "episode_seconds": SHORT}
+    sync = gym.make_vec("PneumaticTeleop-v0", num_envs=3, vectorization_mode="sync", **kwargs)
+    native = make_vec(3, **kwargs)
+    for seed in (11, [4, 9, 2]):
+        assert np.array_equal(native.reset(seed=seed)[0], sync.reset(seed=seed)[0])
+    a = np.zeros((3, 1), np.float32)
+    for _ in range(20):  # None keeps each copy's generator, across autoresets too
+        assert np.array_equal(native.step(a)[0], sync.step(a)[0])
+    assert np.array_equal(native.reset()[0], sync.reset()[0])
+
+
+def test_reset_mask_resets_only_the_masked_copies():
+    venv = make_vec(3, scenario="soft-spring", episode_seconds=1.0)
+    first, _ = venv.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = venv.step(np.ones((3, 1), np.float32))
+    mask = np.array([False, True, False])
+    again, info = venv.reset(options={"reset_mask": mask})
+    assert np.array_equal(again[1], first[1]) and np.array_equal(again[[0, 2]], obs[[0, 2]])
+    assert info["_t"].tolist() == mask.tolist() and info["t"][1] == 0.0
+    assert venv.times.tolist() == pytest.approx([0.01, 0.0, 0.01])
+
+
+def test_bad_input_raises_value_errors_naming_the_problem():
+    venv = make_vec(2, episode_seconds=SHORT)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((2, 1)))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(2, 1\)"):
+        venv.step(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match=r"finite; copies \[1\]"):
+        venv.step(np.array([[0.0], [np.nan]]))
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(np.array([np.inf, 0.0]))
+    with pytest.raises(ValueError, match="list of 2 seeds"):
+        venv.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": np.ones(3, dtype=bool)})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        venv.reset(options={"bogus": 1})
+    with pytest.raises(ValueError, match="num_envs"):
+        make_vec(0)
+    with pytest.raises(ValueError, match="render_mode"):
+        make_vec(2, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="unknown scenario"):
+        make_vec(2, scenario="nope")
+
+
+def test_state_leaving_the_physical_range_names_the_copy():
+    venv = make_vec(2, episode_seconds=SHORT)
+    venv.reset(seed=0)
+    venv._x[1, 7] = 1.0e3  # master velocity [m/s] of copy 1: the master leaves every physical range
+    with pytest.raises(FloatingPointError, match=r"copy 1: observation '\w+' = .* left its bound"):
+        venv.step(np.zeros((2, 1), np.float32))
+
+
+def test_sb3_adapter_equals_dummy_vec_env_of_single_envs():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from pneutele_gym.envs.sb3_vec import SB3VecEnv
+
+    kwargs = {"scenario": "mixed", "episode_seconds": SHORT}
+    ours = SB3VecEnv(num_envs=3, info_keys=("e",), **kwargs)
+    ref = DummyVecEnv([lambda: gym.make("PneumaticTeleop-v0", **kwargs) for _ in range(3)])
+    ours.seed(5)
+    ref.seed(5)
+    assert np.array_equal(ours.reset(), ref.reset())
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(35):
+        actions = rng.uniform(-1.0, 1.0, (3, 1)).astype(np.float32)
+        obs, rew, done, infos = ours.step(actions)
+        obs_r, rew_r, done_r, infos_r = ref.step(actions)
+        assert np.array_equal(obs, obs_r) and np.array_equal(rew, rew_r) and np.array_equal(done, done_r)
+        for mine, theirs in zip(infos, infos_r, strict=True):
+            assert mine["TimeLimit.truncated"] == theirs["TimeLimit.truncated"] and mine["e"] == theirs["e"]
+            assert ("terminal_observation" in mine) == ("terminal_observation" in theirs)
+            if "terminal_observation" in theirs:
+                assert np.array_equal(mine["terminal_observation"], theirs["terminal_observation"])
+                ends += 1
+    assert ends >= 3
+    assert ours.get_attr("action_mode") == ["residual"] * 3
+
+
+def test_ppo_learns_a_few_hundred_steps_on_the_adapter_with_vec_normalize():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from pneutele_gym.envs.sb3_vec import SB3VecEnv
+
+    venv = VecNormalize(VecMonitor(SB3VecEnv(num_envs=4, scenario="soft-spring", episode_seconds=0.1)))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=512)
+    assert model.num_timesteps >= 512
+    assert len(model.ep_info_buffer) > 0  # episodes ended and were reset through the adapter
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (4, 1) and np.all(np.abs(action) <= 1.0)
