@@ -86,7 +86,7 @@ def test_numba_kernel_reports_blow_up():
     from pneutele_gym.stability import systems as S
 
     with pytest.raises(NonFiniteError) as info:
-        lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 200.0, dt=0.5, jacobian=S.lorenz_jacobian)
+        lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 200.0, dt=0.5, scale=[10.0] * 3)
     assert info.value.time < 200.0
     assert info.value.state.shape == (3,)
 

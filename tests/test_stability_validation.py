@@ -19,7 +19,7 @@ import pytest
 
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
 from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.flow import _flow_chunk, _inplace_jac, _inplace_rhs, rk4_tangent_matrix
+from pneutele_gym.stability.flow import _flow_chunk, _inplace_rhs, rk4_tangent_matrix
 
 
 def _np(fn):
@@ -28,8 +28,8 @@ def _np(fn):
 
 @pytest.fixture(scope="module")
 def lorenz_result():
-    return lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 210.0, dt=0.01, jacobian=S.lorenz_jacobian,
-                             t_transient=10.0)
+    # compiled kernel, Jacobian by scaled central differences inside the kernel
+    return lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 210.0, dt=0.01, t_transient=10.0, scale=[10.0] * 3)
 
 
 def test_lorenz_published_spectrum(lorenz_result):
@@ -49,15 +49,18 @@ def test_lorenz_published_spectrum(lorenz_result):
     assert abs(lam[0] - ref[0]) < 4 * lorenz_result.stderr[0] + 0.01
 
 
-def test_lorenz_finite_differences_agree_with_analytic(lorenz_result):
-    res = lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 210.0, dt=0.01, t_transient=10.0, scale=[10.0] * 3)
-    np.testing.assert_allclose(res.exponents, lorenz_result.exponents, atol=2e-3)
-    assert res.settings["jacobian"].startswith("finite differences")
+def test_lorenz_python_backend_analytic_jacobian(lorenz_result):
+    res = lyapunov_spectrum(_np(S.lorenz), [1.0, 1.0, 20.0], 110.0, dt=0.01, jacobian=_np(S.lorenz_jacobian),
+                            t_transient=10.0)
+    assert res.settings["backend"] == "python" and res.settings["jacobian"] == "analytic"
+    assert lorenz_result.settings["backend"] == "numba"
+    assert lorenz_result.settings["jacobian"].startswith("finite differences")
+    np.testing.assert_allclose(res.exponents, S.LORENZ_SPECTRUM, atol=0.1)
+    assert res.sum_exponents == pytest.approx(-(10.0 + 1.0 + 8.0 / 3.0), abs=1e-3)
 
 
 def test_partial_spectrum_matches_leading_exponents(lorenz_result):
-    res = lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 210.0, dt=0.01, jacobian=S.lorenz_jacobian,
-                            t_transient=10.0, k=1)
+    res = lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 210.0, dt=0.01, t_transient=10.0, scale=[10.0] * 3, k=1)
     assert res.exponents.shape == (1,)
     assert not res.full_spectrum and math.isnan(res.trace_mismatch)
     assert abs(res.exponents[0] - S.LORENZ_SPECTRUM[0]) < 0.05
@@ -86,34 +89,36 @@ def test_tangent_step_is_the_derivative_of_the_rk4_step():
     logs = np.zeros(3)
     # One step, no QR effect on Q other than normalisation: compare Q R with dphi.
     qq = q.copy()
-    st, _, _ = _flow_chunk(_inplace_rhs(S.lorenz), (), _inplace_jac(S.lorenz_jacobian), (), np.ones(3),
-                           np.full(3, 1e-5), 0, x, qq, h, 1, 1, logs, np.empty(3))
+    # the kernel as the fixture compiled it: Jacobian by central differences at every stage state
+    st, _, _ = _flow_chunk(_inplace_rhs(S.lorenz), (), None, (), np.full(3, 10.0), np.full(3, 6e-6), 0, x, qq, h,
+                           1, 1, logs, np.empty(3))
     assert st == 0
     np.testing.assert_allclose(x, rk4(x0), rtol=1e-14)
     # Rebuild the un-orthonormalised tangent from Q and the accumulated log-norms (R is upper triangular
     # with R_ii = exp(logs)); compare column spaces via the first column and the determinant.
     first = dphi[:, 0] / np.linalg.norm(dphi[:, 0])
-    np.testing.assert_allclose(qq[:, 0], first, atol=1e-8)
-    assert np.sum(logs) == pytest.approx(math.log(abs(np.linalg.det(dphi))), abs=1e-8)
-    assert logs[0] == pytest.approx(math.log(np.linalg.norm(dphi[:, 0])), abs=1e-8)
+    np.testing.assert_allclose(qq[:, 0], first, atol=1e-7)
+    assert np.sum(logs) == pytest.approx(math.log(abs(np.linalg.det(dphi))), abs=1e-7)
+    assert logs[0] == pytest.approx(math.log(np.linalg.norm(dphi[:, 0])), abs=1e-7)
     # The same RK4 formula with the Jacobian frozen at the start of the step is measurably different.
     frozen = rk4_tangent_matrix(np.asarray(S.lorenz_jacobian(x0)), h, 1)
     assert np.max(np.abs(frozen - dphi)) > 1e3 * np.max(np.abs(qq[:, 0] * np.exp(logs[0]) - dphi[:, 0]))
 
 
 def test_henon_published_spectrum():
-    res = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 100_000, jacobian=S.henon_jacobian, n_transient=1000)
+    res = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 100_000, n_transient=1000)  # compiled, differences
     ref = S.HENON_SPECTRUM
     assert abs(res.exponents[0] - ref[0]) < 0.004
     assert abs(res.exponents[1] - ref[1]) < 0.004
-    assert res.sum_exponents == pytest.approx(math.log(0.3), abs=1e-9)  # det DF = -b at every point
-    assert res.trace_average == pytest.approx(math.log(0.3), abs=1e-12)
+    assert res.settings["backend"] == "numba"
+    assert res.sum_exponents == pytest.approx(math.log(0.3), abs=1e-8)  # det DF = -b at every point
+    assert res.trace_average == pytest.approx(math.log(0.3), abs=1e-8)
     assert res.verdict == "chaotic"
     assert res.kaplan_yorke_dimension == pytest.approx(1 + ref[0] / abs(ref[1]), abs=0.005)
 
 
-def test_henon_python_backend_and_fd():
-    res = lyapunov_spectrum_map(_np(S.henon), [0.1, 0.1], 10_000, n_transient=100)
+def test_henon_python_backend_analytic():
+    res = lyapunov_spectrum_map(_np(S.henon), [0.1, 0.1], 10_000, jacobian=_np(S.henon_jacobian), n_transient=100)
     assert res.settings["backend"] == "python"
     assert abs(res.exponents[0] - S.HENON_SPECTRUM[0]) < 0.02
     assert res.sum_exponents == pytest.approx(math.log(0.3), abs=1e-6)
@@ -121,10 +126,9 @@ def test_henon_python_backend_and_fd():
 
 def test_henon_without_reorthonormalisation_is_wrong():
     """Control: QR only every 60 iterations lets both vectors collapse onto the unstable direction."""
-    good = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 6_000, jacobian=S.henon_jacobian, n_transient=100)
+    good = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 6_000, n_transient=100)
     assert abs(good.exponents[1] - S.HENON_SPECTRUM[1]) < 0.03
-    bad = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 6_000, jacobian=S.henon_jacobian, n_transient=100,
-                                qr_interval=60)
+    bad = lyapunov_spectrum_map(S.henon, [0.1, 0.1], 6_000, n_transient=100, qr_interval=60)
     assert abs(bad.exponents[1] - S.HENON_SPECTRUM[1]) > 0.1
 
 
