@@ -140,3 +140,25 @@ def test_real_env_residual_policy(paper_env):
     res = closed_loop_spectrum(env, SMCPolicy.for_env(env), t_final=0.2, n_records=10)
     assert res.settings["policy"] == "SMCPolicy"
     assert res.exponents.size == env.unwrapped.get_state().size
+
+
+def test_cli_closed_loop_writes_table_plot_and_json(tmp_path, capsys, paper_env):
+    import json
+
+    from pneutele_gym.stability.cli import main
+
+    png = tmp_path / "le.png"
+    out = tmp_path / "le.json"
+    assert main(["closed-loop", "--seconds", "0.1", "--out", str(png), "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "verdict:" in text and "lambda_i" in text
+    assert png.stat().st_size > 1000
+    data = json.loads(out.read_text())
+    assert len(data["exponents"]) == 10 and data["units"] == "1/s"
+
+
+def test_cli_without_target_prints_help(capsys):
+    from pneutele_gym.stability.cli import main
+
+    assert main([]) == 2
+    assert "closed-loop" in capsys.readouterr().out
