@@ -63,3 +63,26 @@ def test_bad_overrides_rejected():
         paper_closed_loop().rhs(np.zeros(8))
     with pytest.raises(ValueError, match="t_final"):
         paper_closed_loop().simulate(0.0)
+
+
+def test_jacobian_is_right_in_the_steep_range_of_tanh():
+    # at an equilibrium of eq. 40, S = 0 and tanh(a S) is steepest: a tiny pressure perturbation (1e-5 Pa moves
+    # a S by ~5e-6, well inside tanh's linear range) must agree with the Jacobian's pressure column
+    from pneutele_gym.stability.paper import equilibrium_probe
+
+    sys = paper_closed_loop()
+    x = equilibrium_probe(sys)
+    J = sys.jacobian(x)
+    d = np.zeros(9)
+    d[2] = 1e-5
+    fd = (sys.rhs(x + d) - sys.rhs(x - d)) / (2 * d[2])
+    np.testing.assert_allclose(J[:, 2], fd, rtol=1e-3, atol=1e-6 * np.abs(fd).max())
+
+
+def test_numba_system_matches_rhs():
+    sys = paper_closed_loop()
+    fn, args = sys.numba_system()
+    out = np.empty(9)
+    x = sys.x0 + np.array([1e-3, 0.01, 1e3, -1e3, 1e-5, 1e-6, 1e-7, 1e-4, 1e-3])
+    fn(x, *args, out)
+    np.testing.assert_array_equal(out, sys.rhs(x))

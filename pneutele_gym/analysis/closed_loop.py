@@ -56,15 +56,21 @@ def closed_loop_rhs(x, par, gains, scen, saturate, direction, stops, out, work):
 
 
 @njit(cache=True)
-def closed_loop_jacobian_fd(x, par, gains, scen, saturate, direction, stops, scales, jac):
-    """Central-difference Jacobian with per-state steps eps^(1/3) * max(|x_i|, scale_i)."""
+def closed_loop_rhs_out(x, par, gains, scen, saturate, direction, stops, work, out):
+    """:func:`closed_loop_rhs` with the output last: the ``rhs(x, *args, out)`` form of compiled solvers."""
+    closed_loop_rhs(x, par, gains, scen, saturate, direction, stops, out, work)
+
+
+@njit(cache=True)
+def closed_loop_jacobian_fd(x, par, gains, scen, saturate, direction, stops, scales, rel, jac):
+    """Central-difference Jacobian with per-state steps rel_j * max(|x_j|, scale_j)."""
     n = x.shape[0]
     fp = np.empty(n)
     fm = np.empty(n)
     work = np.empty((2, NX))
     xx = x.copy()
     for j in range(n):
-        h = 6.0e-6 * max(abs(x[j]), scales[j])
+        h = (x[j] + rel[j] * max(abs(x[j]), scales[j])) - x[j]
         xx[j] = x[j] + h
         closed_loop_rhs(xx, par, gains, scen, saturate, direction, stops, fp, work)
         xx[j] = x[j] - h
@@ -135,6 +141,7 @@ class PaperClosedLoop:
     _gains: np.ndarray = field(init=False, repr=False)
     _scen: np.ndarray = field(init=False, repr=False)
     _dir: int = field(init=False, repr=False)
+    _fd_rel: np.ndarray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_par", self.params.as_array())
@@ -170,8 +177,24 @@ class PaperClosedLoop:
                                False, out, np.empty((2, NX)))
         return float(u), float(S)
 
+    @property
+    def fd_steps(self) -> np.ndarray:
+        """Relative central-difference steps per state, chosen once where the quotients are stable.
+
+        One step for all states fails here: tanh(a S) with a = 1e4 is steep, and a relative step of 6e-6 on a
+        3e5 Pa pressure moves a S by about 10, which saturates the tanh and makes the fast mode look
+        unstable. The steps are picked by :func:`pneutele_gym.stability.jacobians.select_fd_steps` at an
+        equilibrium of eq. 40 (where S = 0 and tanh is steepest), see docs/stability.md.
+        """
+        if self._fd_rel is None:
+            from pneutele_gym.stability.paper import paper_fd_steps
+
+            object.__setattr__(self, "_fd_rel", np.asarray(paper_fd_steps(self), dtype=np.float64))
+        assert self._fd_rel is not None
+        return self._fd_rel
+
     def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """d rhs / dx at ``x`` (9 x 9) by scaled central differences (relative step 6e-6).
+        """d rhs / dx at ``x`` (9 x 9) by scaled central differences with the steps :attr:`fd_steps`.
 
         The right-hand side is not differentiable at the nonsmooth instants of Appendix 2 (x_2 = 0, the
         sonic/subsonic switch, x_5 = 0); there the difference quotient straddles the switch and returns a
@@ -179,8 +202,13 @@ class PaperClosedLoop:
         """
         jac = np.empty((9, 9))
         closed_loop_jacobian_fd(self._check(x), self._par, self._gains, self._scen, self.saturate, self._dir,
-                                False, self.state_scales, jac)
+                                False, self.state_scales, self.fd_steps, jac)
         return jac
+
+    def numba_system(self) -> tuple[Any, tuple[Any, ...]]:
+        """``(rhs, args)`` with a compiled ``rhs(x, *args, out)`` for compiled solvers (the stability evaluator)."""
+        return closed_loop_rhs_out, (self._par, self._gains, self._scen, self.saturate, self._dir, False,
+                                     np.empty((2, NX)))
 
     def simulate(self, t_final: float, h: float = 2.0e-6, every: int = 500, x0: np.ndarray | None = None):
         """RK4 trajectory: (times, states) sampled every ``every`` steps of size ``h`` [s]."""

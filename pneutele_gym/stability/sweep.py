@@ -86,15 +86,16 @@ def env_point(
     return float(res.exponents[0]), float(np.asarray(res.stderr)[0])
 
 
-def paper_point(*, t_final: float = 5.0, dt: float = 2e-5, t_transient: float = 0.0, **overrides: Any
-                ) -> tuple[float, float]:
-    """Largest exponent [1/s] and its standard error of eq. 31 with ``overrides`` (paper_closed_loop)."""
-    from pneutele_gym.analysis import paper_closed_loop
-    from pneutele_gym.stability.flow import lyapunov_spectrum
+def paper_point(*, t_final: float = 5000.0, dt: float = 1e-5, **overrides: Any) -> tuple[float, float]:
+    """Largest exponent [1/s] and its standard error of eq. 31 with ``overrides`` (paper_closed_loop).
 
-    sys = paper_closed_loop(**overrides)
-    res = lyapunov_spectrum(sys.rhs, sys.x0, t_final, jacobian=sys.jacobian, dt=dt, k=1,
-                            t_transient=t_transient, scale=sys.state_scales)
+    The same integration as the Table 2 reproduction (:func:`pneutele_gym.stability.paper.table2`): compiled
+    right-hand side, finite-difference steps chosen at an equilibrium, exact tangent once at rest.
+    """
+    from pneutele_gym.analysis import paper_closed_loop
+    from pneutele_gym.stability.paper import table2
+
+    res = table2(system=paper_closed_loop(**overrides), t_final=t_final, dt=dt, one_sided=False).result
     return float(res.exponents[0]), float(np.asarray(res.stderr)[0])
 
 
