@@ -205,3 +205,21 @@ def test_operator_override_starts_at_its_own_position():
     env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", operator="constant-force")
     _, info = env.reset(seed=0)
     assert info["x_m"] == 0.10  # a constant force has no start of its own: the scenario's is kept
+
+
+def test_set_time_and_set_state_replay_a_step_exactly():
+    env = gym.make("PneumaticTeleop-v0", scenario="human-force", action_mode="direct").unwrapped
+    env.reset(seed=2)
+    for _ in range(30):
+        env.step(np.array([0.1]))
+    s, t = env.get_state(), env.time
+    first = env.step(np.array([-0.4]))[0]
+    for _ in range(10):
+        env.step(np.array([0.7]))
+    env.set_time(t)
+    env.set_state(s)
+    assert np.array_equal(env.step(np.array([-0.4]))[0], first)
+    with pytest.raises(ValueError, match="sample time"):
+        env.set_time(0.0031)
+    with pytest.raises(ValueError, match="sample time"):
+        env.set_time(-0.002)

@@ -380,6 +380,21 @@ class PneumaticTeleopEnv(gym.Env):
         self._ctl[2] = arr[NX + 1]
         self._refresh_signals()
 
+    def set_time(self, t: float) -> None:
+        """Move the episode clock to the sample at time ``t`` [s] (a multiple of ``dt`` within the episode).
+
+        The state is kept; the SMC command and the observation are recomputed for the new time. Analysis code
+        (the stability evaluator) uses it with :meth:`set_state` to apply the map twice at the same instant.
+        """
+        t = float(t)
+        k = int(round(t / self.dt)) if math.isfinite(t) else -1
+        if not (0 <= k <= self.max_steps) or abs(k * self.dt - t) > 1e-9 * max(1.0, abs(t)):
+            raise ValueError(f"t must be a sample time k * {self.dt} s with 0 <= k <= {self.max_steps}, got {t!r}")
+        if self._real is None:
+            raise RuntimeError("call reset() before set_time()")
+        self._k = k
+        self._refresh_signals()
+
     def state_scales(self) -> np.ndarray:
         """Typical magnitude of each entry of :meth:`get_state` (for finite differences)."""
         return np.array([1e-3, 1e-2, 1e4, 1e4, 1e-5, 1e-5, 1e-3, 1e-2, 1e-5, 0.1])
