@@ -76,14 +76,26 @@ def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, directi
     v_s = x[X_VS]
     P1 = x[X_P1]
     P2 = x[X_P2]
-    delta = gains[G_DELTA]
     e = x_s - x[X_XM]
     ed = v_s - x[X_VM]
     edd = a_s - a_m
-    S = edd + 3.0 * delta * ed + 3.0 * delta * delta * e + delta**3 * int_e
     dF_ext = env_force_rate(t, x_s, v_s, a_s, scen) + dfe_extra
     dF_h = operator_force_rate(t, x[X_VM], a_m, scen) + dfh_extra
     jerk_m = (dF_h + par[P_K_fs] * dF_ext - par[P_b_m] * a_m - par[P_k_m] * x[X_VM]) / par[P_m_m]
+    return smc_core(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x[X_XV], par, gains, direction)
+
+
+@njit(cache=True, inline="always")
+def smc_core(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x_v, par, gains, direction):
+    """The control law from its signals (eqs. 14-21 with errata E4-E7): returns (u [V about neutral], S).
+
+    ``e, ed, edd``: error and its two derivatives; ``jerk_m``: the master's jerk; ``x_s, v_s, a_s``: the slave;
+    ``P1, P2``: chamber pressures; ``dF_ext``: rate of the external force; ``int_e``: integral of e; ``x_v``:
+    the spool position (read only with ``DIRECTION_SPOOL``). With ideal sensing the signals come from the
+    model (:func:`smc_command`); with sensors they come from the state estimator.
+    """
+    delta = gains[G_DELTA]
+    S = edd + 3.0 * delta * ed + 3.0 * delta * delta * e + delta**3 * int_e
     A = par[P_A]
     V1 = par[P_V0] + A * x_s
     V2 = par[P_V0] + A * (par[P_L] - x_s)
@@ -98,7 +110,7 @@ def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, directi
         - gains[G_K_RB] * math.tanh(gains[G_A] * S)
     )
     if direction == DIRECTION_SPOOL:
-        forward = x[X_XV] >= 0.0
+        forward = x_v >= 0.0
     else:
         forward = num >= 0.0
     phi1, phi2 = chamber_fluxes(P1, P2, forward, par)
