@@ -118,15 +118,23 @@ class PneumaticParams:
         g = self.gamma
         return math.sqrt(g / self.R * (2.0 / (g + 1.0)) ** ((g + 1.0) / (g - 1.0)))
 
+    @property
+    def sqrt_T(self) -> float:
+        """sqrt(T) [sqrt(K)] of the choked flow law (derived once here rather than in every flow evaluation)."""
+        return math.sqrt(self.T)
+
     def as_array(self) -> np.ndarray:
-        """Pack into the float64 array the compiled kernels read (layout: the ``P_*`` indices)."""
+        """Pack into the float64 array the compiled kernels read (layout: the ``P_*`` indices).
+
+        The fields, then the derived quantities ``gamma_bar`` and ``sqrt_T``.
+        """
         out = np.empty(N_PARAMS, dtype=np.float64)
         for name, idx in _INDEX.items():
-            out[idx] = getattr(self, name) if name != "gamma_bar" else self.gamma_bar
+            out[idx] = getattr(self, name)
         return out
 
 
-_ORDER = [f.name for f in fields(PneumaticParams)] + ["gamma_bar"]
+_ORDER = [f.name for f in fields(PneumaticParams)] + ["gamma_bar", "sqrt_T"]
 _INDEX = {name: i for i, name in enumerate(_ORDER)}
 N_PARAMS = len(_ORDER)
 # Index constants the kernels use (one line per field keeps the mapping greppable).
@@ -158,6 +166,7 @@ P_K_fs = _INDEX["K_fs"]
 P_n_sub = _INDEX["subsonic_exponent"]
 P_u_max = _INDEX["u_max"]
 P_gamma_bar = _INDEX["gamma_bar"]
+P_sqrt_T = _INDEX["sqrt_T"]
 
 
 @dataclass(frozen=True)

@@ -8,13 +8,14 @@ N single environments seeded ``seed, seed + 1, ..., seed + N - 1`` (gymnasium's 
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
-from numba import prange
+from numba import config, prange
 
 from pneutele_gym.envs.kernel import INFO_NAMES, N_INFO, N_SIG, copy_refresh, copy_step
 from pneutele_gym.envs.observation import N_OBS, OBS_NAMES
@@ -25,6 +26,14 @@ from pneutele_gym.scenarios.scenario import Realization
 
 #: Below this many stepping copies the serial kernel is used (starting the threads costs more than it saves).
 PARALLEL_MIN_COPIES = 8
+
+# numba's default threading layer here is OpenMP (tbb is not installed). OpenMP threads busy-wait between
+# parallel regions, and torch, imported first by stable-baselines3, loads its own OpenMP runtime that numba then
+# shares: on a machine whose cores are busy, one parallel step then cost 0.1 to 6 ms of spinning. numba's own
+# workqueue layer sleeps instead (tens of microseconds per step). Unless the user chose a layer, prefer tbb (if
+# installed), then workqueue. The layer is fixed at numba's first parallel launch in the process.
+if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    setattr(config, "THREADING_LAYER_PRIORITY", ["tbb", "workqueue", "omp"])  # noqa: B010 (not in the stubs)
 _I_HITS = INFO_NAMES.index("stop_hits")
 
 
@@ -278,11 +287,13 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         table[i, packed.shape[0]:] = 0.0
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
-        cols = self._info_rows.T.copy()
+        cols = self._info_rows.T.copy()  # one array per key: rows of a fresh array, so callers may keep them
+        masks = np.empty((N_INFO, self.num_envs), dtype=np.bool_)
+        masks[:] = True if mask is None else mask
         info: dict[str, Any] = {}
         for j, name in enumerate(INFO_NAMES):
             info[name] = cols[j].astype(np.int64) if j == _I_HITS else cols[j]
-            info["_" + name] = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask.copy()
+            info["_" + name] = masks[j]
         return info
 
     def _raise_outside(self, active: np.ndarray) -> None:

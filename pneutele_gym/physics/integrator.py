@@ -7,6 +7,8 @@ study in docs/numerics.md (``scripts/convergence_study.py``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -25,16 +27,18 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     ``ext`` has shape (2 n_sub + 1, 2): extra (F_h, F_ext) samples at the RK4 stage times
     t0 + j h/2 (j = 0 .. 2 n_sub). ``work`` is scratch of shape (5, NX).
 
-    Each substep evaluates the time profiles of the scenario once per distinct stage time (t, t + h/2,
-    t + h) and the right-hand side four times, at x, x + h/2 k1, x + h/2 k2 and x + h k3.
+    Each substep evaluates the right-hand side four times, at x, x + h/2 k1, x + h/2 k2 and x + h k3. The time
+    profiles of the scenario depend on time only: they are evaluated once per distinct stage time (t, t + h/2,
+    t + h; the end of a substep is, to the bit, usually the start of the next one).
     """
     h = dt / n_sub
     xt = work[4]
     hits = 0
+    t_loads = math.nan  # the stage time of the profile values a_t, h_t, r_t
+    a_t = h_t = r_t = 0.0
     for i in range(n_sub):
         t = t0 + i * h
         j = 2 * i
-        a_t = h_t = r_t = 0.0
         for s in range(4):  # stages at t, t + h/2, t + h/2, t + h
             if s == 0:
                 for q in range(NX):
@@ -44,9 +48,10 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
                 kp = work[s - 1]
                 for q in range(NX):
                     xt[q] = x[q] + c * kp[q]
-            if s != 2:  # the time profiles at the stage's time (stages 2 and 3 share theirs)
-                ts = t if s == 0 else (t + h if s == 3 else t + 0.5 * h)
+            ts = t if s == 0 else (t + h if s == 3 else t + 0.5 * h)
+            if ts != t_loads:
                 a_t, h_t, r_t = time_loads(ts, scen)
+                t_loads = ts
             e = j + (s + 1) // 2  # row of ext at this stage's time
             plant_rhs_at(xt, u_volts, par, scen, a_t, h_t, r_t, ext[e, 0], ext[e, 1], stops, work[s])
         k1 = work[0]

@@ -19,14 +19,14 @@ import math
 
 from numba import njit
 
-from pneutele_gym.params import P_C, P_T, P_b, P_gamma_bar, P_K_v, P_n_sub, P_P_a, P_P_s, P_tau, P_w
+from pneutele_gym.params import P_C, P_b, P_gamma_bar, P_K_v, P_n_sub, P_P_a, P_P_s, P_sqrt_T, P_tau, P_w
 
 
 @njit(cache=True, inline="always")
 def orifice_flux(p_up: float, p_down: float, par) -> float:
     """Mass flux per unit area [kg/(s m^2)] through the orifice from ``p_up`` to ``p_down`` (p_up >= p_down)."""
     b = par[P_b]
-    choked = par[P_C] * p_up * par[P_gamma_bar] / math.sqrt(par[P_T])
+    choked = par[P_C] * p_up * par[P_gamma_bar] / par[P_sqrt_T]
     r = p_down / p_up
     if r <= b:
         return choked
