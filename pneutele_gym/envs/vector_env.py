@@ -35,6 +35,7 @@ PARALLEL_MIN_COPIES = 8
 if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     setattr(config, "THREADING_LAYER_PRIORITY", ["tbb", "workqueue", "omp"])  # noqa: B010 (not in the stubs)
 _I_HITS = INFO_NAMES.index("stop_hits")
+_MASK_NAMES = tuple("_" + name for name in INFO_NAMES)
 
 
 @parallel_kernel
@@ -142,6 +143,12 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         #: The single environment that validates the options and draws each copy's scenario.
         self.template = PneumaticTeleopEnv(**kwargs)
         env = self.template
+        if env._realism is not None:
+            raise ValueError(
+                "sensors, estimator, a non-ideal channel and observe='estimated' are options of the single "
+                "environment (their Python loop does not run in the vector kernel); vectorize such environments "
+                "with gymnasium's SyncVectorEnv or AsyncVectorEnv"
+            )
         n = int(num_envs)
         self.num_envs = n
         self.render_mode = None
@@ -173,6 +180,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self._reals: list[Realization | None] = [None] * n
         self._python_copies: list[int] = []  # copies whose scenario has Python force functions
         self._autoreset = np.zeros(n, dtype=np.bool_)
+        self._all_copies = np.ones(n, dtype=np.bool_)
         self._started = False
 
     # ------------------------------------------------------------------ gymnasium API
@@ -218,12 +226,13 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         if arr.shape not in ((n, 1), (n,)):
             raise ValueError(f"actions must have shape ({n}, 1) (one action per copy), got shape {arr.shape}")
         arr = arr.reshape(n)
-        resetting = self._autoreset.copy()
-        active = ~resetting
-        bad = active & ~np.isfinite(arr)
-        if bad.any():
-            idx = np.flatnonzero(bad)
-            raise ValueError(f"actions must be finite; copies {idx[:10].tolist()} got {arr[idx[:10]].tolist()}")
+        resetting = self._autoreset  # copies whose episode ended: reset now instead of stepped
+        any_reset = bool(resetting.any())
+        active = ~resetting if any_reset else self._all_copies
+        if not np.isfinite(arr).all():
+            bad = np.flatnonzero(active & ~np.isfinite(arr))
+            if bad.size:
+                raise ValueError(f"actions must be finite; copies {bad[:10].tolist()} got {arr[bad[:10]].tolist()}")
         np.clip(arr, -1.0, 1.0, out=self._actions)  # documented: actions outside the Box are clipped
 
         for i in self._python_copies:
@@ -233,20 +242,21 @@ class PneumaticTeleopVectorEnv(VectorEnv):
                 sample_python_forces(real, self._ks[i] * self.dt, self.dt, self.template._stage_offsets,
                                      self._ext[i], self._dext[i])
         env = self.template
-        step = vector_step if int(active.sum()) >= PARALLEL_MIN_COPIES else vector_step_serial
+        n_active = n - int(resetting.sum()) if any_reset else n
+        step = vector_step if n_active >= PARALLEL_MIN_COPIES else vector_step_serial
         step(active, self._actions, self._ks, self._x, self._ctl, self._sig, self._obs, self._info_rows, self._rew,
              self._inside, env._par, env._gains, self._scen, self._xd, self._ext, self._dext, env._cfg, env.substeps,
              env._obs_offset, env._obs_scale, env._obs_low, env._obs_high, self._work)
-        self._ks[active] += 1
-        if not self._inside[active].all():
+        self._ks += active
+        if not self._inside.all():  # entries of copies that did not step stay True
             self._raise_outside(active)
-        truncated = active & (self._ks >= self.max_steps)
-        if resetting.any():
+        truncated = self._ks >= self.max_steps
+        if any_reset:
+            truncated &= active
             self._reset_copies(resetting)
             self._rew[resetting] = 0.0
         self._autoreset = truncated.copy()
-        terminated = np.zeros(n, dtype=np.bool_)
-        return self._obs.copy(), self._rew.copy(), terminated, truncated, self._info_dict(None)
+        return self._obs.copy(), self._rew.copy(), np.zeros(n, dtype=np.bool_), truncated, self._info_dict(None)
 
     def close_extras(self, **kwargs: Any) -> None:
         self.template.close()
@@ -287,13 +297,12 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         table[i, packed.shape[0]:] = 0.0
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
-        cols = self._info_rows.T.copy()  # one array per key: rows of a fresh array, so callers may keep them
+        cols = self._info_rows.T.copy()  # one row per key, of a fresh array: callers may keep what they get
         masks = np.empty((N_INFO, self.num_envs), dtype=np.bool_)
         masks[:] = True if mask is None else mask
-        info: dict[str, Any] = {}
-        for j, name in enumerate(INFO_NAMES):
-            info[name] = cols[j].astype(np.int64) if j == _I_HITS else cols[j]
-            info["_" + name] = masks[j]
+        info: dict[str, Any] = dict(zip(INFO_NAMES, cols, strict=True))
+        info["stop_hits"] = cols[_I_HITS].astype(np.int64)
+        info.update(zip(_MASK_NAMES, masks, strict=True))
         return info
 
     def _raise_outside(self, active: np.ndarray) -> None:

@@ -1,0 +1,403 @@
+"""Speed of PneumaticTeleop-v0 side by side with Gymnasium's own environments (issue 5), in one run.
+
+Measures
+
+* steps/s of ``gym.make(id)`` with random actions through the default wrappers, resetting at episode ends, for
+  ``PneumaticTeleop-v0`` (defaults: ``mixed`` scenario, default substeps), ``Pendulum-v1`` and ``CartPole-v1``;
+* env-steps/s of the natively vectorized environment (``gym.make_vec(..., vectorization_mode=
+  "vector_entry_point")``) at N = 1, 16, 256, 4096 copies, random actions, and the cost of a reset per copy;
+* the SMC policy's cost per step: ``SMCPolicy.predict`` on one observation, and the compiled law itself
+  (:func:`pneutele_gym.control.smc.smc_law`: the plant's right-hand side at the sample and the command);
+* numba's cache: a fresh process that imports the package and takes its first step, twice (the second must
+  find everything compiled; target < 2 s);
+
+and prints a table with the ratios PneumaticTeleop/Pendulum and vector@4096 against the 500,000 env-steps/s
+target. Each rate is the best of ``--repeats`` interleaved rounds of about ``--seconds`` each (the best round is
+the one least disturbed by other processes), in wall-clock time and in CPU time of this process (CPU time is
+what the machine's other users cannot take away; for the threaded vector env it sums over the threads).
+
+    .venv/bin/python scripts/bench.py            # full run, a few minutes
+    .venv/bin/python scripts/bench.py --quick    # a rough run in well under a minute
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
+from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES
+
+TARGET_VECTOR = 500_000.0  #: env-steps/s at N = 4096 (issue 5)
+TARGET_FIRST_STEP = 2.0  #: [s] second fresh process: import and first step
+VECTOR_SIZES = (1, 16, 256, 4096)
+
+
+@dataclass
+class Rate:
+    name: str
+    wall: float  #: steps/s, wall clock
+    cpu: float  #: steps/s, CPU time of this process
+    note: str = ""
+
+
+def best_of(rounds: list[tuple[float, float, int]]) -> tuple[float, float]:
+    """(best wall rate, best CPU rate) over rounds of (wall seconds, CPU seconds, steps)."""
+    return max(n / w for w, _, n in rounds), max(n / c for _, c, n in rounds)
+
+
+def timed(run: Callable[[], int]) -> tuple[float, float, int]:
+    w0, c0 = time.perf_counter(), time.process_time()
+    n = run()
+    return time.perf_counter() - w0, time.process_time() - c0, n
+
+
+def single_env_runner(env_id: str, seconds: float, **kwargs: Any) -> Callable[[], int]:
+    """A round of random steps through ``gym.make``'s default wrappers, resetting at episode ends."""
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(100):  # warm-up (compilation, caches)
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+
+    def run() -> int:
+        n = 0
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end:
+            for _ in range(200):
+                _, _, term, trunc, _ = env.step(env.action_space.sample())
+                if term or trunc:
+                    env.reset()
+            n += 200
+        return n
+
+    return run
+
+
+def vector_env_runner(num_envs: int, seconds: float) -> Callable[[], int]:
+    """A round of random steps of the native vector env (autoreset as it comes)."""
+    venv = gym.make_vec("PneumaticTeleop-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.action_space.seed(0)
+    venv.step(venv.action_space.sample())
+
+    def run() -> int:
+        n = 0
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end:
+            venv.step(venv.action_space.sample())
+            n += num_envs
+        return n
+
+    return run
+
+
+def reset_cost(num_envs: int) -> float:
+    """Wall seconds per copy of a full reset of the vector env (scenario draws in Python, then compiled)."""
+    venv = gym.make_vec("PneumaticTeleop-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    t0 = time.perf_counter()
+    venv.reset(seed=1)
+    return (time.perf_counter() - t0) / num_envs
+
+
+def smc_costs(seconds: float) -> dict[str, float]:
+    """Microseconds per ``SMCPolicy.predict`` call and per compiled SMC law evaluation, and of an env step."""
+    from numba import njit
+
+    from pneutele_gym.control.smc import SMCPolicy, smc_law
+
+    env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", action_mode="direct")
+    obs, _ = env.reset(seed=0)
+    policy = SMCPolicy("direct")
+    for _ in range(500):  # a state in motion, in contact with the spring
+        obs, *_ = env.step(policy.predict(obs)[0])
+    n = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(1000):
+            policy.predict(obs)
+        n += 1000
+    predict_us = (time.perf_counter() - t0) / n * 1e6
+
+    base: Any = env.unwrapped
+    x = base.get_state()[:8].copy()
+
+    @njit
+    def law_loop(x, int_e, par, gains, scen, dx, n):  # pragma: no cover (compiled)
+        acc = 0.0
+        for i in range(n):
+            u, s = smc_law(base_t + i * 1e-9, x, int_e, par, gains, scen, 0.0, 0.0, 0.0, 0.0, True, 0, dx)
+            acc += u
+        return acc
+
+    base_t = float(base.time)
+    args = (x, float(base.get_state()[8]), base._par, base._gains, base.realization.packed, np.zeros(8))
+    law_loop(*args, 10)
+    reps = 200_000
+    c0 = time.process_time()
+    law_loop(*args, reps)
+    law_us = (time.process_time() - c0) / reps * 1e6
+    n = 0
+    a = policy.predict(obs)[0]
+    c0 = time.process_time()
+    while time.process_time() - c0 < seconds:
+        for _ in range(200):
+            env.step(a)
+        n += 200
+    step_us = (time.process_time() - c0) / n * 1e6
+    return {"predict_us": predict_us, "law_us": law_us, "env_step_us": step_us}
+
+
+_FIRST_STEP_CODE = """
+import time
+t0, c0 = time.perf_counter(), time.process_time()
+import gymnasium as gym
+import numpy as np
+import pneutele_gym
+env = gym.make("PneumaticTeleop-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+t1 = time.perf_counter()
+venv = gym.make_vec("PneumaticTeleop-v0", num_envs=16, vectorization_mode="vector_entry_point")
+venv.reset(seed=0)
+venv.step(venv.action_space.sample())
+print(t1 - t0, time.perf_counter() - t0, time.process_time() - c0)
+"""
+
+
+def first_step_times() -> list[dict[str, float]]:
+    """Two fresh processes in a row: seconds to import and take a first single step and vector step (the first
+    process compiles whatever is not yet in numba's cache; the second must find everything there)."""
+    out = []
+    for _ in range(2):
+        w0 = time.perf_counter()
+        res = subprocess.run([sys.executable, "-c", _FIRST_STEP_CODE], capture_output=True, text=True, check=True)
+        total = time.perf_counter() - w0
+        single, vector, cpu = (float(v) for v in res.stdout.split())
+        out.append({"process_s": total, "single_first_step_s": single, "vector_first_step_s": vector,
+                    "vector_first_step_cpu_s": cpu})
+    return out
+
+
+def cpu_times() -> list[int] | None:
+    """The machine's aggregate CPU time counters (/proc/stat: user nice system idle iowait irq softirq steal)."""
+    try:
+        with open("/proc/stat") as fh:
+            return [int(v) for v in fh.readline().split()[1:9]]
+    except OSError:
+        return None
+
+
+def busy_fractions(before: list[int] | None, after: list[int] | None) -> dict[str, float]:
+    """Fractions of the machine's CPU time between two :func:`cpu_times` readings: used by processes (all of
+    them, ours included), idle, and stolen by the hypervisor (a virtual machine's cores shared with others)."""
+    if before is None or after is None:
+        return {}
+    d = [a - b for a, b in zip(after, before, strict=True)]
+    total = max(sum(d), 1)
+    return {"busy": (d[0] + d[1] + d[2] + d[5] + d[6]) / total, "idle": (d[3] + d[4]) / total, "steal": d[7] / total}
+
+
+def unit_costs() -> dict[str, float]:
+    """Nanoseconds of throughput per scalar operation on this machine (8 independent chains, so that latency
+    hides): division, square root, exp, sin and cos of one angle (what a harmonic costs), tanh."""
+    import math
+
+    from numba import njit
+
+    def chains(op: Callable[[float], float]) -> Callable[[int], float]:
+        @njit
+        def run(n: int) -> float:  # pragma: no cover (compiled)
+            a0, a1, a2, a3, a4, a5, a6, a7 = 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8
+            for _ in range(n):
+                a0, a1, a2, a3 = op(a0), op(a1), op(a2), op(a3)
+                a4, a5, a6, a7 = op(a4), op(a5), op(a6), op(a7)
+            return a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7
+
+        return run
+
+    ops = {
+        "div": njit(lambda a: 1.0 / (a + 1.0)),  # the add keeps the chain from settling; counted as free
+        "sqrt": njit(lambda a: math.sqrt(a + 1.0)),
+        "exp": njit(lambda a: math.exp(-a)),
+        "sincos": njit(lambda a: math.sin(a + 1.0) + math.cos(a + 1.0)),
+        "tanh": njit(lambda a: math.tanh(a + 1.0)),
+    }
+    out = {}
+    for name, op in ops.items():
+        run = chains(op)
+        run(10)
+        n = 200_000
+        best = float("inf")
+        for _ in range(3):
+            c0 = time.process_time()
+            run(n)
+            best = min(best, time.process_time() - c0)
+        out[name] = best / (8 * n) * 1e9
+    return out
+
+
+def harmonics(packed: np.ndarray) -> tuple[int, int, int]:
+    """Numbers of harmonics of a packed scenario's profiles A(t), H(t), R(t) (one sin and cos each)."""
+    from pneutele_gym.physics.loads import S_OFF_A, S_OFF_H, S_OFF_R
+
+    return tuple(int(packed[int(packed[off]) + 1]) for off in (S_OFF_A, S_OFF_H, S_OFF_R))  # type: ignore[return-value]
+
+
+def cost_model(num_envs: int, units: dict[str, float]) -> dict[str, Any]:
+    """Floating-point work of one env-step, counted from the code, at the machine's measured unit costs.
+
+    Per step: 4 n + 1 right-hand sides (n RK4 substeps, and one for the SMC and the signals), each with at least
+    11 divisions and one exp (+ a tanh and a division when a resistive force acts); the time profiles at >= 2 n + 2
+    distinct instants (stage times and the sample), one sin and cos per harmonic, plus their rates for the SMC;
+    the SMC's own ~16 divisions. Averaged over the copies of a vector env (default ``mixed`` scenario).
+    """
+    from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
+
+    venv = gym.make_vec("PneumaticTeleop-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    base: Any = venv.unwrapped
+    hs = np.array([harmonics(r.packed) for r in base.realizations])
+    n = DEFAULT_SUBSTEPS
+    n_rhs = 4 * n + 1
+    n_times = 2 * n + 2
+    h_total = hs.sum(axis=1).mean()
+    resistive = (hs[:, 2] > 0).mean()
+    counts = {
+        "div": n_rhs * (11 + resistive) + 16,
+        "sqrt": 0.0,  # only in the subsonic flow regime: not counted (lower bound)
+        "exp": float(n_rhs),
+        "sincos": n_times * h_total + hs[:, 0].mean() + hs[:, 1].mean() + 2 * hs[:, 2].mean(),
+        "tanh": n_rhs * resistive + 1,
+    }
+    work = {k: counts[k] * units[k] / 1e3 for k in counts}  # microseconds per env-step
+    total = sum(work.values())
+    return {
+        "harmonics_per_copy_mean": float(h_total), "harmonics_per_copy_max": int(hs.sum(axis=1).max()),
+        "counts_per_step": counts, "us_per_step": work, "floor_us_per_step": total,
+        "strict_bound_us_per_step": max(work.values()),
+    }
+
+
+def machine() -> dict[str, Any]:
+    from numba import get_num_threads
+
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {
+        "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "numba_threads": get_num_threads(),
+        "python": platform.python_version(),
+        "numpy": np.__version__, "gymnasium": gym.__version__, "load_average_before": [round(x, 2) for x in load],
+    }
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=2.0, help="length of one measuring round [s]")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per measurement (best is kept)")
+    ap.add_argument("--quick", action="store_true", help="short rounds, one repeat, no fresh-process check")
+    ap.add_argument("--json", help="also write the results to this JSON file")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.seconds, args.repeats = 0.5, 1
+    info = machine()
+    print(f"machine: {info}")
+
+    cached = [] if args.quick else first_step_times()
+
+    runners: dict[str, Callable[[], int]] = {
+        "PneumaticTeleop-v0": single_env_runner("PneumaticTeleop-v0", args.seconds),
+        "Pendulum-v1": single_env_runner("Pendulum-v1", args.seconds),
+        "CartPole-v1": single_env_runner("CartPole-v1", args.seconds),
+    }
+    for n in VECTOR_SIZES:
+        runners[f"vector N={n}"] = vector_env_runner(n, args.seconds)
+    rounds: dict[str, list[tuple[float, float, int]]] = {k: [] for k in runners}
+    stat0 = cpu_times()
+    for _ in range(args.repeats):  # interleaved, so that a disturbance hits every entry alike
+        for name, run in runners.items():
+            rounds[name].append(timed(run))
+    load = busy_fractions(stat0, cpu_times())
+    rates = {name: Rate(name, *best_of(r)) for name, r in rounds.items()}
+    threads = info["numba_threads"]
+    import numba
+
+    info["numba_threading_layer"] = numba.threading_layer()
+    smc = smc_costs(0.5 if args.quick else 1.0)
+    reset_us = reset_cost(256) * 1e6
+
+    units = unit_costs()
+    model = cost_model(256, units)
+
+    print()
+    print(f"while measuring, the machine's CPU time was {100 * load.get('busy', float('nan')):.0f} % busy, "
+          f"{100 * load.get('idle', float('nan')):.0f} % idle, {100 * load.get('steal', float('nan')):.0f} % "
+          "stolen by the hypervisor")
+    print(f"{'environment':<24}{'steps/s (wall)':>18}{'per CPU-second':>18}{'idle machine':>16}")
+    for r in rates.values():
+        parallel = r.name.startswith("vector") and int(r.name.split("=")[1]) >= PARALLEL_MIN_COPIES
+        idle = r.cpu * (threads if parallel else 1)
+        print(f"{r.name:<24}{r.wall:>18,.0f}{r.cpu:>18,.0f}{idle:>16,.0f}")
+    print("(per CPU-second: steps per second of CPU time this process got; idle machine: that rate times the")
+    print(f" threads that would run, {threads} for the vector env above N = {PARALLEL_MIN_COPIES - 1}, "
+          "i.e. perfect scaling)")
+    tele, pend = rates["PneumaticTeleop-v0"], rates["Pendulum-v1"]
+    vec = rates[f"vector N={VECTOR_SIZES[-1]}"]
+    ratios = {
+        "teleop_over_pendulum_wall": tele.wall / pend.wall,
+        "teleop_over_pendulum_cpu": tele.cpu / pend.cpu,
+        "vector4096_over_target_wall": vec.wall / TARGET_VECTOR,
+        "vector4096_over_target_idle": vec.cpu * threads / TARGET_VECTOR,
+        "vector4096_over_single_wall": vec.wall / tele.wall,
+    }
+    print()
+    print(f"PneumaticTeleop-v0 / Pendulum-v1:   {ratios['teleop_over_pendulum_wall']:.2f} (wall), "
+          f"{ratios['teleop_over_pendulum_cpu']:.2f} (CPU)   target >= 1.0")
+    print(f"vector N=4096 / 500,000 env-steps/s: {ratios['vector4096_over_target_wall']:.2f} (wall), "
+          f"{ratios['vector4096_over_target_idle']:.2f} (idle machine)   target >= 1.0")
+    print(f"vector N=4096 / single env:          {ratios['vector4096_over_single_wall']:.1f} (wall)")
+    print(f"vector env reset: {reset_us:,.0f} us per copy (drawing each copy's scenario in Python)")
+    print(f"SMC: SMCPolicy.predict {smc['predict_us']:.1f} us per call; compiled law {smc['law_us']:.2f} us per "
+          f"evaluation ({100 * smc['law_us'] / smc['env_step_us']:.1f} % of an env step of {smc['env_step_us']:.1f} us "
+          "CPU)")
+    w = model["us_per_step"]
+    print(f"work of one env-step (mixed, {model['harmonics_per_copy_mean']:.1f} harmonics per copy on average), "
+          f"at this machine's unit costs {', '.join(f'{k} {v:.1f} ns' for k, v in units.items())}:")
+    print("  " + ", ".join(f"{model['counts_per_step'][k]:.0f} {k} = {w[k]:.2f} us" for k in w)
+          + f"; floor {model['floor_us_per_step']:.2f} us -> at most "
+          f"{threads * 1e6 / model['floor_us_per_step']:,.0f} env-steps/s on {threads} cores "
+          f"(measured: {1e6 / vec.cpu:.2f} us per env-step)")
+    for i, c in enumerate(cached):
+        print(f"fresh process {i + 1}: import + first step {c['single_first_step_s']:.2f} s (single), "
+              f"{c['vector_first_step_s']:.2f} s (+ vector env, N=16; {c['vector_first_step_cpu_s']:.2f} s CPU); "
+              f"whole process {c['process_s']:.2f} s")
+    if cached:
+        ok = cached[-1]["vector_first_step_s"] < TARGET_FIRST_STEP
+        print(f"numba cache: second process steps within {cached[-1]['vector_first_step_s']:.2f} s "
+              f"({'meets' if ok else 'misses'} the {TARGET_FIRST_STEP:.0f} s target)")
+    result = {
+        "machine": info, "rates": {k: asdict(v) for k, v in rates.items()}, "ratios": ratios, "smc": smc,
+        "vector_reset_us_per_copy": reset_us, "fresh_processes": cached, "seconds": args.seconds,
+        "repeats": args.repeats, "machine_load_while_measuring": load, "unit_costs_ns": units, "cost_model": model,
+    }
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(result, fh, indent=2)
+    return result
+
+
+if __name__ == "__main__":
+    main()
