@@ -15,8 +15,11 @@ def known_trajectory(seconds=10.0):
     return t, x, 0.05 * w * np.sin(w * t), 0.05 * w * w * np.cos(w * t), -0.05 * w**3 * np.sin(w * t)
 
 
-def run(backend, z):
-    est = StateEstimator(DT, backend=backend)
+SMOOTH = EstimatorSettings(q_position=1.0e4)  # tuned for a slow, smooth signal (the default suits the rig's chatter)
+
+
+def run(backend, z, settings=SMOOTH):
+    est = StateEstimator(DT, settings, backend=backend)
     out = [est.reset(z[0])]
     out += [est.update(zk) for zk in z[1:]]
     return np.array(out), est
@@ -33,8 +36,11 @@ def measurements(seed=0):
 
 def test_compiled_filter_equals_filterpy_on_the_same_data():
     z, _ = measurements()
-    fast, e1 = run("numba", z)
-    ref, e2 = run("filterpy", z)
+    fast, e1 = run("numba", z, EstimatorSettings())
+    ref, e2 = run("filterpy", z, EstimatorSettings())
+    fast_s, _ = run("numba", z)
+    ref_s, _ = run("filterpy", z)
+    assert np.all(np.abs(fast_s - ref_s) <= 1e-8 * np.abs(ref_s).max(axis=0))
     # same operations, different summation order (numpy's BLAS vs loops): agreement to rounding, judged
     # against each signal's own magnitude because the signals cross zero
     scale = np.abs(ref).max(axis=0)

@@ -49,7 +49,7 @@ from pneutele_gym.params import (
     P_m_m,
     P_w,
 )
-from pneutele_gym.physics.loads import env_force_rate, operator_force_rate
+from pneutele_gym.physics.loads import S_FM_HELD, env_force_rate, operator_force_rate
 from pneutele_gym.physics.plant import plant_rhs
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV
 from pneutele_gym.physics.valve import chamber_fluxes
@@ -66,6 +66,22 @@ _PX_FLOOR = 1.0
 
 
 @njit(cache=True, inline="always")
+def model_rates(t, x, dx, par, scen, dfh_extra, dfe_extra):
+    """(master jerk [m/s^3], dF_ext/dt [N/s]) from the model at the sample (ideal sensing), given ``dx``.
+
+    The master's jerk differentiates eq. 1: (dF_h/dt + dF_m/dt - b_m xdd_m - k_m xd_m) / m_m, with
+    dF_m/dt = K_fs dF_ext/dt, or 0 while a communication channel holds the rendered force.
+    """
+    a_s = dx[X_VS]
+    a_m = dx[X_VM]
+    dF_ext = env_force_rate(t, x[X_XS], x[X_VS], a_s, scen) + dfe_extra
+    dF_h = operator_force_rate(t, x[X_VM], a_m, scen) + dfh_extra
+    dF_m = par[P_K_fs] * dF_ext if scen[S_FM_HELD] == 0.0 else 0.0
+    jerk_m = (dF_h + dF_m - par[P_b_m] * a_m - par[P_k_m] * x[X_VM]) / par[P_m_m]
+    return jerk_m, dF_ext
+
+
+@njit(cache=True, inline="always")
 def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, direction):
     """:func:`smc_law` given ``dx``, the plant's dx/dt at ``x`` and zero command (as :func:`smc_law`
     computes it first): returns (u [V about neutral], S [m/s^2]). Callers that already evaluated the
@@ -79,9 +95,7 @@ def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, directi
     e = x_s - x[X_XM]
     ed = v_s - x[X_VM]
     edd = a_s - a_m
-    dF_ext = env_force_rate(t, x_s, v_s, a_s, scen) + dfe_extra
-    dF_h = operator_force_rate(t, x[X_VM], a_m, scen) + dfh_extra
-    jerk_m = (dF_h + par[P_K_fs] * dF_ext - par[P_b_m] * a_m - par[P_k_m] * x[X_VM]) / par[P_m_m]
+    jerk_m, dF_ext = model_rates(t, x, dx, par, scen, dfh_extra, dfe_extra)
     return smc_core(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x[X_XV], par, gains, direction)
 
 

@@ -18,7 +18,7 @@ from pneutele_gym.control.smc import DIRECTION_COMMAND, smc_command
 from pneutele_gym.params import P_K_fs, P_u_max
 from pneutele_gym.physics.integrator import rk4_period
 from pneutele_gym.physics.jit import kernel
-from pneutele_gym.physics.loads import env_force_at, profile_value, time_loads
+from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE, env_force_at, profile_value, time_loads
 from pneutele_gym.physics.plant import plant_rhs_at
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 
@@ -70,7 +70,7 @@ def fill_signals(t, x, int_e, par, gains, scen, fh_x, fe_x, dfh_x, dfe_x, direct
     sig[_S_VM] = x[X_VM]
     sig[_S_AM] = dx[X_VM]
     sig[_S_FEXT] = F_ext
-    sig[_S_FM] = par[P_K_fs] * F_ext
+    sig[_S_FM] = par[P_K_fs] * F_ext if scen[S_FM_HELD] == 0.0 else scen[S_FM_VALUE]
     sig[_S_FH] = F_h
     sig[_S_FENVM] = env_force_at(x[X_XM], x[X_VM], h_t, r_t, scen) + fe_x
     sig[_S_URAW] = u_raw

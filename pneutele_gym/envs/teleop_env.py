@@ -9,8 +9,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pneutele_gym.envs.channel import Channel
 from pneutele_gym.envs.kernel import INFO_NAMES, N_INFO, N_SIG, copy_refresh, copy_step, step_config
 from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_bounds, obs_offset_scale
+from pneutele_gym.envs.realism import RealisticLoop
+from pneutele_gym.estimation import EstimatorSettings, SensorModel
 from pneutele_gym.params import PneumaticParams, SMCGains, check_nonnegative, check_positive
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 from pneutele_gym.physics.state import NX, X_XM, X_XS
@@ -144,6 +147,13 @@ class PneumaticTeleopEnv(gym.Env):
       the spring and its contact, the haptic handle with the operator's intended position, and arrows for F_ext
       and the rendered force F_m. Needs pygame (``pip install pneutele-gym[render]``).
 
+    * ``sensors``: a ``pneutele_gym.estimation.SensorModel`` (noise and quantization of positions, pressures and
+      force): the SMC then runs on Kalman-filter estimates (``estimator``: ``EstimatorSettings``) instead of the
+      true state. ``channel``: a ``pneutele_gym.envs.channel.Channel`` (delay, jitter, packet loss, both
+      directions; default ideal). ``observe``: ``"true"`` (default) or ``"estimated"`` (the controller's view).
+      See docs/estimation.md. With any of these, ``get_state`` also holds the channel's contents, and it refuses
+      when the loop is random (sensor noise, jitter, loss).
+
     ``info`` carries the raw physical signals at the end of the step (SI units, volts for commands):
     ``t, x_m, x_s, v_m, v_s, a_m, a_s, P1, P2, x_v, z, F_ext, F_m, F_h, F_env_master, u_smc, u_smc_raw,
     u_applied, S, int_e, e, x_d, stop_hits`` (``u_*`` in 0-10 V, ``u_smc_raw`` before saturation, ``x_d``
@@ -168,6 +178,10 @@ class PneumaticTeleopEnv(gym.Env):
         gains: SMCGains | None = None,
         substeps: int = DEFAULT_SUBSTEPS,
         render_mode: str | None = None,
+        sensors: SensorModel | None = None,
+        estimator: EstimatorSettings | None = None,
+        channel: Channel | None = None,
+        observe: str = "true",
     ) -> None:
         self.scenario = make_scenario(scenario)
         self.operator_override = None if operator is None else make_operator(operator)
@@ -225,11 +239,21 @@ class PneumaticTeleopEnv(gym.Env):
         self._stage_offsets = np.arange(2 * self.substeps + 1) * (0.5 * self.dt / self.substeps)
         self._k = 0
         self._real: Realization | None = None
+        self._packed = np.zeros(0)
+        if channel is not None and not isinstance(channel, Channel):
+            raise TypeError(f"channel must be a Channel or None, got {type(channel).__name__}")
+        self.channel = channel if channel is not None else Channel()
+        self.sensors = sensors
+        if estimator is not None and sensors is None:
+            raise ValueError("estimator settings need sensors=SensorModel(...)")
+        realistic = sensors is not None or not self.channel.is_ideal or observe != "true"
+        self._realism = RealisticLoop(self, sensors, estimator, self.channel, observe) if realistic else None
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._real = self.draw_realization(self.np_random)
+        self._packed = self._real.packed if self._realism is None else self._real.packed.copy()
         self._x[:] = self._real.initial_state
         self._xd = pack_intended(self._real)
         self._ctl[:] = 0.0
@@ -238,6 +262,8 @@ class PneumaticTeleopEnv(gym.Env):
         self._ext[:] = 0.0
         self._dext[:] = 0.0
         self._refresh_signals()
+        if self._realism is not None:
+            self._realism.reset()
         info = self._info()
         self._last_info = info
         if self.render_mode == "human":
@@ -262,12 +288,14 @@ class PneumaticTeleopEnv(gym.Env):
             self._sample_python_forces(self._k * self.dt)
         reward, inside = copy_step(
             a, self._k, self._x, self._ctl, self._sig, self._obs, self._info_row, self._par, self._gains,
-            self._real.packed, self._xd, self._ext, self._dext, self._cfg, self.substeps, self._obs_offset,
+            self._packed, self._xd, self._ext, self._dext, self._cfg, self.substeps, self._obs_offset,
             self._obs_scale, self._obs_low, self._obs_high, self._work,
         )
         self._k += 1
         if not inside:
             self._raise_outside()
+        if self._realism is not None:
+            self._realism.update()
         truncated = self._k >= self.max_steps
         info = self._info()
         self._last_info = info
@@ -341,12 +369,14 @@ class PneumaticTeleopEnv(gym.Env):
         if self._real.has_python_forces:
             self._sample_python_forces(self._k * self.dt - self.dt)  # puts the samples at t in the last row
         copy_refresh(self._k, self._x, self._ctl, self._sig, self._obs, self._info_row, self._par, self._gains,
-                     self._real.packed, self._xd, self._ext, self._dext, self._cfg, self._obs_offset, self._obs_scale,
+                     self._packed, self._xd, self._ext, self._dext, self._cfg, self._obs_offset, self._obs_scale,
                      self._work)
 
     def _info(self) -> dict[str, Any]:
         info = dict(zip(INFO_NAMES, self._info_row.tolist(), strict=True))
         info["stop_hits"] = int(info["stop_hits"])
+        if self._realism is not None:
+            info = self._realism.info(info)
         return info
 
     # ------------------------------------------------------------------ state access (analysis)
@@ -364,14 +394,19 @@ class PneumaticTeleopEnv(gym.Env):
 
     def get_state(self) -> np.ndarray:
         """A copy of the sampled closed loop's state: plant (x_s, v_s, P1, P2, x_v, z, x_m, v_m), then the
-        controller's integral of e [m s] and the last applied command [V about neutral]."""
-        return np.concatenate([self._x, [self._ctl[0], self._ctl[2]]])
+        controller's integral of e [m s] and the last applied command [V about neutral]; with a constant-delay
+        channel, then the payloads in flight (master signals x_m, v_m, a_m, j_m per sample to the slave, then the
+        forces to the master). Not available with sensor noise or a random channel (the loop is random)."""
+        if self._realism is None:
+            return np.concatenate([self._x, [self._ctl[0], self._ctl[2]]])
+        return np.concatenate([self._x, [self._realism.int_e, self._ctl[2]], self._realism.extra_state()])
 
     def set_state(self, state: np.ndarray) -> None:
         """Restore a state from :meth:`get_state` at the present time (SMC and observation recomputed)."""
         arr = np.asarray(state, dtype=np.float64)
-        if arr.shape != (NX + 2,):
-            raise ValueError(f"state must have shape ({NX + 2},), got {arr.shape}")
+        n = NX + 2 + (0 if self._realism is None else self._realism.extra_scales().size)
+        if arr.shape != (n,):
+            raise ValueError(f"state must have shape ({n},), got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"state must be finite, got {arr!r}")
         self._x[:] = arr[:NX]
@@ -379,6 +414,8 @@ class PneumaticTeleopEnv(gym.Env):
         self._ctl[1] = self._x[X_XS] - self._x[X_XM]
         self._ctl[2] = arr[NX + 1]
         self._refresh_signals()
+        if self._realism is not None:
+            self._realism.set_extra_state(arr[NX], arr[NX + 2:])
 
     def set_time(self, t: float) -> None:
         """Move the episode clock to the sample at time ``t`` [s] (a multiple of ``dt`` within the episode).
@@ -397,7 +434,8 @@ class PneumaticTeleopEnv(gym.Env):
 
     def state_scales(self) -> np.ndarray:
         """Typical magnitude of each entry of :meth:`get_state` (for finite differences)."""
-        return np.array([1e-3, 1e-2, 1e4, 1e4, 1e-5, 1e-5, 1e-3, 1e-2, 1e-5, 0.1])
+        base = np.array([1e-3, 1e-2, 1e4, 1e4, 1e-5, 1e-5, 1e-3, 1e-2, 1e-5, 0.1])
+        return base if self._realism is None else np.concatenate([base, self._realism.extra_scales()])
 
     def observe(self) -> np.ndarray:
         """The observation of the present state."""

@@ -113,7 +113,7 @@ class EstimatorSettings:
     measurement standard deviations the filters assume (match the sensor model's).
     """
 
-    q_position: float = 1.0e4
+    q_position: float = 1.0e9
     q_force: float = 1.0e6
     position_sigma: float = 2.0e-6
     force_sigma: float = 0.1

@@ -34,7 +34,9 @@ S_V_REF = 6  #: velocity scale of the resistive/assistive force [m/s]
 S_OFF_A = 7  #: offset of the operator's time profile A(t)
 S_OFF_H = 8  #: offset of the direct environment force H(t)
 S_OFF_R = 9  #: offset of the resistive magnitude R(t)
-S_HEADER = 10
+S_FM_HELD = 10  #: 1.0: the rendered force F_m is the held value S_FM_VALUE (a communication channel delivers it)
+S_FM_VALUE = 11  #: the held rendered force [N] when S_FM_HELD is set
+S_HEADER = 12
 
 
 @njit(cache=True, inline="always")

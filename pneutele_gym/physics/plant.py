@@ -28,7 +28,7 @@ from pneutele_gym.params import (
     P_m_m,
 )
 from pneutele_gym.physics.friction import lugre
-from pneutele_gym.physics.loads import env_force_at, operator_force_at, time_loads
+from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE, env_force_at, operator_force_at, time_loads
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.physics.valve import mass_flows, spool_rate
 
@@ -71,7 +71,9 @@ def plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops
     dx[X_Z] = dz
     F_h = operator_force_at(x_m, v_m, a_t, scen) + fh_extra
     dx[X_XM] = v_m
-    dx[X_VM] = (F_h + par[P_K_fs] * F_ext - par[P_b_m] * v_m - par[P_k_m] * x_m) / par[P_m_m]
+    # the rendered force F_m = K_fs F_ext (eq. 23), or the value a communication channel delivered and holds
+    F_m = par[P_K_fs] * F_ext if scen[S_FM_HELD] == 0.0 else scen[S_FM_VALUE]
+    dx[X_VM] = (F_h + F_m - par[P_b_m] * v_m - par[P_k_m] * x_m) / par[P_m_m]
     return F_ext, F_h, F_f
 
 

@@ -14,7 +14,8 @@ backend. Two point functions ship:
 * ``"env"`` (:func:`env_point`): the sampled closed loop of ``PneumaticTeleop-v0`` under SMC (or a residual
   policy loaded from a path), via :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`. A parameter
   name may be an SMC gain (``delta``, ``K_rb``, ``a``), any ``PneumaticParams`` field, ``stiffness`` or
-  ``contact`` of the scenario's spring, or an environment option such as ``residual_scale``.
+  ``contact`` of the scenario's spring, a constant channel delay [s] (``delay`` for both directions,
+  ``delay_to_slave``, ``delay_to_master``), or an environment option such as ``residual_scale``.
 * ``"paper"`` (:func:`paper_point`): the continuous closed loop of eq. 31 with keyword overrides
   (``paper_closed_loop(**overrides)``), via :func:`~pneutele_gym.stability.flow.lyapunov_spectrum`.
 """
@@ -37,6 +38,7 @@ BACKENDS = ("serial", "processes", "ray")
 _GAIN_NAMES = {f.name for f in dataclasses.fields(SMCGains)}
 _PARAM_NAMES = {f.name for f in dataclasses.fields(PneumaticParams)}
 _SPRING_NAMES = {"stiffness", "contact"}
+_DELAY_NAMES = {"delay", "delay_to_slave", "delay_to_master"}  # [s], constant delays of the channel
 
 
 def env_point(
@@ -59,7 +61,14 @@ def env_point(
     gains = {k: v for k, v in values.items() if k in _GAIN_NAMES}
     params = {k: v for k, v in values.items() if k in _PARAM_NAMES}
     spring = {k: v for k, v in values.items() if k in _SPRING_NAMES}
-    options = {k: v for k, v in values.items() if k not in _GAIN_NAMES | _PARAM_NAMES | _SPRING_NAMES}
+    delays = {k: v for k, v in values.items() if k in _DELAY_NAMES}
+    options = {k: v for k, v in values.items() if k not in _GAIN_NAMES | _PARAM_NAMES | _SPRING_NAMES | _DELAY_NAMES}
+    if delays:
+        from pneutele_gym.envs.channel import Channel
+
+        d = delays.get("delay", 0.0)
+        options["channel"] = Channel(delay_to_slave=delays.get("delay_to_slave", d),
+                                     delay_to_master=delays.get("delay_to_master", d))
     scen = make_scenario(scenario)
     if spring:
         env0 = scen.environment

@@ -1,0 +1,201 @@
+"""Sensors, state estimation and the communication channel around the compiled step (single env).
+
+With ``sensors=`` and/or a non-ideal ``channel=``, the SMC no longer reads the true plant state. Every 2 ms:
+
+1. the instruments measure x_s, x_m, P1, P2 and F_ext (:class:`~pneutele_gym.estimation.SensorModel`, with the
+   environment's seeded ``np_random``);
+2. a Kalman filter (:class:`~pneutele_gym.estimation.StateEstimator`) turns the positions into velocities,
+   accelerations and the master's jerk, and the force into its rate; without sensors the exact sampled signals
+   are used instead;
+3. the master's signals travel to the slave controller and the force travels back through the
+   :class:`~pneutele_gym.envs.channel.Channel` (delay, jitter, loss; the receiver holds the newest packet);
+4. the SMC law (:func:`pneutele_gym.control.smc.smc_core`) runs on what the slave controller has, with its
+   own integral of the error; the master renders K_fs times the force it received, held for the period.
+
+The observation then carries that controller's command, sliding variable and integral of e (``u_smc``, ``S``,
+``int_e``); with ``observe="estimated"`` its other entries are the controller's view too (estimates and what the
+channel delivered; the unmeasured spool entry is K_v u_prev, where the last command sends it). Rewards and
+``info`` stay on the true state; ``info["u_smc"]``, ``S``, ``int_e`` and ``F_m`` are the controller's and the
+rendered force, and ``info`` gains the controller's view (``x_s_est``, ``v_s_est``, ``a_s_est``, ``x_m_est``,
+``v_m_est``, ``a_m_est``, ``j_m_est``, ``dF_ext_est``). The natively vectorized environment does not run this
+loop and rejects these options.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates, smc_core
+from pneutele_gym.envs.channel import Channel, Link
+from pneutele_gym.envs.observation import OBS_INDEX
+from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
+from pneutele_gym.params import P_K_fs, P_K_v, P_u_max
+from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE
+from pneutele_gym.physics.plant import plant_rhs
+from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS
+
+OBSERVE_MODES = ("true", "estimated")
+_MASTER = slice(3, 7)  # x_m, v_m, a_m, j_m in the estimate vector
+
+
+@njit(cache=True)
+def true_signals(t, x, par, scen, fh_x, fe_x, dfh_x, dfe_x, dx, out):
+    """The exact sampled signals in the estimator's layout (``EST_NAMES``): what ideal sensors deliver."""
+    F_ext, _, _ = plant_rhs(t, x, 0.0, par, scen, fh_x, fe_x, True, dx)
+    jerk_m, dF_ext = model_rates(t, x, dx, par, scen, dfh_x, dfe_x)
+    out[0] = x[X_XS]
+    out[1] = x[X_VS]
+    out[2] = dx[X_VS]
+    out[3] = x[X_XM]
+    out[4] = x[X_VM]
+    out[5] = dx[X_VM]
+    out[6] = jerk_m
+    out[7] = x[X_P1]
+    out[8] = x[X_P2]
+    out[9] = F_ext
+    out[10] = dF_ext
+
+
+class RealisticLoop:
+    """The measured, estimated and transmitted signals of one environment (see the module docstring)."""
+
+    def __init__(self, env: Any, sensors: SensorModel | None, estimator: EstimatorSettings | None,
+                 channel: Channel, observe: str) -> None:
+        if sensors is not None and not isinstance(sensors, SensorModel):
+            raise TypeError(f"sensors must be a SensorModel or None, got {type(sensors).__name__}")
+        if estimator is not None and not isinstance(estimator, EstimatorSettings):
+            raise TypeError(f"estimator must be an EstimatorSettings or None, got {type(estimator).__name__}")
+        if observe not in OBSERVE_MODES:
+            raise ValueError(f"observe must be one of {OBSERVE_MODES}, got {observe!r}")
+        self.env = env
+        self.sensors = sensors
+        self.channel = channel
+        self.observe = observe
+        if sensors is not None and estimator is None:
+            estimator = EstimatorSettings(position_sigma=max(sensors.position_noise, 0.3 * sensors.position_resolution,
+                                                             1e-9),
+                                          force_sigma=max(sensors.force_noise, 0.3 * sensors.force_resolution, 1e-6))
+        self.estimator = None if sensors is None else StateEstimator(env.dt, estimator)
+        self.to_slave = Link(channel.delay_to_slave, channel.jitter, channel.loss, env.dt)
+        self.to_master = Link(channel.delay_to_master, channel.jitter, channel.loss, env.dt)
+        self.truth = np.zeros(len(EST))
+        self.view = np.zeros(len(EST))  # what the slave controller has (master part after the channel)
+        self.int_e = 0.0
+        self.e_prev = 0.0
+        self.u_smc = 0.0
+        self.S = 0.0
+        self._dx = np.zeros(8)
+
+    # ------------------------------------------------------------------ per sample
+    def _measure_and_estimate(self) -> np.ndarray:
+        env = self.env
+        fh = fe = 0.0
+        if env._real.has_python_forces:
+            fh, fe = env._ext[-1]
+        true_signals(env._k * env.dt, env._x, env._par, env._packed, fh, fe, env._dext[0], env._dext[1],
+                     self._dx, self.truth)
+        if self.estimator is None:
+            return self.truth.copy()
+        t = self.truth
+        assert self.sensors is not None
+        z = self.sensors.measure(np.array([t[0], t[3], t[7], t[8], t[9]]), env.np_random)
+        return self.estimator.update(z) if self._started else self.estimator.reset(z)
+
+    def reset(self) -> None:
+        env = self.env
+        env._packed[S_FM_HELD] = 1.0
+        self._started = False
+        est = self._measure_and_estimate()
+        self._started = True
+        self.to_slave.reset(est[_MASTER], env._k)
+        self.to_master.reset(np.array([est[EST["F_ext"]]]), env._k)
+        self.int_e = 0.0
+        self.e_prev = est[EST["x_s"]] - est[EST["x_m"]]
+        self._control(est, first=True)
+
+    def update(self) -> None:
+        """After the plant reached the present sample: measure, estimate, transmit, control, render."""
+        self._control(self._measure_and_estimate(), first=False)
+
+    def _control(self, est: np.ndarray, first: bool) -> None:
+        env = self.env
+        rng = env.np_random
+        k = env._k
+        view = est.copy()
+        view[_MASTER] = self.to_slave.transmit(k, est[_MASTER], rng)
+        force = self.to_master.transmit(k, np.array([est[EST["F_ext"]]]), rng)
+        env._packed[S_FM_VALUE] = env._par[P_K_fs] * float(force[0])
+        e = view[EST["x_s"]] - view[EST["x_m"]]
+        if not first:
+            self.int_e += 0.5 * env.dt * (self.e_prev + e)
+        self.e_prev = e
+        u, S = smc_core(
+            e, view[EST["v_s"]] - view[EST["v_m"]], view[EST["a_s"]] - view[EST["a_m"]], view[EST["j_m"]],
+            view[EST["x_s"]], view[EST["v_s"]], view[EST["a_s"]], view[EST["P1"]], view[EST["P2"]],
+            view[EST["dF_ext"]], self.int_e, 0.0, env._par, env._gains, DIRECTION_COMMAND,
+        )
+        umax = env._par[P_u_max]
+        self.u_smc = min(max(u, -umax), umax)
+        self.S = S
+        self.view = view
+        self._apply()
+
+    def _apply(self) -> None:
+        """Put the controller's command (and view) into the env's signals and observation."""
+        from pneutele_gym.envs.kernel import SIG
+
+        env = self.env
+        env._sig[SIG["u_smc"]] = self.u_smc
+        env._sig[SIG["F_m"]] = env._packed[S_FM_VALUE]
+        o = env._obs
+        off, sc = env._obs_offset, env._obs_scale
+        i = OBS_INDEX
+        # the controller's own internals replace those of the ideal-sensing SMC the kernel evaluated
+        for name, val in (("u_smc", self.u_smc), ("S", self.S), ("int_e", self.int_e)):
+            o[i[name]] = (val - off[i[name]]) / sc[i[name]]
+        if self.observe == "estimated":
+            v = self.view
+            vals = {
+                "e": v[EST["x_s"]] - v[EST["x_m"]], "e_dot": v[EST["v_s"]] - v[EST["v_m"]], "x_m": v[EST["x_m"]],
+                "v_m": v[EST["v_m"]], "a_m": v[EST["a_m"]], "x_s": min(max(v[EST["x_s"]], 0.0), env.params.L),
+                "v_s": v[EST["v_s"]], "P1": v[EST["P1"]], "P2": v[EST["P2"]], "F_ext": v[EST["F_ext"]],
+                "x_v": env._par[P_K_v] * env._ctl[2],
+            }
+            for name, val in vals.items():
+                o[i[name]] = (val - off[i[name]]) / sc[i[name]]
+
+    def info(self, info: dict[str, Any]) -> dict[str, Any]:
+        info["u_smc"] = self.env.params.u_max + self.u_smc
+        info["S"] = self.S
+        info["int_e"] = self.int_e
+        info["F_m"] = float(self.env._packed[S_FM_VALUE])
+        for name in ("v_s", "a_s", "x_s", "x_m", "v_m", "a_m", "j_m", "dF_ext"):
+            info[f"{name}_est"] = float(self.view[EST[name]])
+        return info
+
+    # ------------------------------------------------------------------ state (deterministic channels only)
+    def extra_state(self) -> np.ndarray:
+        """The channel's contents: the controller's memory besides its integral of e (the error at the last
+        sample is recomputed from the state)."""
+        if self.sensors is not None:
+            raise ValueError("sensor noise makes the closed loop random: use sensors=None for state access")
+        return np.concatenate([self.to_slave.contents(), self.to_master.contents()])
+
+    def set_extra_state(self, int_e: float, flat: np.ndarray) -> None:
+        """Restore :meth:`extra_state` (and the integral of e) at the present sample, then redo its control."""
+        if self.sensors is not None:
+            raise ValueError("sensor noise makes the closed loop random: use sensors=None for state access")
+        n1, n2 = self.to_slave.n * 4, self.to_master.n
+        if flat.shape != (n1 + n2,):
+            raise ValueError(f"channel state must have shape ({n1 + n2},), got {flat.shape}")
+        self.int_e = float(int_e)
+        k = self.env._k
+        self.to_slave.restore(flat[:n1], 4, k)
+        self.to_master.restore(flat[n1:], 1, k)
+        self._control(self._measure_and_estimate(), first=True)
+
+    def extra_scales(self) -> np.ndarray:
+        return np.concatenate([np.tile([1e-3, 1e-2, 1.0, 10.0], self.to_slave.n), np.full(self.to_master.n, 1.0)])
