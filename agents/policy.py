@@ -103,12 +103,15 @@ class LearnedPolicy:
     @classmethod
     def load(cls, path: str | Path, algo: str | None = None, name: str | None = None) -> LearnedPolicy:
         """Load ``model.zip`` (or a directory holding it) with the ``vecnormalize.pkl`` and ``config.yml``
-        beside it. ``algo`` is read from ``config.yml`` unless given."""
+        beside it, or a checkpoint ``checkpoints/<algo>_<n>_steps.zip`` with its own VecNormalize statistics and
+        its run's ``config.yml``. ``algo`` is read from ``config.yml`` unless given."""
         path = Path(path)
         model_path = path / MODEL_FILE if path.is_dir() else path
         if not model_path.exists():
             raise FileNotFoundError(f"no model at {model_path}")
         directory = model_path.parent
+        if directory.name == "checkpoints" and not (directory / CONFIG_FILE).exists():
+            directory = directory.parent  # a checkpoint of a run: the run's config.yml is one level up
         config = read_run_config(directory)
         algo = algo or config.get("algo")
         if algo not in ALGO_CLASSES:

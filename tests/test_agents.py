@@ -92,6 +92,9 @@ def test_train_smoke_writes_run_and_evaluates(tmp_path: Path, capsys):
     assert any((run_dir / "tb").rglob("events.out.tfevents.*"))
     policy = LearnedPolicy.load(run_dir)
     assert policy.model.num_timesteps == 256 and policy.action_mode == "residual"
+    ckpt = LearnedPolicy.load(run_dir / "checkpoints" / "ppo_128_steps.zip")  # its run's config, its own stats
+    assert ckpt.model.num_timesteps == 128 and ckpt.env_kwargs == policy.env_kwargs
+    assert ckpt.normalizer is not None and ckpt.normalizer.obs_rms.count < policy.normalizer.obs_rms.count
     assert evaluate_main(["--model", str(run_dir), "--scenario", "soft-spring", "--episodes", "1",
                           "--episode-seconds", "0.05", "--smc"]) == 0
     out = capsys.readouterr().out
@@ -163,7 +166,8 @@ def test_config_layout_and_errors():
     cfg = load_config("ppo")
     assert cfg.key == "PneumaticTeleop-v0/mixed/residual" and cfg.action_mode == "residual"
     assert isinstance(cfg.algo_kwargs["learning_rate"], LinearSchedule)
-    assert cfg.algo_kwargs["learning_rate"](0.5) == pytest.approx(0.5 * 3e-4)
+    lr0 = float(str(cfg.raw["learning_rate"]).removeprefix("lin_"))
+    assert cfg.algo_kwargs["learning_rate"](1.0) == lr0 and cfg.algo_kwargs["learning_rate"](0.5) == 0.5 * lr0
     assert load_config("ppo", action_mode="direct").zero_init is False
     for algo in ("sac", "td3"):
         assert load_config(algo).zero_init
