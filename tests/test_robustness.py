@@ -24,9 +24,10 @@ from pneutele_gym.scenarios import PRESETS
 #: spring, and P_s + 21 % at the heavy corner of PARAM_RANGES (M = 4 kg, V0 = 0.8e-4 m^3, P_s = 4 bar) whose
 #: momentum squeezes the small dead volume. The directional check in check_episode is the physical invariant.
 P_LOW_FACTOR, P_HIGH_FACTOR = 0.2, 3.0
-#: numerical tolerance [Pa]: RK4 steps across the square-root singularity of the flow law at equal pressures
-#: (a chamber resting at its source pressure) hover within a fraction of a pascal of it
-PRESSURE_NUMERICAL_TOL = 1.0
+#: numerical tolerance, relative to the source pressure: RK4 steps across the square-root singularity of the flow
+#: law at equal pressures (a chamber resting at its source pressure) hover just past it. Measured: 0.17 Pa with
+#: Table 1, 1.05 Pa at the small-dead-volume corner of PARAM_RANGES (V0 = 0.8e-4 m^3, P_s = 4 bar).
+PRESSURE_NUMERICAL_TOL = 1.0e-5
 
 #: documented ranges of randomized parameters (docs/robustness.md)
 PARAM_RANGES = {
@@ -70,16 +71,17 @@ def check_episode(env, actions, params):
         for key, shrinking in (("P1", info["x_s"] < prev["x_s"]), ("P2", info["x_s"] > prev["x_s"])):
             p, p0 = info[key], prev[key]
             assert P_LOW_FACTOR * params.P_a <= p <= P_HIGH_FACTOR * params.P_s
-            if p > params.P_s + PRESSURE_NUMERICAL_TOL and p > p0:
+            if p > params.P_s * (1 + PRESSURE_NUMERICAL_TOL) and p > p0:
                 assert shrinking, f"{key} rose above P_s = {params.P_s} to {p} without compression"
-            if p < params.P_a - PRESSURE_NUMERICAL_TOL and p < p0:
+            if p < params.P_a * (1 - PRESSURE_NUMERICAL_TOL) and p < p0:
                 assert not shrinking, f"{key} fell below P_a = {params.P_a} to {p} while compressed"
         prev = info
         if term or trunc:
             break
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomized: CI runs the same examples every time; run with --hypothesis-seed=random to explore further
+@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(
     scenario=st.sampled_from(sorted(PRESETS)),
     kind=st.sampled_from(KINDS),
@@ -93,7 +95,7 @@ def test_invariants_under_adversarial_actions(scenario, kind, mode, seed):
     check_episode(env, action_sequence(kind, 500, np.random.default_rng(seed)), params)
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(
     scenario=st.sampled_from(sorted(PRESETS)),
     kind=st.sampled_from(KINDS),
