@@ -123,6 +123,14 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     does, and the copies are then stepped in the kernel with the others. This costs a Python call per such copy
     and step, so vectorizing them gains little.
 
+    ## Threads
+
+    Eight or more stepping copies run in numba's threads (``NUMBA_NUM_THREADS``, one per core by default), fewer in
+    the calling thread. Importing this module makes numba prefer its ``tbb`` threading layer if installed, else
+    ``workqueue``, over OpenMP, whose busy waiting is costly on a shared machine (docs/performance.md), unless
+    ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` is set. The workqueue layer does not allow two
+    Python threads to step vector envs at the same moment; install ``tbb`` for that.
+
     ## Arguments
 
     ``num_envs`` and every keyword argument of the single environment (``scenario, operator, episode_seconds,
@@ -193,7 +201,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         elif isinstance(seed, (list, tuple)):
-            seeds = list(seed)
+            seeds = [None if s is None else int(s) for s in seed]
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got a list of {len(seeds)}")
         else:
