@@ -231,6 +231,7 @@ def unit_costs() -> dict[str, float]:
         return run
 
     ops = {
+        "flop": njit(lambda a: a * 0.999 + 0.001),  # one multiplication and one addition: halved below
         "div": njit(lambda a: 1.0 / (a + 1.0)),  # the add keeps the chain from settling; counted as free
         "sqrt": njit(lambda a: math.sqrt(a + 1.0)),
         "exp": njit(lambda a: math.exp(-a)),
@@ -247,7 +248,7 @@ def unit_costs() -> dict[str, float]:
             c0 = time.process_time()
             run(n)
             best = min(best, time.process_time() - c0)
-        out[name] = best / (8 * n) * 1e9
+        out[name] = best / (8 * n) * 1e9 / (2.0 if name == "flop" else 1.0)
     return out
 
 
@@ -262,9 +263,16 @@ def cost_model(num_envs: int, units: dict[str, float]) -> dict[str, Any]:
     """Floating-point work of one env-step, counted from the code, at the machine's measured unit costs.
 
     Per step: 4 n + 1 right-hand sides (n RK4 substeps, and one for the SMC and the signals), each with at least
-    11 divisions and one exp (+ a tanh and a division when a resistive force acts); the time profiles at >= 2 n + 2
-    distinct instants (stage times and the sample), one sin and cos per harmonic, plus their rates for the SMC;
-    the SMC's own ~16 divisions. Averaged over the copies of a vector env (default ``mixed`` scenario).
+    11 divisions, one exp (a tanh and a division more where a resistive force acts) and about 90 additions and
+    multiplications (valve, friction, chambers, piston, master, loads and the RK4 update); the time profiles at
+    >= 2 n + 2 distinct instants (the stage times and the sample), one sin and cos and 5 flops per harmonic, and
+    their rates for the SMC; the SMC's own >= 12 divisions. Averaged over the copies of a vector env (default
+    ``mixed`` scenario). Square roots (subsonic flow only) and everything that is not arithmetic (loads, stores,
+    branches, calls) are not counted: the result is a floor.
+
+    Two floors: ``sum``, every operation one after another at its throughput; ``ports``, the divider running in
+    parallel with everything else, so the larger of the divisions and of the rest (exp, sin, cos and tanh are
+    sequences of multiplications and additions on the same floating-point ports as the arithmetic).
     """
     from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 
@@ -277,19 +285,19 @@ def cost_model(num_envs: int, units: dict[str, float]) -> dict[str, Any]:
     n_times = 2 * n + 2
     h_total = hs.sum(axis=1).mean()
     resistive = (hs[:, 2] > 0).mean()
+    sincos = n_times * h_total + hs[:, 0].mean() + hs[:, 1].mean() + 2 * hs[:, 2].mean()
     counts = {
-        "div": n_rhs * (11 + resistive) + 16,
-        "sqrt": 0.0,  # only in the subsonic flow regime: not counted (lower bound)
+        "flop": n_rhs * 90 + 5 * sincos,
+        "div": n_rhs * (11 + resistive) + 12,
         "exp": float(n_rhs),
-        "sincos": n_times * h_total + hs[:, 0].mean() + hs[:, 1].mean() + 2 * hs[:, 2].mean(),
+        "sincos": sincos,
         "tanh": n_rhs * resistive + 1,
     }
     work = {k: counts[k] * units[k] / 1e3 for k in counts}  # microseconds per env-step
-    total = sum(work.values())
     return {
         "harmonics_per_copy_mean": float(h_total), "harmonics_per_copy_max": int(hs.sum(axis=1).max()),
-        "counts_per_step": counts, "us_per_step": work, "floor_us_per_step": total,
-        "strict_bound_us_per_step": max(work.values()),
+        "counts_per_step": counts, "us_per_step": work, "floor_sum_us": sum(work.values()),
+        "floor_ports_us": max(work["div"], sum(v for k, v in work.items() if k != "div")),
     }
 
 
@@ -374,12 +382,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"evaluation ({100 * smc['law_us'] / smc['env_step_us']:.1f} % of an env step of {smc['env_step_us']:.1f} us "
           "CPU)")
     w = model["us_per_step"]
-    print(f"work of one env-step (mixed, {model['harmonics_per_copy_mean']:.1f} harmonics per copy on average), "
-          f"at this machine's unit costs {', '.join(f'{k} {v:.1f} ns' for k, v in units.items())}:")
-    print("  " + ", ".join(f"{model['counts_per_step'][k]:.0f} {k} = {w[k]:.2f} us" for k in w)
-          + f"; floor {model['floor_us_per_step']:.2f} us -> at most "
-          f"{threads * 1e6 / model['floor_us_per_step']:,.0f} env-steps/s on {threads} cores "
-          f"(measured: {1e6 / vec.cpu:.2f} us per env-step)")
+    print(f"work of one env-step (mixed, {model['harmonics_per_copy_mean']:.1f} harmonics per copy on average) at "
+          f"this machine's throughput per operation ({', '.join(f'{k} {v:.2f} ns' for k, v in units.items())}):")
+    print("  " + ", ".join(f"{model['counts_per_step'][k]:,.0f} {k} = {w[k]:.2f} us" for k in w))
+    for key, what in (("floor_sum_us", "one after another"), ("floor_ports_us", "divider in parallel")):
+        print(f"  floor ({what}): {model[key]:.2f} us per env-step -> at most "
+              f"{threads * 1e6 / model[key]:,.0f} env-steps/s on {threads} cores")
+    print(f"  measured: {1e6 / vec.cpu:.2f} us of CPU per env-step at N=4096")
     for i, c in enumerate(cached):
         print(f"fresh process {i + 1}: import + first step {c['single_first_step_s']:.2f} s (single), "
               f"{c['vector_first_step_s']:.2f} s (+ vector env, N=16; {c['vector_first_step_cpu_s']:.2f} s CPU); "
@@ -392,6 +401,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "machine": info, "rates": {k: asdict(v) for k, v in rates.items()}, "ratios": ratios, "smc": smc,
         "vector_reset_us_per_copy": reset_us, "fresh_processes": cached, "seconds": args.seconds,
         "repeats": args.repeats, "machine_load_while_measuring": load, "unit_costs_ns": units, "cost_model": model,
+        "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
     }
     if args.json:
         with open(args.json, "w") as fh:
