@@ -128,3 +128,28 @@ def test_vector_env_refuses_the_python_loop_options():
     with pytest.raises(ValueError, match="SyncVectorEnv or AsyncVectorEnv"):
         gym.make_vec("PneumaticTeleop-v0", num_envs=2, vectorization_mode="vector_entry_point",
                      channel=Channel(delay_to_slave=0.01))
+
+
+def test_get_state_holds_all_the_loops_memory():
+    # two different histories brought to the same get_state() must continue identically: no hidden memory
+    # (the held rendered force once was: it made the Lyapunov evaluator report ~100 1/s instead of ~0)
+    def make():
+        return gym.make("PneumaticTeleop-v0", scenario="stiff-spring", action_mode="direct",
+                        channel=Channel(delay_to_slave=0.006, delay_to_master=0.004)).unwrapped
+
+    pol = SMCPolicy("direct")
+    a, b = make(), make()
+    obs, _ = a.reset(seed=1)
+    for _ in range(900):  # well into the contact with the spring, where F_m matters
+        obs, *_ = a.step(pol.predict(obs)[0])
+    b.reset(seed=1)
+    for _ in range(300):
+        b.step(np.array([0.5]))
+    b.set_time(a.time)
+    b.set_state(a.get_state())
+    assert np.array_equal(a.observe(), b.observe())
+    for _ in range(20):
+        act = pol.predict(a.observe())[0]
+        oa, ra, *_ = a.step(act)
+        ob, rb, *_ = b.step(act)
+        assert np.array_equal(oa, ob) and ra == rb

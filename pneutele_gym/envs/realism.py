@@ -90,26 +90,27 @@ class RealisticLoop:
         self._dx = np.zeros(8)
 
     # ------------------------------------------------------------------ per sample
-    def _measure_and_estimate(self) -> np.ndarray:
+    def _true(self) -> np.ndarray:
         env = self.env
         fh = fe = 0.0
         if env._real.has_python_forces:
             fh, fe = env._ext[-1]
         true_signals(env._k * env.dt, env._x, env._par, env._packed, fh, fe, env._dext[0], env._dext[1],
                      self._dx, self.truth)
+        return self.truth.copy()
+
+    def _measure_and_estimate(self, first: bool) -> np.ndarray:
+        truth = self._true()
         if self.estimator is None:
-            return self.truth.copy()
-        t = self.truth
+            return truth
         assert self.sensors is not None
-        z = self.sensors.measure(np.array([t[0], t[3], t[7], t[8], t[9]]), env.np_random)
-        return self.estimator.update(z) if self._started else self.estimator.reset(z)
+        z = self.sensors.measure(truth[[0, 3, 7, 8, 9]], self.env.np_random)
+        return self.estimator.reset(z) if first else self.estimator.update(z)
 
     def reset(self) -> None:
         env = self.env
         env._packed[S_FM_HELD] = 1.0
-        self._started = False
-        est = self._measure_and_estimate()
-        self._started = True
+        est = self._measure_and_estimate(first=True)
         self.to_slave.reset(est[_MASTER], env._k)
         self.to_master.reset(np.array([est[EST["F_ext"]]]), env._k)
         self.int_e = 0.0
@@ -118,16 +119,21 @@ class RealisticLoop:
 
     def update(self) -> None:
         """After the plant reached the present sample: measure, estimate, transmit, control, render."""
-        self._control(self._measure_and_estimate(), first=False)
+        self._control(self._measure_and_estimate(first=False), first=False)
 
     def _control(self, est: np.ndarray, first: bool) -> None:
         env = self.env
         rng = env.np_random
         k = env._k
-        view = est.copy()
-        view[_MASTER] = self.to_slave.transmit(k, est[_MASTER], rng)
+        # the force goes to the master first: from this instant on the operator feels what arrived ...
         force = self.to_master.transmit(k, np.array([est[EST["F_ext"]]]), rng)
         env._packed[S_FM_VALUE] = env._par[P_K_fs] * float(force[0])
+        if self.estimator is None:
+            # ... so the exact master acceleration and jerk at this instant are those under the new F_m (the
+            # previous held value is then no hidden memory of the loop)
+            est = self._true()
+        view = est.copy()
+        view[_MASTER] = self.to_slave.transmit(k, est[_MASTER], rng)
         e = view[EST["x_s"]] - view[EST["x_m"]]
         if not first:
             self.int_e += 0.5 * env.dt * (self.e_prev + e)
@@ -145,9 +151,15 @@ class RealisticLoop:
 
     def _apply(self) -> None:
         """Put the controller's command (and view) into the env's signals and observation."""
-        from pneutele_gym.envs.kernel import SIG
+        from pneutele_gym.envs.kernel import INFO_NAMES, SIG
 
         env = self.env
+        # the true signals at this instant under the rendered force just set (master acceleration), keeping the
+        # step's end-stop count
+        hits = INFO_NAMES.index("stop_hits")
+        kept = env._info_row[hits]
+        env._refresh_signals()
+        env._info_row[hits] = kept
         env._sig[SIG["u_smc"]] = self.u_smc
         env._sig[SIG["F_m"]] = env._packed[S_FM_VALUE]
         o = env._obs
@@ -195,7 +207,7 @@ class RealisticLoop:
         k = self.env._k
         self.to_slave.restore(flat[:n1], 4, k)
         self.to_master.restore(flat[n1:], 1, k)
-        self._control(self._measure_and_estimate(), first=True)
+        self._control(self._measure_and_estimate(first=False), first=True)
 
     def extra_scales(self) -> np.ndarray:
         return np.concatenate([np.tile([1e-3, 1e-2, 1.0, 10.0], self.to_slave.n), np.full(self.to_master.n, 1.0)])

@@ -429,8 +429,12 @@ class PneumaticTeleopEnv(gym.Env):
             raise ValueError(f"t must be a sample time k * {self.dt} s with 0 <= k <= {self.max_steps}, got {t!r}")
         if self._real is None:
             raise RuntimeError("call reset() before set_time()")
+        memory = None if self._realism is None else self._realism.extra_state()  # refuses a random loop
         self._k = k
         self._refresh_signals()
+        if self._realism is not None:
+            assert memory is not None
+            self._realism.set_extra_state(self._realism.int_e, memory)  # the controller's view at the new time
 
     def state_scales(self) -> np.ndarray:
         """Typical magnitude of each entry of :meth:`get_state` (for finite differences)."""
