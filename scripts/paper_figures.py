@@ -7,7 +7,7 @@
   panels (a) tracking, (b) external force, (c) error, (d) controller output, as in the paper. Each under SMC and,
   when a trained residual policy is given (``--residual``, default: the shipped one if present), under it too.
 
-    python scripts/paper_figures.py [--out docs/figures] [--residual agents/trained/ppo-residual-mixed]
+    python scripts/paper_figures.py [--out docs/figures] [--residual agents/trained/ppo-residual-mixed/seed0]
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pneutele_gym.analysis import paper_closed_loop
 from pneutele_gym.cli import run_episode
 from pneutele_gym.control import SMCPolicy
 
-SHIPPED = Path("agents/trained/ppo-residual-mixed")
+SHIPPED = Path("agents/trained/ppo-residual-mixed/seed0")
 
 
 def fig23(out: Path, seconds: float = 1.5) -> list[Path]:
@@ -84,11 +84,11 @@ def fig23(out: Path, seconds: float = 1.5) -> list[Path]:
     return [p2, p3]
 
 
-def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: dict[str, tuple[Any, str]],
+def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: dict[str, tuple[Any, dict]],
                    seconds: float = 12.0) -> Path:
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-    for k, (label, (policy, mode)) in enumerate(policies.items()):
-        s = run_episode({"scenario": scenario, "episode_seconds": seconds, "action_mode": mode}, policy, seed=0)
+    for k, (label, (policy, env_kwargs)) in enumerate(policies.items()):
+        s = run_episode({"scenario": scenario, "episode_seconds": seconds, **env_kwargs}, policy, seed=0)
         t = s["t"]
         style = "-" if k == 0 else "--"
         if k == 0:
@@ -116,7 +116,10 @@ def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: 
 def load_residual(path: Path | None) -> Any:
     if path is None or not path.exists():
         return None
-    from agents.policy import LearnedPolicy  # the repository's agents package (run from the repo root)
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository's agents package
+    from agents.policy import LearnedPolicy
 
     return LearnedPolicy.load(path)
 
@@ -128,10 +131,10 @@ def main() -> None:
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     written = fig23(args.out)
-    policies: dict[str, tuple[Any, str]] = {"SMC": (SMCPolicy("direct"), "direct")}
+    policies: dict[str, tuple[Any, dict]] = {"SMC": (SMCPolicy("direct"), {"action_mode": "direct"})}
     residual = load_residual(args.residual)
-    if residual is not None:
-        policies["SMC + PPO residual"] = (residual, "residual")
+    if residual is not None:  # evaluated with the action mode and residual scale it was trained with
+        policies["SMC + PPO residual"] = (residual, residual.eval_env_kwargs())
     written.append(fig_experiment(args.out, 5, "soft-spring", "periodic tracking against a soft spring (1.2 kN/m)",
                                   policies))
     written.append(fig_experiment(args.out, 6, "stiff-spring", "periodic tracking against a stiff spring (10 kN/m)",

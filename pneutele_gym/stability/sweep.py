@@ -88,7 +88,15 @@ def env_point(
     if policy_path is None:
         policy: Any = SMCPolicy("direct")
     else:
-        from agents.policy import LearnedPolicy  # the repository's agents package
+        import os
+        import sys
+
+        if os.getcwd() not in sys.path:  # the repository's agents package, found from its root
+            sys.path.insert(0, os.getcwd())
+        try:
+            from agents.policy import LearnedPolicy
+        except ImportError as exc:
+            raise ImportError("policy_path needs the repository's agents package: run from its root") from exc
 
         policy = LearnedPolicy.load(policy_path)
     res = closed_loop_spectrum(env, policy, t_final=t_final, t_transient=t_transient, k=1, seed=seed)
