@@ -226,3 +226,28 @@ def test_sb3_subproc_vec_env_runs():
     finally:
         venv.close()
     assert obs.shape == (2, 15)
+
+
+def test_benchmark_results_survive_the_round_trip_through_disk(tmp_path):
+    # a benchmark result written to disk reads back identically: floats as written by csv (repr, shortest
+    # round-trip form) parse back to the same doubles
+    import csv
+
+    from baselines import benchmark
+    from baselines.suite import suite
+
+    bs = suite("tiny")
+    policy = benchmark.make_policy("smc")
+    rows, _ = benchmark.run(bs, [policy], [900_321], lyapunov_seeds=0, log=lambda s: None)
+    path = tmp_path / "episodes.csv"
+    benchmark.write_csv(path, rows)
+    with path.open() as fh:
+        back = list(csv.DictReader(fh))
+    assert len(back) == len(rows)
+    for row, got in zip(rows, back, strict=True):
+        assert set(got) == set(row)
+        for key, value in row.items():
+            if isinstance(value, float):
+                assert float(got[key]) == value or (np.isnan(value) and np.isnan(float(got[key]))), key
+            else:
+                assert got[key] == str(value), key
