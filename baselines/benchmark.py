@@ -20,7 +20,8 @@ are its training seeds, so its spread covers training seeds and evaluation seeds
 evaluation seed of each (member, scenario) (``--lyapunov-seeds`` for more, ``--no-lyapunov`` to skip).
 
 Outputs (``--out``, default ``docs/benchmark``): ``episodes.csv`` (one row per episode), ``summary.csv`` (mean,
-standard deviation and count per policy and scenario), ``summary.md`` (the table of docs/results.md);
+standard deviation and count per policy and scenario), ``summary.md`` (the table of docs/results.md),
+``spectra.json`` (every Lyapunov result in full: exponents, standard errors, tolerances, verdicts);
 ``--figures`` (default ``docs/figures``): ``benchmark-<scenario>.png``, one typical episode (the first seed) of
 every policy: master and slave positions, tracking error, contact force, valve command (full and a zoom).
 """
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import time
 from collections.abc import Callable
@@ -52,12 +54,17 @@ TRAINED = REPO / "agents" / "trained"
 LEARNED = {"ppo-residual": "ppo-residual-mixed", "ppo-direct": "ppo-direct-mixed"}
 POLICY_ORDER = ("smc", "pid", "ppo-residual", "ppo-direct")
 LYAP = "lyapunov_max"
-COLUMNS = (*(m[0] for m in METRICS), LYAP)
-UNITS = {**{m[0]: m[1] for m in METRICS}, LYAP: "1/s"}
+LYAP_TOL = "lyapunov_zero_tol"
+COLUMNS = (*(m[0] for m in METRICS), LYAP, LYAP_TOL)
+UNITS = {**{m[0]: m[1] for m in METRICS}, LYAP: "1/s", LYAP_TOL: "1/s"}
 #: Settings of ``closed_loop_spectrum`` for the benchmark and for the tiny suite.
 #: Keyword options of ``closed_loop_spectrum`` per suite (``t_final`` is the episode length, ``seed`` the
 #: episode's): the three largest exponents, forward differences, the evaluator's default steps.
 LYAPUNOV_SETTINGS: dict[str, dict[str, Any]] = {"held-out": {"k": 3}, "tiny": {"k": 1, "n_records": 20}}
+
+
+#: The full Lyapunov results of the last :func:`run` (one dict per spectrum), written to ``spectra.json``.
+SPECTRA: list[dict[str, Any]] = []
 
 
 @dataclass
@@ -110,14 +117,17 @@ def _closed_loop_spectrum() -> Callable[..., Any] | None:
 
 
 def largest_lyapunov(env: gym.Env, policy: Policy, seed: int, t_final: float,
-                     settings: dict[str, Any]) -> tuple[float, str]:
+                     settings: dict[str, Any]) -> tuple[float, float, str, dict[str, Any]]:
     """The largest Lyapunov exponent [1/s] of ``policy``'s closed loop on ``env`` over the episode reset with
-    ``seed`` (``t_final`` seconds), and the evaluator's verdict; (NaN, "n/a") without the evaluator."""
+    ``seed`` (``t_final`` seconds), the tolerance within which the evaluator calls it zero [1/s], its verdict
+    and the whole result as a dict; (NaN, NaN, "n/a", {}) without the evaluator."""
     spectrum = _closed_loop_spectrum()
     if spectrum is None:
-        return math.nan, "n/a"
+        return math.nan, math.nan, "n/a", {}
     result = spectrum(env, policy, t_final=t_final, seed=seed, reset=True, **settings)
-    return float(np.asarray(result.exponents)[0]), str(getattr(result, "verdict", ""))
+    tol = np.asarray(getattr(result, "zero_tolerance", [math.nan]), dtype=float)
+    record = result.to_dict() if hasattr(result, "to_dict") else {}
+    return (float(np.asarray(result.exponents)[0]), float(tol[0]), str(getattr(result, "verdict", "")), record)
 
 
 def run(
@@ -134,6 +144,8 @@ def run(
     """
     rows: list[dict[str, Any]] = []
     traces: dict[str, dict[str, Trace]] = {}
+    spectra = SPECTRA
+    spectra.clear()
     for bs in scenarios:
         traces[bs.name] = {}
         for bp in policies:
@@ -144,9 +156,12 @@ def run(
                     trace = rollout(policy, env, seed=seed)
                     row: dict[str, Any] = {"policy": bp.name, "member": label, "scenario": bs.name, "seed": seed,
                                            **episode_metrics(trace)}
-                    row[LYAP], row["verdict"] = (
-                        largest_lyapunov(env, policy, seed, bs.seconds, lyapunov_settings or {})
-                        if k < lyapunov_seeds else (math.nan, ""))
+                    row[LYAP], row[LYAP_TOL], row["verdict"] = math.nan, math.nan, ""
+                    if k < lyapunov_seeds:
+                        row[LYAP], row[LYAP_TOL], row["verdict"], record = largest_lyapunov(
+                            env, policy, seed, bs.seconds, lyapunov_settings or {})
+                        spectra.append({"policy": bp.name, "member": label, "scenario": bs.name, "seed": seed,
+                                        **record})
                     rows.append(row)
                     if k == 0 and bp.name not in traces[bs.name]:
                         traces[bs.name][bp.name] = trace
@@ -190,7 +205,8 @@ def _fmt(mean: float, std: float, n: int) -> str:
 def markdown(summary: list[dict[str, Any]], scenarios: tuple[BenchScenario, ...], seeds: list[int]) -> str:
     """The results table: one row per (scenario, policy), mean ± standard deviation over members and seeds."""
     names = {"rms_error": "RMS e", "peak_error": "peak e", "transparency": "transp.", "chattering": "chatter",
-             "effort": "effort", "stop_hits": "stop hits", "mean_reward": "reward", LYAP: "λ_max"}
+             "effort": "effort", "stop_hits": "stop hits", "mean_reward": "reward", LYAP: "λ_max",
+             LYAP_TOL: "zero tol."}
     head = ("| scenario | policy | n | " + " | ".join(f"{names[c]} [{UNITS[c]}]" for c in COLUMNS)
             + " | stability verdict |")
     lines = [head, "|" + "---|" * (4 + len(COLUMNS))]
@@ -201,7 +217,9 @@ def markdown(summary: list[dict[str, Any]], scenarios: tuple[BenchScenario, ...]
     legend = [
         "",
         f"Evaluation seeds {seeds[0]}..{seeds[-1]}; n = members (training seeds) x evaluation seeds; "
-        "mean ± standard deviation over them; λ_max on the first evaluation seed of each member.",
+        "mean ± standard deviation over them; λ_max (the largest Lyapunov exponent of the sampled closed loop) on the "
+        "first evaluation seed of each member, with the tolerance within which the evaluator calls it zero and its "
+        "verdict (count of members in parentheses).",
         "Held-out scenarios: " + "; ".join(f"`{b.name}`: {b.held_out}" for b in scenarios) + ".",
     ]
     return "\n".join(lines + legend) + "\n"
@@ -299,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(args.out / "summary.csv", summary)
     table = markdown(summary, scenarios, seeds)
     (args.out / "summary.md").write_text(table)
+    (args.out / "spectra.json").write_text(json.dumps(SPECTRA, indent=1) + "\n")
     if not args.no_plots:
         for bs in scenarios:
             plot(traces[bs.name], f"{bs.name}: {bs.held_out}", args.figures / f"benchmark-{bs.name}.png")

@@ -106,15 +106,17 @@ def test_benchmark_tiny_suite(tmp_path: Path):
     assert len(rows) == 3 * 2
     assert {r["policy"] for r in rows} == {"smc", "pid", "zero"}
     by = {(r["policy"], r["seed"]): r for r in rows}
-    metrics = [m for m in rows[0] if m not in ("policy", "member", "scenario", "seed", "lyapunov_max", "verdict")]
+    stability = ("lyapunov_max", "lyapunov_zero_tol", "verdict")
+    metrics = [m for m in rows[0] if m not in ("policy", "member", "scenario", "seed", *stability)]
     for seed in ("900000", "900001"):
-        for m in [*metrics, "lyapunov_max", "verdict"]:  # the same closed loop, so the same spectrum too
+        for m in [*metrics, *stability]:  # the same closed loop, so the same spectrum too
             assert by[("zero", seed)][m] == by[("smc", seed)][m], m
         for m in metrics:
             assert np.isfinite(float(by[("pid", seed)][m]))
     table = (out / "summary.md").read_text()
     assert "| stiff-10k | smc | 2 |" in table and "λ_max" in table
     assert (figs / "benchmark-stiff-10k.png").stat().st_size > 10_000
+    assert (out / "spectra.json").exists()
 
 
 def test_benchmark_rows_match_a_direct_rollout():
