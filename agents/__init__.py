@@ -4,7 +4,7 @@
 from the repository root, where the root directory is first on ``sys.path``::
 
     python -m agents.train --algo ppo --scenario mixed --seed 0
-    python -m agents.evaluate --model agents/trained/ppo-residual-mixed/model.zip
+    python -m agents.evaluate --model agents/trained/ppo-residual-mixed/seed0
 
 so they can never shadow, or be shadowed by, unrelated installed packages of the same generic names (an old PyPI
 package is called ``baselines``). docs/learning.md explains the choice.

@@ -1,6 +1,6 @@
 """Evaluate a saved model on ``PneumaticTeleop-v0`` and print the benchmark metrics per episode.
 
-    python -m agents.evaluate --model agents/trained/ppo-residual-mixed
+    python -m agents.evaluate --model agents/trained/ppo-residual-mixed/seed0
     python -m agents.evaluate --model runs/ppo/mixed-residual/seed0/model.zip --scenario stiff-spring \\
         --episodes 3 --smc
 

@@ -108,7 +108,9 @@ class LearnedPolicy:
         path = Path(path)
         model_path = path / MODEL_FILE if path.is_dir() else path
         if not model_path.exists():
-            raise FileNotFoundError(f"no model at {model_path}")
+            runs = sorted(p.parent.name for p in path.glob(f"*/{MODEL_FILE}")) if path.is_dir() else []
+            hint = f" (it holds the runs {runs}: pass one of them)" if runs else ""
+            raise FileNotFoundError(f"no model at {model_path}{hint}")
         directory = model_path.parent
         if directory.name == "checkpoints" and not (directory / CONFIG_FILE).exists():
             directory = directory.parent  # a checkpoint of a run: the run's config.yml is one level up
