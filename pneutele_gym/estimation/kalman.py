@@ -35,6 +35,24 @@ def chain_model(n: int, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     return F, np.asarray(Q_continuous_white_noise(dim=n, dt=dt, spectral_density=q), dtype=np.float64)
 
 
+@njit(cache=True, inline="always")
+def congruence(A, P, AP, out):
+    """out = A P A' (``AP`` is scratch): the covariance propagation of both predict and the Joseph update."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += A[i, k] * P[k, j]
+            AP[i, j] = s
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += AP[i, k] * A[j, k]
+            out[i, j] = s
+
+
 @njit(cache=True)
 def kf_step(x, P, z, F, Q, H, R, work, vwork):
     """One filterpy-identical predict + update with a scalar measurement ``z``; ``x``, ``P`` in place.
@@ -53,18 +71,10 @@ def kf_step(x, P, z, F, Q, H, R, work, vwork):
         xt[i] = s
     for i in range(n):
         x[i] = xt[i]
+    congruence(F, P, FP, Pn)
     for i in range(n):
         for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += F[i, k] * P[k, j]
-            FP[i, j] = s
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += FP[i, k] * F[j, k]
-            P[i, j] = s + Q[i, j]
+            P[i, j] = Pn[i, j] + Q[i, j]
     # update: y = z - H x ; S = H P H' + R ; K = P H' / S ; x += K y
     y = z
     for k in range(n):
@@ -87,21 +97,10 @@ def kf_step(x, P, z, F, Q, H, R, work, vwork):
     for i in range(n):
         for j in range(n):
             ikh[i, j] = (1.0 if i == j else 0.0) - K[i] * H[0, j]
+    congruence(ikh, P, FP, Pn)
     for i in range(n):
         for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += ikh[i, k] * P[k, j]
-            FP[i, j] = s
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += FP[i, k] * ikh[j, k]
-            Pn[i, j] = s + K[i] * R * K[j]
-    for i in range(n):
-        for j in range(n):
-            P[i, j] = Pn[i, j]
+            P[i, j] = Pn[i, j] + K[i] * R * K[j]
 
 
 @dataclass(frozen=True)
