@@ -208,3 +208,44 @@ def test_only_imports_under_type_checking_are_left_out():
     names = {a.name for n in kept for a in n.names} | {n.module for n in kept if isinstance(n, ast.ImportFrom)}
     assert "pneutele_gym.params" in names and "pneutele_gym.physics" in names
     assert "pneutele_gym.envs.teleop_env" not in names
+
+
+#: The decorators that compile a function (numba's own and the package's wrappers of it).
+COMPILING_DECORATORS = {"njit", "jit", "kernel", "parallel_kernel"}
+#: Compiled functions of these subpackages take records (named tuples of arrays) instead of long argument lists.
+RECORD_PACKAGES = ("envs", "stability")
+MAX_POSITIONAL = 8
+
+
+def _decorator_name(node: ast.expr) -> str:
+    if isinstance(node, ast.Call):
+        node = node.func
+    if isinstance(node, ast.Attribute):
+        return node.attr
+    return node.id if isinstance(node, ast.Name) else ""
+
+
+def compiled_functions(tree: ast.Module) -> list[tuple[str, int, int]]:
+    """(name, line, number of positional parameters) of every compiled function defined in ``tree``."""
+    return [(n.name, n.lineno, len(n.args.posonlyargs) + len(n.args.args)) for n in ast.walk(tree)
+            if isinstance(n, ast.FunctionDef) and any(_decorator_name(d) in COMPILING_DECORATORS
+                                                     for d in n.decorator_list)]
+
+
+def test_compiled_function_finder_sees_decorators():
+    tree = ast.parse("@njit(cache=True)\ndef a(x, y): pass\n@kernel\ndef b(x): pass\ndef c(x, y, z): pass\n")
+    assert compiled_functions(tree) == [("a", 2, 2), ("b", 4, 1)]
+
+
+def test_compiled_kernels_take_few_positional_arguments():
+    mods = _modules()
+    seen = 0
+    long = []
+    for mod, tree in mods.items():
+        if mod.split(".")[1:2] and mod.split(".")[1] in RECORD_PACKAGES:
+            for name, line, n_args in compiled_functions(tree):
+                seen += 1
+                if n_args > MAX_POSITIONAL:
+                    long.append(f"{mod}.{name} (line {line}): {n_args}")
+    assert seen > 30, "the finder missed the compiled kernels"
+    assert not long, f"compiled functions with more than {MAX_POSITIONAL} positional parameters: {long}"

@@ -27,7 +27,8 @@ import pytest
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
 from pneutele_gym.stability import systems as S
 from pneutele_gym.stability.backend import inplace_rhs
-from pneutele_gym.stability.flow_kernel import flow_chunk
+from pneutele_gym.stability.flow_kernel import FlowSteps, flow_chunk
+from pneutele_gym.stability.jacobians import CompiledSystem
 
 
 def frozen_jacobian_rk4_tangent(jac, h):
@@ -116,8 +117,8 @@ def test_tangent_step_is_the_derivative_of_the_rk4_step():
     # One step, no QR effect on Q other than normalisation: compare Q R with dphi.
     qq = q.copy()
     # the kernel as the fixture compiled it: Jacobian by central differences at every stage state
-    st, _, _ = flow_chunk(inplace_rhs(S.lorenz), (), None, (), np.full(3, 10.0), np.full(3, 6e-6), 0, x, qq, h,
-                           1, 1, logs, np.empty(3))
+    system = CompiledSystem(inplace_rhs(S.lorenz), (), (), np.full(3, 10.0), np.full(3, 6e-6), 0)
+    st, _, _ = flow_chunk(system, None, x, qq, FlowSteps(h, 1, 1), logs, np.empty(3))
     assert st == 0
     np.testing.assert_allclose(x, rk4(x0), rtol=1e-14)
     # Rebuild the un-orthonormalised tangent from Q and the accumulated log-norms (R is upper triangular

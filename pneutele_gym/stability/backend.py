@@ -20,7 +20,9 @@ from numba.core.registry import CPUDispatcher
 
 from pneutele_gym.stability.jacobians import (
     REL_STEP_CENTRAL,
+    CompiledSystem,
     fd_jacobian_inplace,
+    fd_scratch,
     make_fd_jacobian,
     torch_functions,
 )
@@ -60,8 +62,9 @@ class NumbaSystem:
         n = xx.size
         out = np.empty((n, n))
         if self.jacobian is None:
-            fd_jacobian_inplace(self.rhs, self.args, xx, np.maximum(np.abs(xx), 1.0), np.full(n, REL_STEP_CENTRAL),
-                                out, np.empty(n), np.empty(n), np.empty(n))
+            system = CompiledSystem(self.rhs, self.args, self.jac_args, np.maximum(np.abs(xx), 1.0),
+                                    np.full(n, REL_STEP_CENTRAL), 0)
+            fd_jacobian_inplace(system, xx, out, fd_scratch(n))
         else:
             self.jacobian(xx, *self.jac_args, out)
         return out

@@ -41,9 +41,9 @@ from pneutele_gym.stability._common import (
 )
 from pneutele_gym.stability.backend import STATUS, NumbaSystem, check_compiled, is_numba_function, resolve_backend
 from pneutele_gym.stability.fixed_point import FixedPointTail
-from pneutele_gym.stability.flow_kernel import flow_chunk
+from pneutele_gym.stability.flow_kernel import FlowSteps, flow_chunk
 from pneutele_gym.stability.flow_numpy import python_chunk
-from pneutele_gym.stability.jacobians import fd_jacobian, fd_jacobian_inplace
+from pneutele_gym.stability.jacobians import CompiledSystem, fd_jacobian, fd_jacobian_inplace, fd_scratch
 from pneutele_gym.stability.options import spectrum_options
 from pneutele_gym.stability.result import (
     DEFAULT_RESOLUTION_FLOW,
@@ -199,14 +199,14 @@ def lyapunov_spectrum(
         if j0.shape != (n, n):
             raise ValueError(f"the Jacobian must return shape ({n}, {n}), got {j0.shape}")
     fd_mode = 0 if fd_scheme == "central" else 1
+    system = CompiledSystem(fs.rhs, fs.args, fs.jac_args, sc, rel, fd_mode) if be == "numba" else None
     steps_done = 0
 
     def run(n_qr: int, logs: FloatArray, t_start: float) -> float:
         nonlocal x, q, steps_done
-        if be == "numba":
+        if system is not None:
             bad = np.empty(n)
-            st, step, tr = flow_chunk(fs.rhs, fs.args, js, fs.jac_args, sc, rel, fd_mode, x, q, h,
-                                       steps_per_qr, n_qr, logs, bad)
+            st, step, tr = flow_chunk(system, js, x, q, FlowSteps(h, steps_per_qr, n_qr), logs, bad)
             bad_state: FloatArray | None = bad if st else None
         else:
             st, step, tr, x, q, bad_state = python_chunk(fs, js, x, q, h, steps_per_qr, n_qr, logs)
@@ -228,9 +228,9 @@ def lyapunov_spectrum(
             jm = np.empty((n, n))
             js(xp, *fs.jac_args, jm)
             return jm
-        if be == "numba":
+        if system is not None:
             jm = np.empty((n, n))
-            fd_jacobian_inplace(fs.rhs, fs.args, xp, sc, rel, jm, np.empty(n), np.empty(n), np.empty(n))
+            fd_jacobian_inplace(system, xp, jm, fd_scratch(n))  # central: it reads no fd_mode
             return jm
         return fd_jacobian(fs, xp, sc, rel_step=rel, scheme="central")
 

@@ -7,36 +7,57 @@ Gram-Schmidt) and ``ln R_ii`` are added up.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from pneutele_gym.stability.jacobians import (
+    FDScratch,
     fd_jacobian_forward_inplace,
     fd_jacobian_inplace,
     gram_schmidt_inplace,
 )
 
 
+class FlowSteps(NamedTuple):
+    """How far one call of :func:`flow_chunk` integrates."""
+
+    h: float  #: RK4 step
+    steps_per_qr: int  #: RK4 steps between re-orthonormalisations
+    n_qr: int  #: QR intervals in this chunk
+
+
+class StageScratch(NamedTuple):
+    """Scratch of one RK4 stage: the Jacobian and the difference quotients' arrays."""
+
+    jm: np.ndarray  #: (n, n) the Jacobian at the stage state
+    fd: FDScratch  #: scratch of the difference quotients
+
+
 @njit(cache=False)  # takes functions as arguments: see NO_CACHE_NOTE in jacobians.py
-def rk4_stage(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, xs, qs, kout, kq, jm, fp, fm, xx):
+def rk4_stage(system, jac, xs, qs, kout, kq, work):
     """One RK4 stage: kout = f(xs), kq = J(xs) qs; returns (status, trace J). status 1: f, 2: J non-finite.
 
-    Without an analytic ``jac``, J is a scaled difference of ``rhs``: central (``fd_mode`` 0) or forward
-    (``fd_mode`` 1, reusing ``kout``).
+    ``system`` is a :class:`~.jacobians.CompiledSystem`, ``jac`` its analytic Jacobian ``jac(x, *system.jargs,
+    out)`` or ``None``: J is then a scaled difference of ``system.rhs``, central (``system.fd_mode`` 0) or
+    forward (1, reusing ``kout``). ``xs`` (n,) the stage state, ``qs`` (n, k) the stage frame; ``kout`` (n,)
+    and ``kq`` (n, k) receive the stage's rates; ``work`` is a :class:`StageScratch`.
     """
     n = xs.shape[0]
     k = qs.shape[1]
-    rhs(xs, *rargs, kout)
+    jm = work.jm
+    system.rhs(xs, *system.rargs, kout)
     for i in range(n):
         if not np.isfinite(kout[i]):
             return 1, 0.0
     if jac is None:
-        if fd_mode == 0:
-            fd_jacobian_inplace(rhs, rargs, xs, scale, rel_step, jm, fp, fm, xx)
+        if system.fd_mode == 0:
+            fd_jacobian_inplace(system, xs, jm, work.fd)
         else:
-            fd_jacobian_forward_inplace(rhs, rargs, xs, kout, scale, rel_step, jm, fp, xx)
+            fd_jacobian_forward_inplace(system, xs, kout, jm, work.fd)
     else:
-        jac(xs, *jargs, jm)
+        jac(xs, *system.jargs, jm)
     tr = 0.0
     for i in range(n):
         tr += jm[i, i]
@@ -53,22 +74,25 @@ def rk4_stage(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, xs, qs, kout, kq
 
 
 @njit(cache=False)  # takes functions as arguments: see NO_CACHE_NOTE in jacobians.py
-def flow_chunk(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, x, q, h, steps_per_qr, n_qr, logs, bad):
-    """Advance ``n_qr`` QR intervals of ``steps_per_qr`` RK4 steps in place; add ln R_ii to ``logs``.
+def flow_chunk(system, jac, x, q, steps, logs, bad):
+    """Advance ``steps.n_qr`` QR intervals of ``steps.steps_per_qr`` RK4 steps of size ``steps.h`` in place.
 
+    ``system`` is a :class:`~.jacobians.CompiledSystem` and ``jac`` its analytic Jacobian or ``None`` (see
+    :func:`rk4_stage`); ``x`` (n,) the state and ``q`` (n, k) the tangent frame, advanced in place; ``steps`` a
+    :class:`FlowSteps`; ln R_ii of every re-orthonormalisation are added to ``logs`` (k,).
     Returns (status, step index within the chunk, integral of trace J). status: 0 ok, 1 non-finite state,
-    2 non-finite Jacobian, 3 collapsed tangent frame; ``bad`` then holds the offending (stage) state.
+    2 non-finite Jacobian, 3 collapsed tangent frame; ``bad`` (n,) then holds the offending (stage) state.
     """
+    h = steps.h
+    steps_per_qr = steps.steps_per_qr
+    n_qr = steps.n_qr
     n = x.shape[0]
     k = q.shape[1]
     kx = np.empty((4, n))
     kq = np.empty((4, n, k))
     xs = np.empty(n)
     qs = np.empty((n, k))
-    jm = np.empty((n, n))
-    fp = np.empty(n)
-    fm = np.empty(n)
-    xx = np.empty(n)
+    work = StageScratch(np.empty((n, n)), FDScratch(np.empty(n), np.empty(n), np.empty(n)))
     gs_work = np.empty(k)
     coef = (0.0, 0.5, 0.5, 1.0)
     weight = (1.0, 2.0, 2.0, 1.0)
@@ -89,8 +113,7 @@ def flow_chunk(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, x, q, h, steps_
                         xs[i] = x[i] + c * kx[s - 1, i]
                         for m in range(k):
                             qs[i, m] = q[i, m] + c * kq[s - 1, i, m]
-                st, ts = rk4_stage(rhs, rargs, jac, jargs, scale, rel_step, fd_mode, xs, qs, kx[s], kq[s], jm, fp, fm,
-                                xx)
+                st, ts = rk4_stage(system, jac, xs, qs, kx[s], kq[s], work)
                 if st != 0:
                     bad[:] = xs
                     return st, step, trace_int

@@ -26,7 +26,7 @@ from pneutele_gym.stability._common import (
     qr_update,
 )
 from pneutele_gym.stability.backend import STATUS, check_compiled, resolve_backend
-from pneutele_gym.stability.jacobians import fd_jacobian_inplace, gram_schmidt_inplace
+from pneutele_gym.stability.jacobians import CompiledSystem, FDScratch, fd_jacobian_inplace, gram_schmidt_inplace
 from pneutele_gym.stability.options import check_fd_scheme, spectrum_options
 from pneutele_gym.stability.result import (
     DEFAULT_RESOLUTION_MAP,
@@ -43,23 +43,29 @@ FloatArray = npt.NDArray[np.float64]
 
 
 @njit(cache=False)  # takes functions as arguments: see NO_CACHE_NOTE in jacobians.py
-def _map_chunk(fmap, fargs, jac, jargs, scale, rel_step, x, q, n_iter, qr_every, logs, bad):
-    """``n_iter`` iterations in place (QR every ``qr_every``); returns (status, iteration, sum ln|det DF|)."""
+def _map_chunk(system, jac, x, q, n_iter, qr_every, logs, bad):
+    """``n_iter`` iterations in place (QR every ``qr_every``); returns (status, iteration, sum ln|det DF|).
+
+    ``system`` is a :class:`~.jacobians.CompiledSystem` whose ``rhs`` is the map ``F(x, *rargs, out)``;
+    ``jac`` its analytic Jacobian ``jac(x, *system.jargs, out)`` or ``None`` (central differences). ``x`` (n,)
+    and the frame ``q`` (n, k) advance in place; ln R_ii are added to ``logs`` (k,); on a non-zero status
+    ``bad`` (n,) holds the offending state.
+    """
     n = x.shape[0]
     k = q.shape[1]
+    fmap = system.rhs
+    fargs = system.rargs
     jm = np.empty((n, n))
     xn = np.empty(n)
     qn2 = np.empty((n, k))
-    fp = np.empty(n)
-    fm = np.empty(n)
-    xx = np.empty(n)
+    work = FDScratch(np.empty(n), np.empty(n), np.empty(n))
     gs_work = np.empty(k)
     logdet = 0.0
     for it in range(n_iter):
         if jac is None:
-            fd_jacobian_inplace(fmap, fargs, x, scale, rel_step, jm, fp, fm, xx)
+            fd_jacobian_inplace(system, x, jm, work)
         else:
-            jac(x, *jargs, jm)
+            jac(x, *system.jargs, jm)
         for i in range(n):
             for j in range(n):
                 if not np.isfinite(jm[i, j]):
@@ -198,6 +204,7 @@ def lyapunov_spectrum_map(
     j_call: Callable[[FloatArray], FloatArray] = js
     if system is not None:
         check_compiled(system, x, name="F")
+        compiled = CompiledSystem(system.rhs, system.args, system.jac_args, sc, rel, 0)
     x1 = np.asarray(f_call(x))
     if x1.shape != (n,):
         raise ValueError(f"F(x0) must return shape ({n},), got {x1.shape}")
@@ -206,8 +213,7 @@ def lyapunov_spectrum_map(
         nonlocal x, q
         if system is not None:
             bad = np.empty(n)
-            st, it, ld = _map_chunk(system.rhs, system.args, system.jacobian, system.jac_args, sc, rel, x, q,
-                                    n_iter, qre, logs, bad)
+            st, it, ld = _map_chunk(compiled, system.jacobian, x, q, n_iter, qre, logs, bad)
             bad_state = bad
         else:
             st, it, ld, x, q = _python_map_chunk(f_call, j_call, x, q, n_iter, qre, logs)

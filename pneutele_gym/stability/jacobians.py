@@ -19,7 +19,7 @@ see docs/stability.md.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -138,9 +138,47 @@ def torch_functions(f_torch: Callable[[Any], Any]) -> tuple[Callable[[FloatArray
 NO_CACHE_NOTE = "kernels taking functions as arguments are compiled per process, not cached"
 
 
+class CompiledSystem(NamedTuple):
+    """How a compiled kernel evaluates a system and its difference quotients (a record numba passes whole).
+
+    The analytic Jacobian, when there is one, is not a field: numba cannot type a call through a field that
+    may be ``None``, so the kernels take it as a separate argument (``jac``, with its extra arguments here).
+    """
+
+    rhs: Any  #: numba function ``rhs(x, *rargs, out)``: writes f(x) (or F(x) for a map) into ``out``
+    rargs: tuple[Any, ...]  #: extra arguments of ``rhs``
+    jargs: tuple[Any, ...]  #: extra arguments of the analytic Jacobian ``jac(x, *jargs, out)``
+    scale: FloatArray  #: (n,) typical magnitude of each entry (difference steps)
+    rel_step: FloatArray  #: (n,) relative difference step of each entry
+    fd_mode: int  #: 0 central differences, 1 forward differences (flows only; maps use central)
+
+
+class FDScratch(NamedTuple):
+    """Scratch of the in-place difference quotients, three (n,) float64 arrays."""
+
+    fp: FloatArray  #: f at the forward point
+    fm: FloatArray  #: f at the backward point (central only)
+    xx: FloatArray  #: the perturbed state
+
+
+def fd_scratch(n: int) -> FDScratch:
+    """Fresh :class:`FDScratch` for states of size ``n``."""
+    return FDScratch(np.empty(n), np.empty(n), np.empty(n))
+
+
 @njit(cache=False)  # takes functions as arguments: see NO_CACHE_NOTE
-def fd_jacobian_inplace(rhs, rargs, x, scale, rel_step, jac, fp, fm, xx):
-    """Numba central scaled difference of an in-place ``rhs(x, *rargs, out)``; ``rel_step`` is per entry."""
+def fd_jacobian_inplace(system, x, jac, work):
+    """Numba central scaled difference of ``system.rhs`` at ``x`` into ``jac`` (n x n).
+
+    ``system`` is a :class:`CompiledSystem` (its ``rel_step`` is per entry), ``work`` an :class:`FDScratch`.
+    """
+    rhs = system.rhs
+    rargs = system.rargs
+    scale = system.scale
+    rel_step = system.rel_step
+    fp = work.fp
+    fm = work.fm
+    xx = work.xx
     n = x.shape[0]
     for i in range(n):
         xx[i] = x[i]
@@ -158,8 +196,17 @@ def fd_jacobian_inplace(rhs, rargs, x, scale, rel_step, jac, fp, fm, xx):
 
 
 @njit(cache=False)  # takes functions as arguments: see NO_CACHE_NOTE
-def fd_jacobian_forward_inplace(rhs, rargs, x, f0, scale, rel_step, jac, fp, xx):
-    """Numba forward scaled difference (``f0 = rhs(x)`` given): n evaluations instead of 2 n."""
+def fd_jacobian_forward_inplace(system, x, f0, jac, work):
+    """Numba forward scaled difference (``f0 = system.rhs(x)`` given): n evaluations instead of 2 n.
+
+    ``system`` is a :class:`CompiledSystem`, ``work`` an :class:`FDScratch` (``work.fm`` unused).
+    """
+    rhs = system.rhs
+    rargs = system.rargs
+    scale = system.scale
+    rel_step = system.rel_step
+    fp = work.fp
+    xx = work.xx
     n = x.shape[0]
     for i in range(n):
         xx[i] = x[i]

@@ -17,6 +17,11 @@ contact onset, the end stops, the sign and the saturation of the SMC command, an
 and of the applied command. A perturbed copy whose bits differ from the nominal copy's (or that hit an end stop
 a different number of times) straddled a kink: its difference quotient is not a derivative.
 
+The kernels take records (named tuples of arrays, which numba compiles like separate arguments):
+:class:`CopyBatch`, the environment's copies (their buffers, one row per copy, and the shared episode and step
+model); :class:`TangentScratch`, the arrays of one sample; :class:`Frame`, the nominal state and the tangent
+frame being advanced; :class:`Tally`, what a run accumulates; :class:`TwinPair`, a trajectory and its twin.
+
 Policies that the kernels evaluate themselves (:data:`POLICY_SMC_DIRECT`, :data:`POLICY_ZERO`) let the whole
 multi-sample loop run compiled (:func:`run_directional`); any other policy is evaluated in Python between
 :func:`prepare_copies` and :func:`step_copies`.
@@ -29,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pneutele_gym.envs.kernel import SIG, buffers_row, copy_refresh, copy_step
+from pneutele_gym.envs.kernel import SIG, CopyBuffers, Drive, StepModel, buffers_row, copy_refresh, copy_step
 from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.params import P_L, P_P_a, P_P_s, P_u_max
 from pneutele_gym.physics.jit import kernel
@@ -70,6 +75,42 @@ class TangentScratch(NamedTuple):
     norms: np.ndarray  #: (m,) norms of the frame's columns
     W: np.ndarray  #: (n, m) the frame's next columns
     gs_work: np.ndarray  #: (m,) scratch of the re-orthonormalization
+
+
+class CopyBatch(NamedTuple):
+    """The copies of one environment that a batch kernel steps: all share its episode and its step model."""
+
+    bufs: CopyBuffers  #: one row per copy (:func:`pneutele_gym.envs.kernel.new_buffers` with ``copies``)
+    drive: Drive  #: the environment's episode (plant, packed scenario, intended position), one copy's
+    model: StepModel  #: the environment's step model
+
+
+class Frame(NamedTuple):
+    """The nominal state and the tangent frame that the directional kernels advance in place."""
+
+    s: np.ndarray  #: (n,) the nominal full state (layout: ``get_state``)
+    Q: np.ndarray  #: (n, m) the frame, in units of ``scales``
+    scales: np.ndarray  #: (n,) the state's scales (``state_scales()``)
+    h: float  #: perturbation length, relative to ``scales``
+    qr_interval: int  #: samples between re-orthonormalizations
+
+
+class Tally(NamedTuple):
+    """What a run of samples accumulates (all updated in place)."""
+
+    phase: np.ndarray  #: (1,) int64: samples since the last re-orthonormalization (or twin renormalization)
+    logs: np.ndarray  #: ln R_jj of the re-orthonormalizations, (m,) (twin: ln(d / d0), (1,))
+    counts: np.ndarray  #: (3,) int64: kink samples, backward quotients, central quotients
+
+
+class TwinPair(NamedTuple):
+    """A nominal trajectory and its renormalized twin (:func:`run_twin`)."""
+
+    s: np.ndarray  #: (n,) the nominal full state, advanced in place
+    twin: np.ndarray  #: (n,) the twin's, advanced in place
+    scales: np.ndarray  #: (n,) the state's scales
+    d0: float  #: the separation the twin is put back to, in units of ``scales``
+    renorm: int  #: samples between renormalizations
 
 
 @kernel
@@ -143,25 +184,30 @@ def policy_action(code, obs):
 
 
 @kernel
-def prepare_copies(k, S, active, bufs, drive, model):
-    """Load state row ``S[i]`` into copy ``i`` of the batch ``bufs`` (:class:`~pneutele_gym.envs.kernel.CopyBuffers`
-    with one row per copy) at sample ``k`` and compute its signals and observation (``bufs.obs[i]``), for every ``i``
-    where ``active[i]``. All copies share the environment's ``drive`` and ``model``."""
+def prepare_copies(k, S, active, batch):
+    """Load state row ``S[i]`` (c, n) into copy ``i`` of ``batch`` (a :class:`CopyBatch`) at sample ``k`` and
+    compute its signals and observation (``batch.bufs.obs[i]``), for every ``i`` where ``active[i]`` (c,)."""
+    bufs = batch.bufs
     for i in range(S.shape[0]):
         if active[i]:
             load_state(S[i], bufs.x[i], bufs.ctl[i])
-            copy_refresh(k, buffers_row(bufs, i), drive, model)
+            copy_refresh(k, buffers_row(bufs, i), batch.drive, batch.model)
 
 
 @kernel
-def step_copies(k, A, active, bufs, drive, model, OUT, BITS):
-    """Step every active copy (prepared by :func:`prepare_copies`) with action ``A[i]`` from sample ``k``.
+def step_copies(k, A, active, batch, OUT, BITS):
+    """Step every active copy of ``batch`` (prepared by :func:`prepare_copies`) with action ``A[i]`` from sample
+    ``k``.
 
-    ``OUT[i]`` receives the copy's next full state, ``BITS[i] = (side bits at the start, at the end, stop hits)``.
+    ``OUT[i]`` (c, n) receives the copy's next full state, ``BITS[i] = (side bits at the start, at the end, stop
+    hits)``.
     Returns a status code (:data:`STATUS_OUTSIDE` if an observation left its bounds) and the first bad copy.
     """
     status = STATUS_OK
     bad = -1
+    bufs = batch.bufs
+    drive = batch.drive
+    model = batch.model
     par = drive.par
     scen = drive.scen
     for i in range(A.shape[0]):
@@ -181,9 +227,15 @@ def step_copies(k, A, active, bufs, drive, model, OUT, BITS):
 
 
 @kernel
-def perturb_rows(s, Q, scales, h, sign, S, active, D):
+def perturb_rows(frame, sign, S, active, D):
     """Rows ``S[j + 1] = s + sign * D[j]`` for the active rows ``j + 1``, with ``D[j]`` the representable step
-    along the unit direction ``Q[:, j]`` (in units of ``scales``) of length ``h``: ``(s + h scales q) - s``."""
+    along the unit direction ``Q[:, j]`` (in units of ``scales``) of length ``h``: ``(s + h scales q) - s``
+    (``s``, ``Q``, ``scales``, ``h`` from the :class:`Frame`; ``D[j]`` is computed for ``sign > 0`` and reused
+    for ``sign < 0``)."""
+    s = frame.s
+    Q = frame.Q
+    scales = frame.scales
+    h = frame.h
     m = Q.shape[1]
     n = s.shape[0]
     for j in range(m):
@@ -212,11 +264,22 @@ def kink_flags(BITS, active, flags):
 
 
 @kernel
-def directional_update(S_nom_next, FWD, OUT, flags, back_ok, Q, scales, h, norms, W):
-    """Difference quotients along the frame: ``W[:, j] = norms[j] (F(s + d_j) - F(s)) / (h scales)`` (forward),
-    from the backward copy ``(F(s) - F(s - d_j))`` where ``flags[j + 1]`` and ``back_ok[j + 1]``, or central
-    ``(F(s + d_j) - F(s - d_j)) / 2`` where the backward step straddled a kink too. Returns False on a
-    non-finite quotient."""
+def directional_update(frame, tan):
+    """Difference quotients along the frame into ``tan.W``: ``W[:, j] = norms[j] (F(s + d_j) - F(s)) / (h scales)``
+    (forward, ``F(s)`` in ``tan.FWD[0]``, ``F(s + d_j)`` in ``tan.FWD[j + 1]``), from the backward copy
+    ``(F(s) - F(s - d_j))`` (``tan.OUT``) where ``flags[j + 1]`` and ``back_ok[j + 1]``, or central
+    ``(F(s + d_j) - F(s - d_j)) / 2`` where the backward step straddled a kink too (``Q``, ``scales``, ``h`` from
+    the :class:`Frame`, the rest from the :class:`TangentScratch`). Returns False on a non-finite quotient."""
+    Q = frame.Q
+    scales = frame.scales
+    h = frame.h
+    FWD = tan.FWD
+    OUT = tan.OUT
+    flags = tan.flags
+    back_ok = tan.back_ok
+    norms = tan.norms
+    W = tan.W
+    S_nom_next = FWD[0]
     n, m = Q.shape
     for j in range(m):
         for q in range(n):
@@ -234,10 +297,13 @@ def directional_update(S_nom_next, FWD, OUT, flags, back_ok, Q, scales, h, norms
 
 
 @kernel
-def begin_sample(k, s, Q, scales, h, tan, bufs, drive, model):
-    """First half of a tangent sample: unit directions from the frame ``Q`` (their norms into ``norms``), the
-    nominal state and the forward copies ``s + d_j`` into ``S``, every copy prepared (observations in ``OBS``).
-    Returns False if a column of the frame is zero or non-finite."""
+def begin_sample(k, frame, tan, batch):
+    """First half of a tangent sample at sample ``k``: unit directions from the frame ``frame.Q`` (normalized in
+    place, their norms into ``tan.norms``), the nominal state and the forward copies ``s + d_j`` into ``tan.S``,
+    every copy of ``batch`` prepared (observations in ``batch.bufs.obs``). Returns False if a column of the
+    frame is zero or non-finite."""
+    s = frame.s
+    Q = frame.Q
     norms = tan.norms
     S = tan.S
     active = tan.active
@@ -256,19 +322,19 @@ def begin_sample(k, s, Q, scales, h, tan, bufs, drive, model):
         active[i] = True
     for q in range(n):
         S[0, q] = s[q]
-    perturb_rows(s, Q, scales, h, 1.0, S, active, tan.D)
-    prepare_copies(k, S, active, bufs, drive, model)
+    perturb_rows(frame, 1.0, S, active, tan.D)
+    prepare_copies(k, S, active, batch)
     return True
 
 
 @kernel
-def end_sample(k, guard, tan, bufs, drive, model):
-    """Second half: step every copy with its action ``tan.A[i]``; the next states into ``tan.FWD``; with ``guard``,
-    flag the copies that straddled a kink. Returns (status, bad copy, number flagged)."""
+def end_sample(k, guard, tan, batch):
+    """Second half: step every copy of ``batch`` with its action ``tan.A[i]``; the next states into ``tan.FWD``;
+    with ``guard``, flag the copies that straddled a kink. Returns (status, bad copy, number flagged)."""
     OUT = tan.OUT
     FWD = tan.FWD
     flags = tan.flags
-    status, bad = step_copies(k, tan.A, tan.active, bufs, drive, model, OUT, tan.BITS)
+    status, bad = step_copies(k, tan.A, tan.active, batch, OUT, tan.BITS)
     for i in range(OUT.shape[0]):
         for q in range(OUT.shape[1]):
             FWD[i, q] = OUT[i, q]
@@ -282,25 +348,25 @@ def end_sample(k, guard, tan, bufs, drive, model):
 
 
 @kernel
-def begin_retry(k, s, Q, scales, h, tan, bufs, drive, model):
+def begin_retry(k, frame, tan, batch):
     """The backward copies ``s - d_j`` of the flagged directions, prepared (only those rows are active)."""
     active = tan.active
     active[0] = False
     for i in range(1, active.shape[0]):
         active[i] = tan.flags[i] == 1
-    perturb_rows(s, Q, scales, h, -1.0, tan.S, active, tan.D)
-    prepare_copies(k, tan.S, active, bufs, drive, model)
+    perturb_rows(frame, -1.0, tan.S, active, tan.D)
+    prepare_copies(k, tan.S, active, batch)
 
 
 @kernel
-def end_retry(k, counts, tan, bufs, drive, model):
+def end_retry(k, counts, tan, batch):
     """Step the backward copies; ``back_ok[i] = 1`` where the backward step stayed on the nominal copy's side of
     every kink (row 0 of ``BITS``, not stepped again); ``counts[1]`` / ``counts[2]`` count backward / central
     quotients."""
     active = tan.active
     back_ok = tan.back_ok
     BITS = tan.BITS
-    status, bad = step_copies(k, tan.A, active, bufs, drive, model, tan.OUT, BITS)
+    status, bad = step_copies(k, tan.A, active, batch, tan.OUT, BITS)
     for i in range(1, active.shape[0]):
         back_ok[i] = 0
         if active[i]:
@@ -313,13 +379,17 @@ def end_retry(k, counts, tan, bufs, drive, model):
 
 
 @kernel
-def finish_sample(s, Q, scales, h, phase, qr_interval, logs, tan):
-    """Difference quotients into the frame, the nominal state advanced, and every ``qr_interval`` samples the
-    frame re-orthonormalized (``ln R_jj`` added to ``logs``). Returns False on a non-finite value."""
+def finish_sample(frame, tally, tan):
+    """Difference quotients into the frame, the nominal state advanced, and every ``frame.qr_interval`` samples
+    (counted by ``tally.phase[0]``) the frame re-orthonormalized (``ln R_jj`` added to ``tally.logs``). Returns
+    False on a non-finite value."""
+    s = frame.s
+    Q = frame.Q
+    phase = tally.phase
     FWD = tan.FWD
     W = tan.W
     n, m = Q.shape
-    if not directional_update(FWD[0], FWD, tan.OUT, tan.flags, tan.back_ok, Q, scales, h, tan.norms, W):
+    if not directional_update(frame, tan):
         return False
     for q in range(n):
         s[q] = FWD[0, q]
@@ -329,64 +399,70 @@ def finish_sample(s, Q, scales, h, phase, qr_interval, logs, tan):
         for q in range(n):
             Q[q, j] = W[q, j]
     phase[0] += 1
-    if phase[0] >= qr_interval:
+    if phase[0] >= frame.qr_interval:
         phase[0] = 0
-        if not gram_schmidt_inplace(Q, logs, tan.gs_work):
+        if not gram_schmidt_inplace(Q, tally.logs, tan.gs_work):
             return False
     return True
 
 
 @kernel
-def run_directional(code, k0, n_samples, s, Q, scales, h, qr_interval, guard, phase, logs, counts, tan, bufs, drive,
-                    model):
+def run_directional(code, k0, n_samples, guard, frame, tally, tan, batch):
     """``n_samples`` tangent samples with a compiled policy (``code``) from sample ``k0``: :func:`begin_sample`,
-    :func:`end_sample`, on a kink :func:`begin_retry` / :func:`end_retry`, then :func:`finish_sample`.
+    :func:`end_sample`, on a kink (with ``guard``) :func:`begin_retry` / :func:`end_retry`, then
+    :func:`finish_sample`.
 
-    ``s`` (the nominal state) and ``Q`` (n x m frame in units of ``scales``) are advanced in place; ``phase[0]``
-    counts samples since the last re-orthonormalization; ``counts`` accumulates (kink samples, backward
-    quotients, central quotients). Returns ``(status, samples done, copy)``.
+    ``frame.s`` (the nominal state) and ``frame.Q`` (n x m frame in units of ``frame.scales``) are advanced in
+    place; ``tally.phase[0]`` counts samples since the last re-orthonormalization; ``tally.counts`` accumulates
+    (kink samples, backward quotients, central quotients). Returns ``(status, samples done, copy)``.
     """
-    m = Q.shape[1]
+    m = frame.Q.shape[1]
+    counts = tally.counts
     A = tan.A
     active = tan.active
-    OBS = bufs.obs
+    OBS = batch.bufs.obs
     for it in range(n_samples):
         k = k0 + it
-        if not begin_sample(k, s, Q, scales, h, tan, bufs, drive, model):
+        if not begin_sample(k, frame, tan, batch):
             return STATUS_NONFINITE, it, 0
         for i in range(m + 1):
             A[i] = policy_action(code, OBS[i])
-        status, bad, n_bad = end_sample(k, guard, tan, bufs, drive, model)
+        status, bad, n_bad = end_sample(k, guard, tan, batch)
         if status != STATUS_OK:
             return status, it, bad
         if n_bad > 0:
             counts[0] += 1
-            begin_retry(k, s, Q, scales, h, tan, bufs, drive, model)
+            begin_retry(k, frame, tan, batch)
             for i in range(1, m + 1):
                 if active[i]:
                     A[i] = policy_action(code, OBS[i])
-            status, bad = end_retry(k, counts, tan, bufs, drive, model)
+            status, bad = end_retry(k, counts, tan, batch)
             if status != STATUS_OK:
                 return status, it, bad
-        if not finish_sample(s, Q, scales, h, phase, qr_interval, logs, tan):
+        if not finish_sample(frame, tally, tan):
             return STATUS_NONFINITE, it, 0
     return STATUS_OK, n_samples, -1
 
 
 @kernel
-def run_twin(code, k0, n_samples, s, twin, scales, d0, renorm, phase, logs, tan, bufs, drive, model):
-    """``n_samples`` samples of a nominal trajectory ``s`` and its twin ``twin`` under a compiled policy.
+def run_twin(code, k0, n_samples, pair, tally, tan, batch):
+    """``n_samples`` samples from ``k0`` of a nominal trajectory ``pair.s`` and its twin ``pair.twin`` (a
+    :class:`TwinPair`, advanced in place) under a compiled policy (``code``), the two as copies 0 and 1 of
+    ``batch``.
 
-    Every ``renorm`` samples (counted by ``phase[0]``) the separation ``d = ||(twin - s) / scales||`` is measured,
-    ``ln(d / d0)`` added to ``logs[0]`` and the twin put back at distance ``d0`` along the separation.
-    Returns ``(status, sample index, copy)``.
+    Every ``pair.renorm`` samples (counted by ``tally.phase[0]``) the separation ``d = ||(twin - s) / scales||``
+    is measured, ``ln(d / d0)`` added to ``tally.logs[0]`` and the twin put back at distance ``d0`` along the
+    separation (``tally.counts`` is not used). Returns ``(status, sample index, copy)``.
     """
+    s = pair.s
+    twin = pair.twin
+    phase = tally.phase
     n = s.shape[0]
     S = tan.S
     OUT = tan.OUT
     A = tan.A
     active = tan.active
-    OBS = bufs.obs
+    OBS = batch.bufs.obs
     active[0] = True
     active[1] = True
     for it in range(n_samples):
@@ -394,19 +470,19 @@ def run_twin(code, k0, n_samples, s, twin, scales, d0, renorm, phase, logs, tan,
         for q in range(n):
             S[0, q] = s[q]
             S[1, q] = twin[q]
-        prepare_copies(k, S, active, bufs, drive, model)
+        prepare_copies(k, S, active, batch)
         A[0] = policy_action(code, OBS[0])
         A[1] = policy_action(code, OBS[1])
-        status, bad = step_copies(k, A, active, bufs, drive, model, OUT, tan.BITS)
+        status, bad = step_copies(k, A, active, batch, OUT, tan.BITS)
         if status != STATUS_OK:
             return status, it, bad
         for q in range(n):
             s[q] = OUT[0, q]
             twin[q] = OUT[1, q]
         phase[0] += 1
-        if phase[0] >= renorm:
+        if phase[0] >= pair.renorm:
             phase[0] = 0
-            if not renormalize_twin(s, twin, scales, d0, logs):
+            if not renormalize_twin(s, twin, pair.scales, pair.d0, tally.logs):
                 return STATUS_NONFINITE, it, 1
     return STATUS_OK, n_samples, -1
 
@@ -439,7 +515,8 @@ def renormalize_twin(s, twin, scales, d0, logs):
 
 
 __all__ = [
-    "TangentScratch", "POLICY_GIVEN", "POLICY_SMC_DIRECT", "POLICY_ZERO", "STATUS_OK", "STATUS_OUTSIDE",
+    "TangentScratch", "CopyBatch", "Frame", "Tally", "TwinPair",
+    "POLICY_GIVEN", "POLICY_SMC_DIRECT", "POLICY_ZERO", "STATUS_OK", "STATUS_OUTSIDE",
     "STATUS_NONFINITE", "side_bits", "prepare_copies", "step_copies", "perturb_rows", "kink_flags",
     "directional_update", "run_directional", "run_twin", "renormalize_twin",
 ]

@@ -121,6 +121,7 @@ class LoopCopies:
         self.bufs = new_buffers(base.substeps, c)  # zero force samples: compiled scenarios only
         self.drive = base.drive
         self.model = base.model
+        self.batch = lk.CopyBatch(self.bufs, self.drive, self.model)
         self.tan = lk.TangentScratch(
             S=np.zeros((c, n)), OUT=np.zeros((c, n)), FWD=np.zeros((c, n)), D=np.zeros((max(m, 1), n)),
             BITS=np.zeros((c, 3), dtype=np.int64), A=np.zeros(c), active=np.ones(c, dtype=np.bool_),
@@ -135,29 +136,28 @@ class LoopCopies:
         self.dt = float(base.dt)
 
     # the two halves of a sample, for policies evaluated in Python
-    def begin(self, k: int, s: FloatArray, Q: FloatArray, scales: FloatArray, h: float) -> bool:
-        return bool(lk.begin_sample(k, s, Q, scales, h, self.tan, self.bufs, self.drive, self.model))
+    def begin(self, k: int, frame: lk.Frame) -> bool:
+        return bool(lk.begin_sample(k, frame, self.tan, self.batch))
 
     def end(self, k: int, guard: bool) -> tuple[int, int, int]:
-        status, bad, n_bad = lk.end_sample(k, guard, self.tan, self.bufs, self.drive, self.model)
+        status, bad, n_bad = lk.end_sample(k, guard, self.tan, self.batch)
         return int(status), int(bad), int(n_bad)
 
-    def begin_retry(self, k: int, s: FloatArray, Q: FloatArray, scales: FloatArray, h: float) -> None:
-        lk.begin_retry(k, s, Q, scales, h, self.tan, self.bufs, self.drive, self.model)
+    def begin_retry(self, k: int, frame: lk.Frame) -> None:
+        lk.begin_retry(k, frame, self.tan, self.batch)
 
     def end_retry(self, k: int, counts: np.ndarray) -> tuple[int, int]:
-        status, bad = lk.end_retry(k, counts, self.tan, self.bufs, self.drive, self.model)
+        status, bad = lk.end_retry(k, counts, self.tan, self.batch)
         return int(status), int(bad)
 
     def prepare(self, k: int, S: FloatArray) -> None:
         """Load rows of ``S`` into the copies at sample ``k`` (observations in ``self.OBS``)."""
         self.active[:] = True
-        lk.prepare_copies(k, S, self.active, self.bufs, self.drive, self.model)
+        lk.prepare_copies(k, S, self.active, self.batch)
 
     def step(self, k: int) -> tuple[int, int]:
         """Step every prepared copy with the actions in ``self.A`` (next states in ``self.OUT``)."""
-        status, bad = lk.step_copies(k, self.A, self.active, self.bufs, self.drive, self.model, self.OUT,
-                                     self.tan.BITS)
+        status, bad = lk.step_copies(k, self.A, self.active, self.batch, self.OUT, self.tan.BITS)
         return int(status), int(bad)
 
 
@@ -224,8 +224,8 @@ class TangentRunner:
             c = self.copies
             retaken = int(self.counts[1] + self.counts[2])
             status, done, bad = lk.run_directional(
-                self.code, self.k, n_samples, self.s, self.Q, self.scales, self.h, self.qre, self.guard, self.phase,
-                logs, self.counts, c.tan, c.bufs, c.drive, c.model)
+                self.code, self.k, n_samples, self.guard, self._frame(self.Q), lk.Tally(self.phase, logs, self.counts),
+                c.tan, c.batch)
             self.env_steps += int(done) * (self.kk + 1) + int(self.counts[1] + self.counts[2]) - retaken
             if status != lk.STATUS_OK:
                 self._fail(int(status), int(done), int(bad))
@@ -254,11 +254,15 @@ class TangentRunner:
         else:
             c.A[rows] = act
 
+    def _frame(self, Q: FloatArray) -> lk.Frame:
+        """The kernels' record of the nominal state and the frame ``Q`` (the same arrays)."""
+        return lk.Frame(self.s, Q, self.scales, self.h, self.qre)
+
     def _one(self, logs: FloatArray) -> None:
         c = self.copies
         jac = self.tangent == "jacobian"
-        frame = self.eye if jac else self.Q
-        if not c.begin(self.k, self.s, frame, self.scales, self.h):
+        frame = self._frame(self.eye if jac else self.Q)
+        if not c.begin(self.k, frame):
             self._fail(lk.STATUS_NONFINITE, 0, 1)
         self._actions()
         status, bad, n_bad = c.end(self.k, self.guard)
@@ -267,7 +271,7 @@ class TangentRunner:
             self._fail(status, 0, bad)
         if n_bad:
             self.counts[0] += 1
-            c.begin_retry(self.k, self.s, frame, self.scales, self.h)
+            c.begin_retry(self.k, frame)
             rows = np.flatnonzero(c.active)
             self._actions(rows)
             status, bad = c.end_retry(self.k, self.counts)
@@ -275,7 +279,7 @@ class TangentRunner:
             if status != lk.STATUS_OK:
                 self._fail(status, 0, bad)
         if not jac:
-            if not lk.finish_sample(self.s, self.Q, self.scales, self.h, self.phase, self.qre, logs, c.tan):
+            if not lk.finish_sample(frame, lk.Tally(self.phase, logs, self.counts), c.tan):
                 self._fail(lk.STATUS_NONFINITE, 0, 0)
             return
         # the reference path's Jacobian (EnvMap.advance, forward scheme), column j re-taken on a kink

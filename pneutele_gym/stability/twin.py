@@ -157,12 +157,13 @@ def twin_divergence(
         c = LoopCopies(base, 1)
         code = compiled_policy_code(policy)
         phase = np.zeros(1, dtype=np.int64)
+        no_counts = np.zeros(3, dtype=np.int64)  # run_twin counts no kinks
         S = c.S
 
         def advance(k: int, n_samples: int, logs: FloatArray) -> None:
             if code != lk.POLICY_GIVEN:
-                status, done, bad = lk.run_twin(code, k, n_samples, s, twin, scales, d0, ren, phase, logs, c.tan,
-                                                c.bufs, c.drive, c.model)
+                status, done, bad = lk.run_twin(code, k, n_samples, lk.TwinPair(s, twin, scales, d0, ren),
+                                                lk.Tally(phase, logs, no_counts), c.tan, c.batch)
                 if status != lk.STATUS_OK:
                     raise NonFiniteError("state", (k + int(done)) * dt, s, names)
                 return
