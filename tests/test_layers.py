@@ -138,7 +138,7 @@ def test_graph_sees_the_packages_modules_and_their_imports():
     # a check that reads nothing would pass every test below: the graph must hold known edges
     assert len(graph) > 40
     assert "pneutele_gym.physics.plant" in graph["pneutele_gym.physics.integrator"]
-    assert "pneutele_gym.analysis.closed_loop" in graph["pneutele_gym.stability.paper"]
+    assert "pneutele_gym.analysis.paper_loop" in graph["pneutele_gym.stability.paper"]
 
 
 def test_cycle_finder_finds_a_cycle():

@@ -128,7 +128,7 @@ def test_reset_raises_what_step_raises_for_a_state_outside_the_physical_range(ma
 
 @pytest.mark.parametrize("seconds", [10.0, 3600.0])
 def test_random_profiles_reach_their_stated_peak_over_the_whole_episode(seconds):
-    from pneutele_gym.scenarios.environments import HumanForce
+    from pneutele_gym.scenarios.contacts import HumanForce
 
     rng = np.random.default_rng(5)
     h = HumanForce(peak=70.0).realize(rng, PneumaticParams(), seconds).H

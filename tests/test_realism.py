@@ -68,7 +68,7 @@ def test_sensor_runs_are_seeded():
 
 
 def test_observe_estimated_shows_the_controllers_view():
-    env, infos = episode(n=50, sensors=SensorModel(), observe="estimated")
+    env, infos = episode(n=50, sensors=SensorModel(), observation="estimated")
     obs = env.unwrapped.observe()
     from pneutele_gym.envs import OBS_INDEX
 
@@ -104,7 +104,8 @@ def test_state_with_a_delay_line_replays_exactly_and_feeds_the_lyapunov_evaluato
     [
         ({"channel": "slow"}, TypeError, "channel must be a Channel"),
         ({"estimator": EstimatorSettings()}, ValueError, "estimator settings need sensors"),
-        ({"observe": "maybe"}, ValueError, "observe must be one of"),
+        ({"observation": "maybe"}, ValueError, "observation must be one of"),
+        ({"observe": "estimated"}, TypeError, "now called observation="),
         ({"sensors": "noisy"}, TypeError, "sensors must be a SensorModel"),
     ],
 )

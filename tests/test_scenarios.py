@@ -95,6 +95,14 @@ def test_periodic_operator_moves_the_free_master_exactly_along_its_intention():
     # eq. 1 driven by F_h = m xdd_d + b xd_d + k x_d from the same initial state: x_m = x_d (F_m = 0)
     np.testing.assert_allclose(tr[:, X_XM], x_d, atol=1e-9)
     np.testing.assert_allclose(real.intended_position(t), x_d, atol=1e-15)
+    assert real.has_intended_position
+
+
+def test_a_force_operator_has_no_intended_position_and_says_so():
+    real = Scenario(ConstantForce(2.0), FreeSpace()).realize(np.random.default_rng(0), P, 1.0)
+    assert not real.has_intended_position
+    with pytest.raises(ValueError, match="has no intended position"):
+        real.intended_position(np.linspace(0.0, 1.0, 5))
 
 
 def test_random_motion_is_band_limited_and_scaled():

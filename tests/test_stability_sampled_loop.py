@@ -12,7 +12,7 @@ gym = pytest.importorskip("gymnasium")
 import pneutele_gym.envs  # noqa: E402,F401  (registers the environment)
 from pneutele_gym.control import SMCPolicy  # noqa: E402
 from pneutele_gym.envs.observation import OBS_INDEX  # noqa: E402
-from pneutele_gym.scenarios.environments import Spring  # noqa: E402
+from pneutele_gym.scenarios.contacts import Spring  # noqa: E402
 from pneutele_gym.scenarios.operators import ConstantForce  # noqa: E402
 from pneutele_gym.scenarios.scenario import Scenario  # noqa: E402
 from pneutele_gym.stability import closed_loop_spectrum, twin_divergence  # noqa: E402

@@ -13,7 +13,7 @@ With ``sensors=`` and/or a non-ideal ``channel=``, the SMC no longer reads the t
    own integral of the error; the master renders K_fs times the force it received, held for the period.
 
 The observation then carries that controller's command, sliding variable and integral of e (``u_smc``, ``S``,
-``int_e``); with ``observe="estimated"`` its other entries are the controller's view too (estimates and what the
+``int_e``); with ``observation="estimated"`` its other entries are the controller's view too (estimates and what the
 channel delivered; the unmeasured spool entry is K_v u_prev, where the last command sends it). Rewards and
 ``info`` stay on the true state; ``info["u_smc"]``, ``S``, ``int_e`` and ``F_m`` are the controller's and the
 rendered force, and ``info`` gains the controller's view (``x_s_est``, ``v_s_est``, ``a_s_est``, ``x_m_est``,
@@ -40,7 +40,7 @@ from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS
 if TYPE_CHECKING:
     from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv
 
-OBSERVE_MODES = ("true", "estimated")
+OBSERVATION_MODES = ("true", "estimated")
 _MASTER = slice(3, 7)  # x_m, v_m, a_m, j_m in the estimate vector
 
 
@@ -73,17 +73,17 @@ class RealisticLoop:
     """The measured, estimated and transmitted signals of one environment (see the module docstring)."""
 
     def __init__(self, env: PneumaticTeleopEnv, sensors: SensorModel | None, estimator: EstimatorSettings | None,
-                 channel: Channel, observe: str) -> None:
+                 channel: Channel, observation: str) -> None:
         if sensors is not None and not isinstance(sensors, SensorModel):
             raise TypeError(f"sensors must be a SensorModel or None, got {type(sensors).__name__}")
         if estimator is not None and not isinstance(estimator, EstimatorSettings):
             raise TypeError(f"estimator must be an EstimatorSettings or None, got {type(estimator).__name__}")
-        if observe not in OBSERVE_MODES:
-            raise ValueError(f"observe must be one of {OBSERVE_MODES}, got {observe!r}")
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
         self.env = env
         self.sensors = sensors
         self.channel = channel
-        self.observe = observe
+        self.observation = observation
         if sensors is not None and estimator is None:
             estimator = EstimatorSettings(position_sigma=max(sensors.position_noise, 0.3 * sensors.position_resolution,
                                                              1e-9),
@@ -176,7 +176,7 @@ class RealisticLoop:
         # the controller's own internals replace those of the ideal-sensing SMC the kernel evaluated
         for name, val in (("u_smc", self.u_smc), ("S", self.S), ("int_e", self.int_e)):
             o[i[name]] = (val - off[i[name]]) / sc[i[name]]
-        if self.observe == "estimated":
+        if self.observation == "estimated":
             v = self.view
             vals = {
                 "e": v[EST["x_s"]] - v[EST["x_m"]], "e_dot": v[EST["v_s"]] - v[EST["v_m"]], "x_m": v[EST["x_m"]],

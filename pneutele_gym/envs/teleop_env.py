@@ -230,7 +230,9 @@ class PneumaticTeleopEnv(gym.Env):
     * ``sensors``: a ``pneutele_gym.estimation.SensorModel`` (noise and quantization of positions, pressures and
       force): the SMC then runs on Kalman-filter estimates (``estimator``: ``EstimatorSettings``) instead of the
       true state. ``channel``: a ``pneutele_gym.envs.channel.Channel`` (delay, jitter, packet loss, both
-      directions; default ideal). ``observe``: ``"true"`` (default) or ``"estimated"`` (the controller's view).
+      directions; default ideal). ``observation``: ``"true"`` (default) or ``"estimated"`` (the controller's
+      view; the keyword was ``observe`` before, which is refused with a ``TypeError`` naming the new one, so as
+      not to be confused with the :meth:`observe` method).
       See docs/estimation.md. With any of these, ``get_state`` also holds the channel's contents, and it refuses
       when the loop is random (sensor noise, jitter, loss).
 
@@ -263,10 +265,14 @@ class PneumaticTeleopEnv(gym.Env):
         sensors: SensorModel | None = None,
         estimator: EstimatorSettings | None = None,
         channel: Channel | None = None,
-        observe: str = "true",
+        observation: str = "true",
         controller_params: PneumaticParams | None = None,
         plant_randomization: PlantRandomization | dict[str, float] | None = None,
+        observe: str | None = None,
     ) -> None:
+        if observe is not None:
+            raise TypeError(f"observe={observe!r}: the option is now called observation= (observe() is the method "
+                            "that returns the present observation)")
         self.scenario = make_scenario(scenario)
         self.operator_override = None if operator is None else make_operator(operator)
         check_positive("episode_seconds", episode_seconds)
@@ -349,8 +355,8 @@ class PneumaticTeleopEnv(gym.Env):
         self.sensors = sensors
         if estimator is not None and sensors is None:
             raise ValueError("estimator settings need sensors=SensorModel(...)")
-        realistic = sensors is not None or not self.channel.is_ideal or observe != "true"
-        self._realism = RealisticLoop(self, sensors, estimator, self.channel, observe) if realistic else None
+        realistic = sensors is not None or not self.channel.is_ideal or observation != "true"
+        self._realism = RealisticLoop(self, sensors, estimator, self.channel, observation) if realistic else None
 
     def _choose_substeps(self, substeps: int | None) -> int:
         """``substeps``, or the default 15 raised to what the stiffness of the parameters and scenario needs."""

@@ -1,6 +1,6 @@
-"""What surrounds the system: slave-side environments, scripted operators and named presets."""
+"""What surrounds the system: what the slave touches (:mod:`.contacts`), scripted operators and named presets."""
 
-from pneutele_gym.scenarios.environments import (
+from pneutele_gym.scenarios.contacts import (
     Combined,
     EnvironmentForce,
     FreeSpace,

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneutele_gym.scenarios.environments import Combined, FreeSpace, HumanForce, SlaveEnvironment, Spring
+from pneutele_gym.scenarios.contacts import Combined, FreeSpace, HumanForce, SlaveEnvironment, Spring
 from pneutele_gym.scenarios.operators import (
     ConstantForce,
     Operator,

@@ -22,7 +22,7 @@ from pneutele_gym.physics.loads import (
     S_X_C,
 )
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
-from pneutele_gym.scenarios.environments import EnvironmentForce, SlaveEnvironment
+from pneutele_gym.scenarios.contacts import EnvironmentForce, SlaveEnvironment
 from pneutele_gym.scenarios.operators import Operator, OperatorForce, TimeFn
 from pneutele_gym.scenarios.profile import Profile
 
@@ -115,12 +115,23 @@ class Realization:
     def has_python_forces(self) -> bool:
         return self.fh_fn is not None or self.fe_fn is not None
 
+    @property
+    def has_intended_position(self) -> bool:
+        """Whether the operator has an intended hand position x_d(t) (a motion operator does, a force operator
+        does not)."""
+        return self.operator.x_d is not None
+
     def intended_position(self, t: np.ndarray | float) -> np.ndarray:
-        """The operator's intended hand position x_d(t) [m], or NaN where the operator has none (a force
-        operator); the environment's ``info["x_d"]`` reports the master position instead."""
+        """The operator's intended hand position x_d(t) [m] at the time(s) ``t`` [s] (finite).
+
+        Raises ``ValueError`` for an operator without one (a force operator, see :attr:`has_intended_position`);
+        the environment's ``info["x_d"]`` reports the master position then.
+        """
         xd = self.operator.x_d
         if xd is None:
-            return np.full(np.shape(t), np.nan)
+            kind = type(self.scenario.operator).__name__
+            raise ValueError(f"the operator ({kind}) of scenario {self.scenario.name!r} has no intended position "
+                             "(check has_intended_position first)")
         return xd.value(t)
 
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.analysis.closed_loop import equilibrium_probe, paper_closed_loop, paper_fd_steps
+from pneutele_gym.analysis.paper_loop import equilibrium_probe, paper_closed_loop, paper_fd_steps
 from pneutele_gym.stability.flow import NumbaSystem, lyapunov_spectrum
 from pneutele_gym.stability.result import LyapunovResult
 from pneutele_gym.stability.systems import msd, msd_jacobian, msd_jacobian_paper
@@ -95,7 +95,7 @@ def appendix1(t_final: float = 100.0, dt: float = 0.01, resolution: float | None
 def paper_numba_system(system: Any) -> NumbaSystem | None:
     """A :class:`NumbaSystem` for a ``paper_closed_loop`` object, or ``None`` if it cannot be built.
 
-    Uses ``system.numba_system()`` (the compiled right-hand side of :mod:`pneutele_gym.analysis.closed_loop`
+    Uses ``system.numba_system()`` (the compiled right-hand side of :mod:`pneutele_gym.analysis.paper_loop`
     in the ``rhs(x, *args, out)`` form). ``None``, for an object without that method, means the caller should
     use the Python methods ``system.rhs``/``system.jacobian`` instead (slower).
     """

@@ -21,7 +21,7 @@ from pneutele_gym.control.smc import DIRECTION_COMMAND, DIRECTION_SPOOL, smc_law
 from pneutele_gym.params import P_u_max, PneumaticParams, SMCGains
 from pneutele_gym.physics.plant import plant_rhs
 from pneutele_gym.physics.state import NX, X_VM, X_VS
-from pneutele_gym.scenarios.environments import Spring
+from pneutele_gym.scenarios.contacts import Spring
 from pneutele_gym.scenarios.operators import ConstantForce
 from pneutele_gym.scenarios.scenario import pack
 from pneutele_gym.stability.jacobians import select_fd_steps
