@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
+from pneutele_gym.envs.rollout import rollout as run_rollout
 
 METRICS: tuple[tuple[str, str, str], ...] = (
     ("rms_error", "mm", "RMS tracking error"),
@@ -61,21 +62,12 @@ class Trace:
 
 
 def rollout(policy: Policy, env: gym.Env, seed: int | None = None, max_steps: int | None = None) -> Trace:
-    """Run one episode of ``policy`` on ``env`` (reset with ``seed``) and record its signals."""
-    obs, info = env.reset(seed=seed)
-    rows: dict[str, list[float]] = {k: [] for k in SIGNALS}
-    rewards: list[float] = []
-    done = False
-    while not done:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, info = env.step(action)
-        for k in SIGNALS:
-            rows[k].append(float(info[k]))
-        rewards.append(float(reward))
-        done = terminated or truncated or (max_steps is not None and len(rewards) >= max_steps)
+    """Run one episode of ``policy`` on ``env`` (reset with ``seed``) and record its signals
+    (:func:`pneutele_gym.envs.rollout.rollout`, the steps' values without the reset's)."""
+    episode = run_rollout(env, policy, seed=seed, max_steps=max_steps)
     base = env.unwrapped
-    return Trace({k: np.asarray(v) for k, v in rows.items()}, np.asarray(rewards), float(base.params.K_fs),
-                 float(base.dt))
+    return Trace({k: episode.info[k][1:].astype(np.float64) for k in SIGNALS}, episode.rewards,
+                 float(base.params.K_fs), float(base.dt))
 
 
 def episode_metrics(trace: Trace) -> dict[str, float]:

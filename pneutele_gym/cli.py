@@ -36,21 +36,15 @@ def run_episode(env_kwargs: dict[str, Any], policy: Any, seed: int) -> dict[str,
     import gymnasium as gym
 
     import pneutele_gym  # noqa: F401
+    from pneutele_gym.envs.rollout import rollout
 
     env = gym.make("PneumaticTeleop-v0", **env_kwargs)
-    obs, info = env.reset(seed=seed)
-    rows = [info | {"u_applied": info["u_smc"]}]
-    total_reward = 0.0
-    done = False
-    while not done:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total_reward += float(reward)
-        rows.append(info)
-        done = terminated or truncated
+    episode = rollout(env, policy, seed=seed)
     env.close()
-    series = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    series["reward"] = np.array([total_reward])
+    series = dict(episode.info)
+    series["u_applied"] = series["u_applied"].copy()
+    series["u_applied"][0] = series["u_smc"][0]
+    series["reward"] = np.array([episode.total_reward()])
     return series
 
 

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 import pneutele_gym  # noqa: F401
 from pneutele_gym.control import SMCPolicy
 from pneutele_gym.envs import OBS_INDEX
+from pneutele_gym.envs.rollout import rollout
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.scenarios import FunctionForce, FunctionOperator, HumanForce, PeriodicMotion, Scenario, Spring
 
@@ -18,17 +19,6 @@ from pneutele_gym.scenarios import FunctionForce, FunctionOperator, HumanForce, 
 RMS_BOUND = 0.5e-3
 PEAK_BOUND = 1.5e-3
 
-
-def run_episode(env, policy, seed):
-    obs, info = env.reset(seed=seed)
-    out = [(obs, 0.0, info)]
-    done = False
-    while not done:
-        a, _ = policy.predict(obs, deterministic=True)
-        obs, r, term, trunc, info = env.step(a)
-        out.append((obs, r, info))
-        done = term or trunc
-    return out
 
 
 @pytest.mark.parametrize("mode", ["direct", "residual"])
@@ -45,10 +35,8 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings(make_env, mode):
 @pytest.mark.parametrize("scenario", ["soft-spring", "stiff-spring"])
 def test_smc_follows_periodic_master_motion(make_env, scenario):
     env = make_env(scenario=scenario, episode_seconds=10.0, action_mode="direct")
-    steps = run_episode(env, SMCPolicy("direct"), seed=0)
-    e = np.array([s[2]["e"] for s in steps])
-    x_m = np.array([s[2]["x_m"] for s in steps])
-    f = np.array([s[2]["F_ext"] for s in steps])
+    info = rollout(env, SMCPolicy("direct"), seed=0).info
+    e, x_m, f = info["e"], info["x_m"], info["F_ext"]
     assert np.ptp(x_m) > 0.09  # the master really moved through 0.10 -> 0.20 m
     assert f.min() < -50.0  # and the slave really pushed into the spring
     assert np.sqrt(np.mean(e**2)) < RMS_BOUND
@@ -57,13 +45,13 @@ def test_smc_follows_periodic_master_motion(make_env, scenario):
 
 def test_rendered_force_is_scaled_external_force_and_changes_the_master_motion(make_env):
     env = make_env(scenario="stiff-spring", action_mode="direct", episode_seconds=4.0)
-    steps = run_episode(env, SMCPolicy("direct"), seed=0)
-    info = [s[2] for s in steps]
+    info = rollout(env, SMCPolicy("direct"), seed=0).info
     k_fs = env.unwrapped.params.K_fs
-    assert all(i["F_m"] == pytest.approx(k_fs * i["F_ext"], rel=1e-12, abs=1e-15) for i in info)
+    assert all(fm == pytest.approx(k_fs * f, rel=1e-12, abs=1e-15) for fm, f in zip(info["F_m"], info["F_ext"],
+                                                                                   strict=True))
     # in contact the master lags its intended position by about F_m / k_m (eq. 1 at low frequency)
-    i = min(info, key=lambda d: d["F_ext"])
-    assert i["x_d"] - i["x_m"] == pytest.approx(-i["F_m"] / 1000.0, rel=0.2)
+    i = int(np.argmin(info["F_ext"]))
+    assert info["x_d"][i] - info["x_m"][i] == pytest.approx(-info["F_m"][i] / 1000.0, rel=0.2)
 
 
 def test_same_seed_same_episode_bit_for_bit(make_env):

@@ -7,34 +7,30 @@ import pytest
 import pneutele_gym  # noqa: F401
 from pneutele_gym.control import SMCPolicy
 from pneutele_gym.envs.channel import Channel
+from pneutele_gym.envs.rollout import rollout
 from pneutele_gym.estimation import EstimatorSettings, SensorModel
 
 
 def episode(n=400, seed=0, **kw):
+    """The environment after ``n`` SMC steps from its reset, and the info series (entry 0: the reset's)."""
     env = gym.make("PneumaticTeleop-v0", scenario="stiff-spring", action_mode="direct", **kw)
-    obs, info = env.reset(seed=seed)
-    pol = SMCPolicy("direct")
-    infos = [info]
-    for _ in range(n):
-        obs, r, term, trunc, info = env.step(pol.predict(obs)[0])
-        infos.append(info)
-    return env, infos
+    return env, rollout(env, SMCPolicy("direct"), seed=seed, max_steps=n).info
 
 
 def test_constant_delays_deliver_exactly_the_past_samples():
     _, infos = episode(channel=Channel(delay_to_slave=0.010, delay_to_master=0.006))
-    x_m = np.array([i["x_m"] for i in infos])
-    seen = np.array([i["x_m_est"] for i in infos])
+    x_m = infos["x_m"]
+    seen = infos["x_m_est"]
     np.testing.assert_array_equal(seen[5:], x_m[:-5])  # 10 ms = 5 samples late at the slave controller
-    f = np.array([i["F_ext"] for i in infos])
-    fm = np.array([i["F_m"] for i in infos])
+    f = infos["F_ext"]
+    fm = infos["F_m"]
     np.testing.assert_allclose(fm[3:], 0.01 * f[:-3], rtol=1e-15, atol=1e-15)  # 6 ms = 3 samples
 
 
 def test_lost_packets_leave_the_newest_received_value():
     _, infos = episode(channel=Channel(delay_to_slave=0.004, jitter=0.004, loss=0.3))
-    x_m = np.array([i["x_m"] for i in infos])
-    seen = np.array([i["x_m_est"] for i in infos])
+    x_m = infos["x_m"]
+    seen = infos["x_m_est"]
     index = [int(np.flatnonzero(x_m == s)[0]) for s in seen]  # every value seen was a real past sample
     assert all(i <= k - 2 or k < 2 for k, i in enumerate(index))  # at least the 2-sample base delay
     assert np.all(np.diff(index) >= 0)  # never older than what was already held
@@ -44,18 +40,18 @@ def test_lost_packets_leave_the_newest_received_value():
 def test_delay_degrades_tracking():
     _, ideal = episode(n=1500)
     _, late = episode(n=1500, channel=Channel(delay_to_slave=0.02, delay_to_master=0.02))
-    rms = [np.sqrt(np.mean([i["e"] ** 2 for i in run])) for run in (ideal, late)]
+    rms = [np.sqrt(np.mean(run["e"] ** 2)) for run in (ideal, late)]
     assert rms[1] > 2 * rms[0]
 
 
 def test_smc_on_estimates_tracks_and_the_estimates_follow_the_truth():
     _, infos = episode(n=2500, sensors=SensorModel())
-    late = infos[500:]
-    v = np.array([i["v_s"] for i in late])
-    v_est = np.array([i["v_s_est"] for i in late])
+    late = {k: v[500:] for k, v in infos.items()}
+    v = late["v_s"]
+    v_est = late["v_s_est"]
     # better than differencing the measurements: 2 um noise over 2 ms is ~1.4 mm/s, 1 um steps ~0.5 mm/s
     assert np.sqrt(np.mean((v_est - v) ** 2)) < 0.01
-    e = np.array([i["e"] for i in late])
+    e = late["e"]
     assert np.sqrt(np.mean(e**2)) < 1.0e-3  # documented: about 0.25 mm RMS with the default tuning
 
 
@@ -63,8 +59,8 @@ def test_sensor_runs_are_seeded():
     _, a = episode(n=100, seed=4, sensors=SensorModel())
     _, b = episode(n=100, seed=4, sensors=SensorModel())
     _, c = episode(n=100, seed=5, sensors=SensorModel())
-    assert [i["v_s_est"] for i in a] == [i["v_s_est"] for i in b]
-    assert [i["v_s_est"] for i in a] != [i["v_s_est"] for i in c]
+    assert a["v_s_est"].tolist() == b["v_s_est"].tolist()
+    assert a["v_s_est"].tolist() != c["v_s_est"].tolist()
 
 
 def test_observe_estimated_shows_the_controllers_view():
@@ -72,8 +68,8 @@ def test_observe_estimated_shows_the_controllers_view():
     obs = env.unwrapped.observe()
     from pneutele_gym.envs import OBS_INDEX
 
-    assert obs[OBS_INDEX["v_s"]] == pytest.approx(infos[-1]["v_s_est"] / 0.5, rel=1e-6)
-    assert obs[OBS_INDEX["u_smc"]] == pytest.approx((infos[-1]["u_smc"] - 5.0) / 5.0, rel=1e-6, abs=1e-7)
+    assert obs[OBS_INDEX["v_s"]] == pytest.approx(infos["v_s_est"][-1] / 0.5, rel=1e-6)
+    assert obs[OBS_INDEX["u_smc"]] == pytest.approx((infos["u_smc"][-1] - 5.0) / 5.0, rel=1e-6, abs=1e-7)
 
 
 def test_state_with_a_delay_line_replays_exactly_and_feeds_the_lyapunov_evaluator(make_env):

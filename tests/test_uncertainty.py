@@ -204,11 +204,8 @@ def test_assistive_human_runs_in_the_environment():
     scen = Scenario(PeriodicMotion(0.10, 0.05, 0.25), HumanForce(peak=60.0, mode="assistive"))
     env = gym.make("PneumaticTeleop-v0", scenario=scen, action_mode="direct", episode_seconds=1.0)
     from pneutele_gym.control import SMCPolicy
+    from pneutele_gym.envs.rollout import rollout
 
-    pol = SMCPolicy("direct")
-    obs, _ = env.reset(seed=0)
-    err = []
-    for _ in range(500):
-        obs, _, _, _, info = env.step(pol.predict(obs)[0])
-        err.append(info["e"])
+    err = rollout(env, SMCPolicy("direct"), seed=0).info["e"][1:]  # the 500 steps of the 1 s episode
+    assert err.size == 500
     assert np.sqrt(np.mean(np.square(err))) < 2e-3  # the SMC tracks it to within millimetres

@@ -31,22 +31,15 @@ def record_commands(scenario: str, seconds: float, seed: int = 0):
 
     import pneutele_gym  # noqa: F401  (registers the env)
     from pneutele_gym.control.smc import SMCPolicy
+    from pneutele_gym.envs.rollout import rollout
 
     env = gym.make("PneumaticTeleop-v0", scenario=scenario, episode_seconds=seconds, action_mode="direct")
-    policy = SMCPolicy("direct")
-    obs, _ = env.reset(seed=seed)
+    episode = rollout(env, SMCPolicy("direct"), seed=seed)
     base: Any = env.unwrapped
     real = base.realization
     x0 = real.initial_state.copy()
     umax = base.params.u_max
-    cmds = []
-    done = False
-    while not done:
-        a, _ = policy.predict(obs)
-        obs, _, term, trunc, info = env.step(a)
-        cmds.append(info["u_applied"] - umax)
-        done = term or trunc
-    return base, real, x0, np.array(cmds)
+    return base, real, x0, episode.info["u_applied"][1:] - umax
 
 
 def convergence_rows(
