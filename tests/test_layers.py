@@ -249,3 +249,62 @@ def test_compiled_kernels_take_few_positional_arguments():
                     long.append(f"{mod}.{name} (line {line}): {n_args}")
     assert seen > 30, "the finder missed the compiled kernels"
     assert not long, f"compiled functions with more than {MAX_POSITIONAL} positional parameters: {long}"
+
+
+TESTS = Path(__file__).resolve().parent
+#: Named-tuple methods: public API despite the underscore.
+NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
+#: Private attributes tests still touch, with why: (test file, attribute). ``test_private_allow_list_is_still_needed``
+#: fails when an entry is no longer used.
+ALLOWED_PRIVATE: set[tuple[str, str]] = {
+    # the vector environment has no public way to put one copy into an unphysical state (its step's guard test)
+    ("test_vector_env.py", "_x"),
+    # agents.callbacks.LyapunovCallback keeps its evaluation environment private
+    ("test_lyapunov_callback.py", "_env"),
+}
+
+
+def private_uses(tree: ast.Module) -> list[tuple[str, int]]:
+    """(attribute, line) of every private attribute read or written on anything but ``self``/``cls``, directly
+    or through ``getattr``/``setattr``/``hasattr``/``delattr`` with a literal name."""
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not name.startswith("__") and name not in NAMEDTUPLE_API
+
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and private(node.attr):
+            if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                found.append((node.attr, node.lineno))
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
+                and node.func.id in ("getattr", "setattr", "hasattr", "delattr") and len(node.args) >= 2 \
+                and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str) \
+                and private(node.args[1].value):
+            found.append((node.args[1].value, node.lineno))
+    return found
+
+
+def _test_trees() -> dict[str, ast.Module]:
+    return {p.name: ast.parse(p.read_text(encoding="utf-8"), filename=str(p)) for p in sorted(TESTS.glob("*.py"))}
+
+
+def test_private_use_finder_sees_reads_writes_and_getattr():
+    tree = ast.parse("env.unwrapped._x[0] = 1\ny = venv._k\nself._z = 2\nz = getattr(env, '_obs')\n"
+                     "r = rec._replace(a=1)\nd = obj.__dict__\n")
+    assert sorted(private_uses(tree), key=lambda u: u[1]) == [("_x", 1), ("_k", 2), ("_obs", 4)]
+
+
+def test_tests_use_no_private_attribute():
+    trees = _test_trees()
+    assert len(trees) > 20 and "test_layers.py" in trees
+    bad = sorted(f"{name}:{line} .{attr}" for name, tree in trees.items() for attr, line in private_uses(tree)
+                 if (name, attr) not in ALLOWED_PRIVATE)
+    assert not bad, ("tests reach into private attributes (use the public analysis interface: buffers, model, "
+                     "drive, get_state / set_state, set_time, observe): " + ", ".join(bad))
+
+
+def test_private_allow_list_is_still_needed():
+    trees = _test_trees()
+    used = {(name, attr) for name, tree in trees.items() for attr, _ in private_uses(tree)}
+    stale = sorted(ALLOWED_PRIVATE - used)
+    assert not stale, f"remove {stale} from ALLOWED_PRIVATE: the test no longer touches it"

@@ -92,7 +92,8 @@ def test_the_issue_parameters_are_refused_or_run_without_negative_pressure(make_
 def test_a_negative_pressure_is_never_emitted(make_env):
     env = make_env(scenario="free-space", action_mode="direct")
     env.reset(seed=0)
-    env.unwrapped._x[X_P1] = -1.0  # what an unresolved integration would produce
+    # what an unresolved integration would produce (set_state refuses it, so it goes into the buffer directly)
+    env.unwrapped.buffers.x[X_P1] = -1.0
     with pytest.raises(FloatingPointError):
         env.step(np.zeros(1))
 

@@ -603,7 +603,9 @@ class PneumaticTeleopEnv(gym.Env):
     def buffers(self) -> CopyBuffers:
         """The arrays the compiled step updates in place: plant state, controller memory, signals, observation,
         info row, force samples, scratch (:class:`~pneutele_gym.envs.kernel.CopyBuffers`). Read them; change the
-        state only through :meth:`set_state`."""
+        state only through :meth:`set_state`, which checks it (a value written into ``buffers.x`` directly skips
+        those checks and is caught only by the step's own guard against an unphysical state: that is how the
+        guard is tested)."""
         return self._buf
 
     @property
