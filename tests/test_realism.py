@@ -150,3 +150,20 @@ def test_get_state_holds_all_the_loops_memory(make_env):
         oa, ra, *_ = a.step(act)
         ob, rb, *_ = b.step(act)
         assert np.array_equal(oa, ob) and ra == rb
+
+
+def test_the_held_rendered_force_is_a_setting_of_the_environment(make_env):
+    from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE
+
+    ideal = make_env(scenario="stiff-spring").unwrapped
+    ideal.reset(seed=0)
+    assert not ideal.rendered_force_held and ideal.drive.scen[S_FM_HELD] == 0.0
+    for kw in ({"channel": Channel(delay_to_master=0.004)}, {"sensors": SensorModel()}):
+        env = make_env(scenario="stiff-spring", **kw).unwrapped
+        assert env.rendered_force_held
+        for seed in (0, 1):
+            env.reset(seed=seed)
+            assert env.drive.scen[S_FM_HELD] == 1.0  # from the first sample on, F_m is what the channel delivered
+            assert env.realization.packed[S_FM_HELD] == 0.0  # the drawn scenario itself is left as drawn
+            info = env.step(np.zeros(1))[4]
+            assert info["F_m"] == env.drive.scen[S_FM_VALUE]  # the held value is what the master renders

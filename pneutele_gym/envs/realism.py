@@ -33,7 +33,7 @@ from pneutele_gym.envs.channel import Channel, Link
 from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
 from pneutele_gym.params import P_K_fs, P_K_v, P_u_max
-from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE
+from pneutele_gym.physics.loads import S_FM_VALUE
 from pneutele_gym.physics.plant import plant_rhs
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS
 
@@ -114,8 +114,7 @@ class RealisticLoop:
         return self.estimator.reset(z) if first else self.estimator.update(z)
 
     def reset(self) -> None:
-        env = self.env
-        env.drive.scen[S_FM_HELD] = 1.0
+        env = self.env  # its episode's scenario holds the rendered force (env.rendered_force_held)
         est = self._measure_and_estimate(first=True)
         self.to_slave.reset(est[_MASTER], env.sample)
         self.to_master.reset(np.array([est[EST["F_ext"]]]), env.sample)

@@ -37,6 +37,7 @@ from pneutele_gym.params import (
 )
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, required_substeps, stiffness_rates
 from pneutele_gym.physics.jit import compiled_entry
+from pneutele_gym.physics.loads import S_FM_HELD
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.operators import Operator, make_operator
 from pneutele_gym.scenarios.presets import make_scenario
@@ -357,6 +358,10 @@ class PneumaticTeleopEnv(gym.Env):
             raise ValueError("estimator settings need sensors=SensorModel(...)")
         realistic = sensors is not None or not self.channel.is_ideal or observation != "true"
         self._realism = RealisticLoop(self, sensors, estimator, self.channel, observation) if realistic else None
+        #: Whether the force rendered to the operator is the value the realistic loop delivered through the
+        #: channel and holds for the period (its every sample writes it), rather than K_fs F_ext of the present
+        #: state: set in each episode's packed scenario (``physics.loads.S_FM_HELD``) when the episode is drawn.
+        self.rendered_force_held = self._realism is not None
 
     def _choose_substeps(self, substeps: int | None) -> int:
         """``substeps``, or the default 15 raised to what the stiffness of the parameters and scenario needs."""
@@ -412,8 +417,10 @@ class PneumaticTeleopEnv(gym.Env):
         super().reset(seed=seed)
         self._real = self.draw_realization(self.np_random)
         self.plant_params, par = self.draw_plant(self.np_random)
-        # the realistic loop writes the rendered force into the packed scenario: it gets its own copy
-        packed = self._real.packed if self._realism is None else self._real.packed.copy()
+        packed = self._real.packed
+        if self.rendered_force_held:
+            packed = packed.copy()  # the realistic loop writes the held force into it: the episode's own copy
+            packed[S_FM_HELD] = 1.0
         self._drive = Drive(par, packed, pack_intended(self._real))
         if self._step_fn is None:
             self._bind_kernels()
