@@ -211,7 +211,7 @@ def test_only_imports_under_type_checking_are_left_out():
 
 
 #: The decorators that compile a function (numba's own and the package's wrappers of it).
-COMPILING_DECORATORS = {"njit", "jit", "kernel", "parallel_kernel"}
+COMPILING_DECORATORS = {"njit", "jit", "compiled", "parallel_compiled"}
 #: Compiled functions of these subpackages take records (named tuples of arrays) instead of long argument lists.
 RECORD_PACKAGES = ("envs", "stability")
 MAX_POSITIONAL = 8
@@ -233,7 +233,7 @@ def compiled_functions(tree: ast.Module) -> list[tuple[str, int, int]]:
 
 
 def test_compiled_function_finder_sees_decorators():
-    tree = ast.parse("@njit(cache=True)\ndef a(x, y): pass\n@kernel\ndef b(x): pass\ndef c(x, y, z): pass\n")
+    tree = ast.parse("@njit(cache=True)\ndef a(x, y): pass\n@compiled\ndef b(x): pass\ndef c(x, y, z): pass\n")
     assert compiled_functions(tree) == [("a", 2, 2), ("b", 4, 1)]
 
 

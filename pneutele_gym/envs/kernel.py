@@ -11,7 +11,7 @@ updates in place; :class:`Drive`, its episode's plant and scenario; :class:`Step
 The single environment calls them directly; the vector environment calls them for every copy inside one
 parallel loop (:func:`pneutele_gym.envs.vector_env.vector_step`, on batches of the same records), and so does
 the stability package's compiled path, so all run the same compiled code.
-The kernels are compiled by :func:`pneutele_gym.physics.jit.kernel` (no reference counting, see there).
+The kernels are compiled by :func:`pneutele_gym.physics.jit.compiled` (no reference counting, see there).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pneutele_gym.envs.observation import N_OBS
 from pneutele_gym.layout import CONFIG, INFO_NAMES, OBSERVATION, SIGNAL_NAMES, index
 from pneutele_gym.params import P_K_fs, P_u_max
 from pneutele_gym.physics.integrator import rk4_period
-from pneutele_gym.physics.jit import kernel
+from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import env_force_at, profile_value, time_loads
 from pneutele_gym.physics.plant import plant_rhs_at, rendered_force
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
@@ -96,7 +96,7 @@ class Drive(NamedTuple):
     xd: np.ndarray  #: the operator's intended position as a packed profile (``[nan, 0, 0]`` for none)
 
 
-@kernel
+@compiled
 def fill_signals(t, buf, drive, model, direction):
     """Evaluate the SMC and every reported signal at time ``t`` for the copy's plant state ``buf.x``.
 
@@ -143,7 +143,7 @@ def fill_signals(t, buf, drive, model, direction):
     sig[_S_EDOT] = x[X_VS] - x[X_VM]
 
 
-@kernel
+@compiled
 def env_step(t, u_applied, buf, drive, model, direction):
     """Hold ``u_applied`` [V about neutral] for one period from ``t``, then refresh ``buf.ctl`` and ``buf.sig``.
 
@@ -162,7 +162,7 @@ def env_step(t, u_applied, buf, drive, model, direction):
     buf.sig[_S_HITS] = hits
 
 
-@kernel
+@compiled
 def fill_obs(sig, offset, scale, obs):
     """The observation (float32) from the signals: entry j is ``(sig[OBS_SOURCE[j]] - offset[j]) / scale[j]``, in
     the order of :data:`pneutele_gym.layout.OBSERVATION`."""
@@ -182,7 +182,7 @@ def step_config(dt: float, action_mode: str, residual_scale: float, weights: dic
     return cfg
 
 
-@kernel
+@compiled
 def applied_command(a, sig, par, cfg):
     """The valve command [V about neutral] that action ``a`` (finite, in [-1, 1]) applies over the next period.
 
@@ -196,7 +196,7 @@ def applied_command(a, sig, par, cfg):
     return min(max(u_ref + cfg[C_RSCALE] * umax * a, -umax), umax)
 
 
-@kernel
+@compiled
 def step_reward(sig, du, par, cfg):
     """r = -(w_track (e / 1 mm)^2 + w_chatter (du / 1 V)^2 + w_transp (e_F / 1 N)^2) (see the env docstring)."""
     e = sig[_S_E] / cfg[C_S_TRACK]
@@ -209,7 +209,7 @@ def step_reward(sig, du, par, cfg):
     return -r
 
 
-@kernel
+@compiled
 def fill_info(t, sig, u_applied, par, xd, info):
     """The info row at time ``t``: signals, commands in 0-10 V and the operator's intended position.
 
@@ -228,7 +228,7 @@ def fill_info(t, sig, u_applied, par, xd, info):
     info[_I_HITS] = sig[_S_HITS]
 
 
-@kernel
+@compiled
 def obs_inside(obs, low, high) -> bool:
     """True if every entry of ``obs`` lies in [low, high] (False for NaN)."""
     for j in range(obs.shape[0]):
@@ -237,7 +237,7 @@ def obs_inside(obs, low, high) -> bool:
     return True
 
 
-@kernel
+@compiled
 def copy_step(a, k, buf, drive, model):
     """One step of one environment copy from sample ``k``: returns (reward, observation inside its bounds).
 
@@ -261,7 +261,7 @@ def copy_step(a, k, buf, drive, model):
     return reward, inside
 
 
-@kernel
+@compiled
 def copy_refresh(k, buf, drive, model):
     """Signals, SMC command, observation and info of one copy at sample ``k`` for its present state (after a
     reset or a restored state); user force samples at that instant are in the last row of ``buf.ext``."""
@@ -273,14 +273,14 @@ def copy_refresh(k, buf, drive, model):
     fill_info(t, buf.sig, buf.ctl[2], drive.par, drive.xd, buf.info)
 
 
-@kernel
+@compiled
 def buffers_row(bufs, i):
     """Copy ``i``'s :class:`CopyBuffers` (views of row ``i``) from a batch whose arrays have one row per copy."""
     return CopyBuffers(bufs.x[i], bufs.ctl[i], bufs.sig[i], bufs.obs[i], bufs.info[i], bufs.ext[i], bufs.dext[i],
                        bufs.work[i])
 
 
-@kernel
+@compiled
 def drive_row(drives, i):
     """Copy ``i``'s :class:`Drive` from a batch whose arrays have one row per copy."""
     return Drive(drives.par[i], drives.scen[i], drives.xd[i])

@@ -30,7 +30,7 @@ from pneutele_gym.envs.kernel import (
 )
 from pneutele_gym.envs.observation import OBS_NAMES
 from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv, check_action_array, pack_intended, sample_python_forces
-from pneutele_gym.physics.jit import compiled_entry, kernel, parallel_kernel
+from pneutele_gym.physics.jit import compiled, compiled_entry, parallel_compiled
 from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.scenario import Realization
 
@@ -52,7 +52,7 @@ _I_HITS = INFO_NAMES.index("stop_hits")
 _MASK_NAMES = tuple("_" + name for name in INFO_NAMES)
 
 
-@kernel
+@compiled
 def step_one(i, active, actions, ks, bufs, drives, model, out):
     """Step copy ``i`` of a batch if ``active[i]``: ``out.reward[i]``, ``out.inside[i]`` get its reward and bounds
     check. The body of :func:`vector_step` and :func:`vector_step_serial`."""
@@ -61,7 +61,7 @@ def step_one(i, active, actions, ks, bufs, drives, model, out):
                                                  model)
 
 
-@parallel_kernel
+@parallel_compiled
 def vector_step(active, actions, ks, bufs, drives, model, out):
     """:func:`pneutele_gym.envs.kernel.copy_step` for every copy where ``active`` is true, in parallel threads.
 
@@ -74,14 +74,14 @@ def vector_step(active, actions, ks, bufs, drives, model, out):
         step_one(i, active, actions, ks, bufs, drives, model, out)
 
 
-@kernel
+@compiled
 def vector_step_serial(active, actions, ks, bufs, drives, model, out):
     """:func:`vector_step` in the calling thread (for a few copies, where starting threads costs more)."""
     for i in range(actions.shape[0]):
         step_one(i, active, actions, ks, bufs, drives, model, out)
 
 
-@kernel
+@compiled
 def vector_refresh(mask, ks, bufs, drives, model):
     """:func:`pneutele_gym.envs.kernel.copy_refresh` for the copies where ``mask`` is true (after a reset)."""
     for i in range(ks.shape[0]):

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pneutele_gym.physics.jit import kernel
+from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import time_loads
 from pneutele_gym.physics.plant import plant_rhs_at, project_stops
 from pneutele_gym.physics.state import NX
@@ -66,7 +66,7 @@ def required_substeps(dt: float, rates: dict[str, tuple[float, str]]) -> tuple[i
     return n, name
 
 
-@kernel
+@compiled
 def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
 

@@ -1,4 +1,4 @@
-"""How the compute kernels are compiled: :func:`kernel` and :func:`parallel_kernel`.
+"""How the compute kernels are compiled: :func:`compiled` and :func:`parallel_compiled`.
 
 The physics helpers (right-hand side, valve, friction, loads) are ``@njit(inline="always")`` functions, inlined
 into the few kernels that run a whole control period, a step or a batch of steps. Those kernels allocate
@@ -20,18 +20,18 @@ F = TypeVar("F", bound=Callable[..., Any])
 _NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
 
 
-def kernel(fn: F) -> F:
+def compiled(fn: F) -> F:
     """Compile ``fn`` (cached, no reference counting); ``fn`` must not allocate arrays."""
     return njit(cache=True, **_NO_REFCOUNT)(fn)
 
 
-def parallel_kernel(fn: F) -> F:
-    """Like :func:`kernel`, with ``numba.prange`` loops run in parallel threads."""
+def parallel_compiled(fn: F) -> F:
+    """Like :func:`compiled`, with ``numba.prange`` loops run in parallel threads."""
     return njit(cache=True, parallel=True, **_NO_REFCOUNT)(fn)
 
 
 def compiled_entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
-    """The compiled function of ``dispatcher`` (a :func:`kernel`) for the types of ``args``, compiled or loaded
+    """The compiled function of ``dispatcher`` (a :func:`compiled`) for the types of ``args``, compiled or loaded
     from the cache if needed, callable without numba's per-call type dispatch.
 
     numba works out the types of the arguments at every call; for a record (a named tuple of arrays) it does so

@@ -37,7 +37,7 @@ import numpy as np
 from pneutele_gym.envs.kernel import SIG, CopyBuffers, Drive, StepModel, buffers_row, copy_refresh, copy_step
 from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.params import P_L, P_P_a, P_P_s, P_u_max
-from pneutele_gym.physics.jit import kernel
+from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import S_ONE_SIDED, S_X_C
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XM, X_XS, X_XV
 from pneutele_gym.stability.jacobians import gram_schmidt_inplace
@@ -113,7 +113,7 @@ class TwinPair(NamedTuple):
     renorm: int  #: samples between renormalizations
 
 
-@kernel
+@compiled
 def side_bits(x, ctl, sig, par, scen, a):
     """Bit mask: on which side of each known kink of the model a copy is (see the module docstring)."""
     P_s = par[P_P_s]
@@ -156,7 +156,7 @@ def side_bits(x, ctl, sig, par, scen, a):
     return b
 
 
-@kernel
+@compiled
 def load_state(s, x, ctl):
     """Put the full state ``s`` into a copy's plant state and controller memory (as ``set_state``)."""
     for q in range(NX):
@@ -166,7 +166,7 @@ def load_state(s, x, ctl):
     ctl[2] = s[NX + 1]
 
 
-@kernel
+@compiled
 def store_state(x, ctl, out):
     """The full state of a copy into ``out``."""
     for q in range(NX):
@@ -175,7 +175,7 @@ def store_state(x, ctl, out):
     out[NX + 1] = ctl[2]
 
 
-@kernel
+@compiled
 def policy_action(code, obs):
     """The action of a compiled policy for one observation (float32 entries, as ``SMCPolicy.predict``)."""
     if code == POLICY_SMC_DIRECT:
@@ -183,7 +183,7 @@ def policy_action(code, obs):
     return 0.0
 
 
-@kernel
+@compiled
 def prepare_copies(k, S, active, batch):
     """Load state row ``S[i]`` (c, n) into copy ``i`` of ``batch`` (a :class:`CopyBatch`) at sample ``k`` and
     compute its signals and observation (``batch.bufs.obs[i]``), for every ``i`` where ``active[i]`` (c,)."""
@@ -194,7 +194,7 @@ def prepare_copies(k, S, active, batch):
             copy_refresh(k, buffers_row(bufs, i), batch.drive, batch.model)
 
 
-@kernel
+@compiled
 def step_copies(k, A, active, batch, OUT, BITS):
     """Step every active copy of ``batch`` (prepared by :func:`prepare_copies`) with action ``A[i]`` from sample
     ``k``.
@@ -226,7 +226,7 @@ def step_copies(k, A, active, batch, OUT, BITS):
     return status, bad
 
 
-@kernel
+@compiled
 def perturb_rows(frame, sign, S, active, D):
     """Rows ``S[j + 1] = s + sign * D[j]`` for the active rows ``j + 1``, with ``D[j]`` the representable step
     along the unit direction ``Q[:, j]`` (in units of ``scales``) of length ``h``: ``(s + h scales q) - s``
@@ -248,7 +248,7 @@ def perturb_rows(frame, sign, S, active, D):
             S[j + 1, q] = s[q] + sign * D[j, q]
 
 
-@kernel
+@compiled
 def kink_flags(BITS, active, flags):
     """``flags[i] = 1`` for each active perturbed row whose kink sides or stop hits differ from the nominal row's;
     returns the number of such rows."""
@@ -263,7 +263,7 @@ def kink_flags(BITS, active, flags):
     return n_bad
 
 
-@kernel
+@compiled
 def directional_update(frame, tan):
     """Difference quotients along the frame into ``tan.W``: ``W[:, j] = norms[j] (F(s + d_j) - F(s)) / (h scales)``
     (forward, ``F(s)`` in ``tan.FWD[0]``, ``F(s + d_j)`` in ``tan.FWD[j + 1]``), from the backward copy
@@ -296,7 +296,7 @@ def directional_update(frame, tan):
     return True
 
 
-@kernel
+@compiled
 def begin_sample(k, frame, tan, batch):
     """First half of a tangent sample at sample ``k``: unit directions from the frame ``frame.Q`` (normalized in
     place, their norms into ``tan.norms``), the nominal state and the forward copies ``s + d_j`` into ``tan.S``,
@@ -327,7 +327,7 @@ def begin_sample(k, frame, tan, batch):
     return True
 
 
-@kernel
+@compiled
 def end_sample(k, guard, tan, batch):
     """Second half: step every copy of ``batch`` with its action ``tan.A[i]``; the next states into ``tan.FWD``;
     with ``guard``, flag the copies that straddled a kink. Returns (status, bad copy, number flagged)."""
@@ -347,7 +347,7 @@ def end_sample(k, guard, tan, batch):
     return status, bad, n_bad
 
 
-@kernel
+@compiled
 def begin_retry(k, frame, tan, batch):
     """The backward copies ``s - d_j`` of the flagged directions, prepared (only those rows are active)."""
     active = tan.active
@@ -358,7 +358,7 @@ def begin_retry(k, frame, tan, batch):
     prepare_copies(k, tan.S, active, batch)
 
 
-@kernel
+@compiled
 def end_retry(k, counts, tan, batch):
     """Step the backward copies; ``back_ok[i] = 1`` where the backward step stayed on the nominal copy's side of
     every kink (row 0 of ``BITS``, not stepped again); ``counts[1]`` / ``counts[2]`` count backward / central
@@ -378,7 +378,7 @@ def end_retry(k, counts, tan, batch):
     return status, bad
 
 
-@kernel
+@compiled
 def finish_sample(frame, tally, tan):
     """Difference quotients into the frame, the nominal state advanced, and every ``frame.qr_interval`` samples
     (counted by ``tally.phase[0]``) the frame re-orthonormalized (``ln R_jj`` added to ``tally.logs``). Returns
@@ -406,7 +406,7 @@ def finish_sample(frame, tally, tan):
     return True
 
 
-@kernel
+@compiled
 def run_directional(code, k0, n_samples, guard, frame, tally, tan, batch):
     """``n_samples`` tangent samples with a compiled policy (``code``) from sample ``k0``: :func:`begin_sample`,
     :func:`end_sample`, on a kink (with ``guard``) :func:`begin_retry` / :func:`end_retry`, then
@@ -444,7 +444,7 @@ def run_directional(code, k0, n_samples, guard, frame, tally, tan, batch):
     return STATUS_OK, n_samples, -1
 
 
-@kernel
+@compiled
 def run_twin(code, k0, n_samples, pair, tally, tan, batch):
     """``n_samples`` samples from ``k0`` of a nominal trajectory ``pair.s`` and its twin ``pair.twin`` (a
     :class:`TwinPair`, advanced in place) under a compiled policy (``code``), the two as copies 0 and 1 of
@@ -487,7 +487,7 @@ def run_twin(code, k0, n_samples, pair, tally, tan, batch):
     return STATUS_OK, n_samples, -1
 
 
-@kernel
+@compiled
 def renormalize_twin(s, twin, scales, d0, logs):
     """Add ``ln(d / d0)`` to ``logs[0]`` and put ``twin`` back at scaled distance ``d0`` from ``s``.
 
