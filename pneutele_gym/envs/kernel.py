@@ -24,7 +24,7 @@ from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates, smc_core
 from pneutele_gym.envs.observation import N_OBS
 from pneutele_gym.layout import CONFIG, INFO_NAMES, OBSERVATION, SIGNAL_NAMES, index
 from pneutele_gym.params import P_K_fs, P_u_max
-from pneutele_gym.physics.integrator import rk4_period
+from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period
 from pneutele_gym.physics.jit import kernel
 from pneutele_gym.physics.loads import env_force_at, profile_value, time_loads
 from pneutele_gym.physics.plant import plant_rhs_at, rendered_force
@@ -83,9 +83,11 @@ class CopyBuffers(NamedTuple):
     sig: np.ndarray  #: signals at the present sample (layout: ``SIG_NAMES``)
     obs: np.ndarray  #: observation (float32, layout: ``envs.observation.OBS_NAMES``)
     info: np.ndarray  #: info row (layout: ``INFO_NAMES``)
-    ext: np.ndarray  #: user force samples (F_h, F_ext) at the RK4 stage times of the period, (2 n_sub + 1, 2)
+    #: samples at the RK4 stage times of the period, (2 n_sub + 1, ``EXT_COLS``): the user forces (F_h, F_ext) in
+    #: columns 0, 1; the integrator's scenario profiles in the others (``physics.integrator.rk4_period``)
+    ext: np.ndarray
     dext: np.ndarray  #: their rates at the period's end
-    work: np.ndarray  #: scratch, (5, NX)
+    work: np.ndarray  #: scratch, (``WORK_ROWS``, NX)
 
 
 class Drive(NamedTuple):
@@ -148,8 +150,9 @@ def env_step(t, u_applied, buf, drive, model, direction):
     """Hold ``u_applied`` [V about neutral] for one period from ``t``, then refresh ``buf.ctl`` and ``buf.sig``.
 
     ``ctl[0]`` is the integral of e (trapezoidal at the samples, as a digital controller computes it),
-    ``ctl[1]`` the error at the previous sample. ``buf.ext`` (2 n_sub + 1, 2) holds user force samples at the
-    RK4 stage times, ``buf.dext`` their rates at t + dt. ``buf.work`` is scratch of shape (5, NX).
+    ``ctl[1]`` the error at the previous sample. ``buf.ext`` (2 n_sub + 1, ``EXT_COLS``) holds user force samples
+    at the RK4 stage times in its first two columns, ``buf.dext`` their rates at t + dt. ``buf.work`` is scratch
+    of shape (``WORK_ROWS``, NX).
     """
     dt = model.cfg[C_DT]
     x = buf.x
@@ -292,7 +295,8 @@ def new_buffers(substeps: int, copies: int | None = None) -> CopyBuffers:
     return CopyBuffers(
         x=np.zeros(lead + (NX,)), ctl=np.zeros(lead + (3,)), sig=np.zeros(lead + (N_SIG,)),
         obs=np.zeros(lead + (N_OBS,), dtype=np.float32), info=np.zeros(lead + (N_INFO,)),
-        ext=np.zeros(lead + (2 * int(substeps) + 1, 2)), dext=np.zeros(lead + (2,)), work=np.zeros(lead + (5, NX)),
+        ext=np.zeros(lead + (2 * int(substeps) + 1, EXT_COLS)), dext=np.zeros(lead + (2,)),
+        work=np.zeros(lead + (WORK_ROWS, NX)),
     )
 
 

@@ -12,10 +12,11 @@ import math
 import numpy as np
 from numba import njit
 
+from pneutele_gym.params import P_K_v, P_tau
 from pneutele_gym.physics.jit import kernel
-from pneutele_gym.physics.loads import time_loads
-from pneutele_gym.physics.plant import plant_rhs_at, project_stops
-from pneutele_gym.physics.state import NX
+from pneutele_gym.physics.loads import stage_loads, time_loads
+from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
+from pneutele_gym.physics.state import NX, X_XV
 
 DEFAULT_SUBSTEPS = 15  #: RK4 substeps per 2 ms control period (docs/numerics.md)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
@@ -24,6 +25,14 @@ DEFAULT_SUBSTEPS = 15  #: RK4 substeps per 2 ms control period (docs/numerics.md
 RK4_RATE_LIMIT = 1.0
 #: The most substeps the environment chooses on its own; parameters that need more are refused (docs/model.md).
 MAX_SUBSTEPS = 500
+#: Columns of the stage-time table ``ext`` of :func:`rk4_period` (one row per RK4 stage time of the period): the
+#: caller's extra F_h and F_ext samples, then the scenario's profiles A(t), H(t), R(t) (filled by the integrator).
+EXT_FH, EXT_FE, EXT_A, EXT_H, EXT_R = 0, 1, 2, 3, 4
+EXT_COLS = 5
+#: Rows of the integrator's scratch ``work`` (NX columns): the four RK4 slopes, the stage state, and three rows of
+#: time samples (columns as ``ext``) at the off-grid stage times of a substep split at the spool's crossing.
+WORK_ROWS = 8
+assert NX >= EXT_COLS  # a scratch row holds one row of time samples
 
 
 def stiffness_rates(
@@ -66,47 +75,106 @@ def required_substeps(dt: float, rates: dict[str, tuple[float, str]]) -> tuple[i
     return n, name
 
 
+@njit(cache=True, inline="always")
+def spool_crossing(x_v0: float, u_volts: float, par) -> float:
+    """Time [s] after the start of a period at which the spool crosses zero under the held command, or ``inf``.
+
+    Under a held command, eq. 11 is linear with a constant input: x_v(s) = K_v u + (x_v0 - K_v u) exp(-s / tau).
+    It crosses zero once, at s = tau ln(1 - x_v0 / (K_v u)), if x_v0 and K_v u have opposite signs; never
+    otherwise (it then keeps the sign of x_v0, or reaches zero only as s -> inf when u = 0).
+    """
+    target = par[P_K_v] * u_volts
+    if x_v0 * target < 0.0:
+        return par[P_tau] * math.log1p(-x_v0 / target)
+    return math.inf
+
+
+@njit(cache=True, inline="always")
+def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward, work):
+    """One classical RK4 step of length ``hp`` on ``x`` (in place) with the valve's branch ``forward`` held, the
+    time samples (F_h, F_ext extras, A, H, R in columns 0-4) at its start, middle and end in rows ``s0[i0]``,
+    ``s1[i1]``, ``s2[i2]``."""
+    xt = work[4]
+    for s in range(4):  # stages at t, t + hp/2, t + hp/2, t + hp
+        if s == 0:
+            for q in range(NX):
+                xt[q] = x[q]
+            row = s0[i0]
+        else:
+            c = hp if s == 3 else 0.5 * hp
+            kp = work[s - 1]
+            for q in range(NX):
+                xt[q] = x[q] + c * kp[q]
+            row = s2[i2] if s == 3 else s1[i1]
+        plant_rhs_branch(xt, u_volts, par, scen, row[EXT_A], row[EXT_H], row[EXT_R], row[EXT_FH], row[EXT_FE],
+                         stops, forward, work[s])
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    for q in range(NX):
+        x[q] += hp / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+
+
+@njit(cache=True, inline="always")
+def _off_grid_row(t0, h, ts, scen, ext, j, row) -> None:
+    """Time samples at ``ts`` inside the substep whose stage rows are ``ext[j]``, ``ext[j + 1]``, ``ext[j + 2]``
+    (times t0, t0 + h/2, t0 + h): the profiles from :func:`time_loads` (sin and cos), the user force samples by
+    quadratic interpolation through the substep's three samples (exact for compiled scenarios, whose samples are
+    zero)."""
+    th = (ts - t0) / h
+    l0 = 2.0 * (th - 0.5) * (th - 1.0)
+    l1 = -4.0 * th * (th - 1.0)
+    l2 = 2.0 * th * (th - 0.5)
+    for c in (EXT_FH, EXT_FE):
+        row[c] = l0 * ext[j, c] + l1 * ext[j + 1, c] + l2 * ext[j + 2, c]
+    row[EXT_A], row[EXT_H], row[EXT_R] = time_loads(ts, scen)
+
+
 @kernel
 def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
 
-    ``ext`` has shape (2 n_sub + 1, 2): extra (F_h, F_ext) samples at the RK4 stage times
-    t0 + j h/2 (j = 0 .. 2 n_sub). ``work`` is scratch of shape (5, NX).
+    ``ext`` has shape (2 n_sub + 1, :data:`EXT_COLS`): its rows are the RK4 stage times t0 + j h/2
+    (j = 0 .. 2 n_sub); columns :data:`EXT_FH`, :data:`EXT_FE` hold the caller's extra (F_h, F_ext) samples,
+    columns :data:`EXT_A`, :data:`EXT_H`, :data:`EXT_R` are filled here with the scenario's profiles
+    (:func:`pneutele_gym.physics.loads.stage_loads`: sin and cos once per harmonic and period, angle addition to
+    the stage times). ``work`` is scratch of shape (:data:`WORK_ROWS`, NX).
 
-    Each substep evaluates the right-hand side four times, at x, x + h/2 k1, x + h/2 k2 and x + h k3. The time
-    profiles of the scenario depend on time only: they are evaluated once per distinct stage time (t, t + h/2,
-    t + h; the end of a substep is, to the bit, usually the start of the next one).
+    The spool's zero crossing (:func:`spool_crossing`), where eq. 10 switches branch and the right-hand side has a
+    kink, is known in closed form: each substep is integrated with the branch the spool is on over it, and the
+    substep that contains the crossing is split there into two RK4 steps, so that every RK4 step integrates one
+    smooth branch; the end stops are also projected at the split. Nothing else is split: the end stops are
+    projected after every substep, and contact onset, LuGre's |v| and the flux's square root at equal pressures
+    stay inside the substeps.
     """
     h = dt / n_sub
-    xt = work[4]
+    half = 0.5 * h
+    n_half = 2 * n_sub
+    stage_loads(t0, half, n_half, scen, ext, EXT_A)
+    s_c = spool_crossing(x[X_XV], u_volts, par)
+    fwd0 = x[X_XV] > 0.0 or (x[X_XV] == 0.0 and u_volts >= 0.0)  # the branch before the crossing
+    cut = h * 1e-9  # a crossing closer than this to a substep's end is taken at that end (no sliver of a piece)
     hits = 0
-    t_loads = math.nan  # the stage time of the profile values a_t, h_t, r_t
-    a_t = h_t = r_t = 0.0
     for i in range(n_sub):
-        t = t0 + i * h
         j = 2 * i
-        for s in range(4):  # stages at t, t + h/2, t + h/2, t + h
-            if s == 0:
-                for q in range(NX):
-                    xt[q] = x[q]
-            else:
-                c = h if s == 3 else 0.5 * h
-                kp = work[s - 1]
-                for q in range(NX):
-                    xt[q] = x[q] + c * kp[q]
-            ts = t if s == 0 else (t + h if s == 3 else t + 0.5 * h)
-            if ts != t_loads:
-                a_t, h_t, r_t = time_loads(ts, scen)
-                t_loads = ts
-            e = j + (s + 1) // 2  # row of ext at this stage's time
-            plant_rhs_at(xt, u_volts, par, scen, a_t, h_t, r_t, ext[e, 0], ext[e, 1], stops, work[s])
-        k1 = work[0]
-        k2 = work[1]
-        k3 = work[2]
-        k4 = work[3]
-        for q in range(NX):
-            x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-        if stops and project_stops(x, par):
+        lo = i * h
+        hit = False
+        if s_c <= lo + cut or s_c >= lo + h - cut:
+            forward = fwd0 if s_c >= lo + h - cut else not fwd0
+            _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
+        else:  # the crossing lies inside this substep: integrate up to it, then on from it
+            t = t0 + lo
+            h1 = s_c - lo
+            h2 = h - h1
+            _off_grid_row(t, h, t + 0.5 * h1, scen, ext, j, work[5])
+            _off_grid_row(t, h, t + h1, scen, ext, j, work[6])
+            _off_grid_row(t, h, t + h1 + 0.5 * h2, scen, ext, j, work[7])
+            _rk4_piece(x, h1, u_volts, par, scen, ext, j, work, 5, work, 6, stops, fwd0, work)
+            if stops:
+                hit = project_stops(x, par)
+            _rk4_piece(x, h2, u_volts, par, scen, work, 6, work, 7, ext, j + 2, stops, not fwd0, work)
+        if stops and (project_stops(x, par) or hit):
             hits += 1
     return hits
 
@@ -122,8 +190,8 @@ def simulate_commands(x0, u_seq, par, scen, dt, n_sub, stops):
     out = np.empty((n + 1, NX))
     x = x0.copy()
     out[0] = x
-    ext = np.zeros((2 * n_sub + 1, 2))
-    work = np.empty((5, NX))
+    ext = np.zeros((2 * n_sub + 1, EXT_COLS))
+    work = np.empty((WORK_ROWS, NX))
     for k in range(n):
         rk4_period(k * dt, x, u_seq[k], par, scen, dt, n_sub, ext, stops, work)
         out[k + 1] = x

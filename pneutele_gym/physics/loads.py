@@ -18,6 +18,14 @@ A time profile is ``c0 + sum_k (a_k sin(w_k t) + b_k cos(w_k t)) + sum_j d_j [t 
 offset as ``[c0, n_harm, n_steps, (a, b, w) * n_harm, (t_j, d_j) * n_steps]``. Forces that only Python can
 compute (users' own functions) enter the kernels as extra samples per RK4 stage (``fh_extra``,
 ``fe_extra``) and are added to F_h and F_ext.
+
+Inside a control period the integrator needs the profiles at the RK4 stage times t0 + j h/2 (j = 0 .. 2 n_sub):
+:func:`stage_profiles` evaluates each harmonic with ``math.sin``/``math.cos`` once at t0 (and once for the step
+angle w h/2) and advances it to the following stage times by the angle-addition formulas
+(sin(x + d) = sin x cos d + cos x sin d, cos(x + d) = cos x cos d - sin x sin d). Each advance adds at most a few
+units of rounding, so at the period's last stage the values differ from ``math.sin``/``math.cos`` by a bound that
+grows with the 2 n_sub advances of one period only: every period starts again from ``math.sin``/``math.cos``
+(tests/test_loads.py checks the bound at every stage over a one-hour horizon).
 """
 
 from __future__ import annotations
@@ -61,6 +69,75 @@ def profile_value(scen, off: int, t: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def profile_value_rate(scen, off: int, t: float):
+    """(value, time derivative) of the profile at ``off`` at ``t``, from one sin and one cos per harmonic."""
+    val = scen[off]
+    rate = 0.0
+    nh = int(scen[off + 1])
+    ns = int(scen[off + 2])
+    p = off + 3
+    for _ in range(nh):
+        w = scen[p + 2]
+        wt = w * t
+        s = math.sin(wt)
+        c = math.cos(wt)
+        val += scen[p] * s + scen[p + 1] * c
+        rate += w * (scen[p] * c - scen[p + 1] * s)
+        p += 3
+    for _ in range(ns):
+        if t >= scen[p]:
+            val += scen[p + 1]
+        p += 2
+    return val, rate
+
+
+@njit(cache=True, inline="always")
+def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col: int) -> None:
+    """``tab[j, col]`` = the profile at ``off`` at the stage time ``t0 + j half``, for j = 0 .. ``n_half``.
+
+    Each harmonic is evaluated with sin/cos at ``t0`` and at the step angle ``w half``, then advanced stage by
+    stage by angle addition (see the module docstring). Steps switch at the stage times ``t0 + j half``.
+    """
+    c0 = scen[off]
+    nh = int(scen[off + 1])
+    ns = int(scen[off + 2])
+    for j in range(n_half + 1):
+        tab[j, col] = c0
+    p = off + 3
+    for _ in range(nh):
+        a = scen[p]
+        b = scen[p + 1]
+        w = scen[p + 2]
+        wt = w * t0
+        s = math.sin(wt)
+        c = math.cos(wt)
+        wd = w * half
+        sd = math.sin(wd)
+        cd = math.cos(wd)
+        for j in range(n_half + 1):
+            tab[j, col] += a * s + b * c
+            s, c = s * cd + c * sd, c * cd - s * sd
+        p += 3
+    for _ in range(ns):
+        ts = scen[p]
+        d = scen[p + 1]
+        for j in range(n_half + 1):
+            if t0 + j * half >= ts:
+                tab[j, col] += d
+        p += 2
+
+
+@njit(cache=True, inline="always")
+def stage_loads(t0: float, half: float, n_half: int, scen, tab, col0: int) -> None:
+    """The three time profiles A, H, R (as :func:`time_loads`) at the stage times ``t0 + j half``,
+    j = 0 .. ``n_half``, into ``tab[j, col0]``, ``tab[j, col0 + 1]``, ``tab[j, col0 + 2]``
+    (:func:`stage_profile`)."""
+    stage_profile(scen, int(scen[S_OFF_A]), t0, half, n_half, tab, col0)
+    stage_profile(scen, int(scen[S_OFF_H]), t0, half, n_half, tab, col0 + 1)
+    stage_profile(scen, int(scen[S_OFF_R]), t0, half, n_half, tab, col0 + 2)
+
+
+@njit(cache=True, inline="always")
 def profile_rate(scen, off: int, t: float) -> float:
     """Time derivative of the profile at ``off`` (steps contribute nothing between their instants)."""
     nh = int(scen[off + 1])
@@ -83,9 +160,9 @@ def _in_contact(x_s: float, scen) -> bool:
 def time_loads(t: float, scen):
     """The three time profiles at ``t``: (A(t) of the operator, H(t) and R(t) of the environment).
 
-    They depend on time only, so the integrator evaluates them once per distinct stage time and passes
-    them to :func:`env_force_at` and :func:`operator_force_at` (the trigonometric terms of the profiles
-    are most of the cost of a right-hand side with many harmonics).
+    They depend on time only: callers evaluate them once per instant and pass them to :func:`env_force_at` and
+    :func:`operator_force_at`; the integrator takes them at all stage times of a period at once from
+    :func:`stage_loads`, without a sin and cos per stage.
     """
     a_t = profile_value(scen, int(scen[S_OFF_A]), t)
     h_t = profile_value(scen, int(scen[S_OFF_H]), t)
@@ -121,9 +198,7 @@ def env_force_rate(t: float, x_s: float, v_s: float, a_s: float, v_m: float, a_m
     df = profile_rate(scen, int(scen[S_OFF_H]), t)
     if _in_contact(x_s, scen):
         df -= scen[S_K_ENV] * v_s + scen[S_D_ENV] * a_s
-    off_r = int(scen[S_OFF_R])
-    r = profile_value(scen, off_r, t)
-    dr = profile_rate(scen, off_r, t)
+    r, dr = profile_value_rate(scen, int(scen[S_OFF_R]), t)
     if r != 0.0 or dr != 0.0:
         vr = scen[S_V_REF]
         if scen[S_R_MASTER] != 0.0:

@@ -30,7 +30,7 @@ from pneutele_gym.params import (
 from pneutele_gym.physics.friction import lugre
 from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE, env_force_at, operator_force_at, time_loads
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
-from pneutele_gym.physics.valve import mass_flows, spool_rate
+from pneutele_gym.physics.valve import mass_flows_branch, spool_rate
 
 
 @njit(cache=True, inline="always")
@@ -50,6 +50,14 @@ def rendered_force(F_ext: float, par, scen):
 def plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, dx):
     """:func:`plant_rhs` with the time profiles already evaluated: ``(a_t, h_t, r_t)`` from
     :func:`pneutele_gym.physics.loads.time_loads` at the instant of interest."""
+    return plant_rhs_branch(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, x[X_XV] >= 0.0, dx)
+
+
+@njit(cache=True, inline="always")
+def plant_rhs_branch(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, forward, dx):
+    """:func:`plant_rhs_at` with the valve's flow direction given: eq. 10's branch for x_v >= 0 if ``forward``,
+    whatever the sign of ``x[X_XV]`` (:func:`pneutele_gym.physics.valve.mass_flows_branch`). The integrator
+    passes the branch the spool is on over the piece of the period it integrates."""
     x_s = x[X_XS]
     v_s = x[X_VS]
     P1 = x[X_P1]
@@ -60,7 +68,7 @@ def plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops
     v_m = x[X_VM]
     A = par[P_A]
     V1, V2 = chamber_volumes(x_s, par)
-    mdot1, mdot2 = mass_flows(P1, P2, x_v, par)
+    mdot1, mdot2 = mass_flows_branch(P1, P2, x_v, forward, par)
     F_ext = env_force_at(x_s, v_s, v_m, h_t, r_t, scen) + fe_extra
     F_f, dz = lugre(v_s, z, par)
     a_s = (A * (P1 - P2) + F_ext - F_f - par[P_B] * v_s) / par[P_M]

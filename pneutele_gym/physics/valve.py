@@ -64,11 +64,19 @@ def chamber_fluxes(P1: float, P2: float, forward: bool, par):
 
 
 @njit(cache=True, inline="always")
-def mass_flows(P1: float, P2: float, x_v: float, par):
-    """(mdot_1, mdot_2) [kg/s] of eq. 9: mdot_1 enters chamber 1, mdot_2 leaves chamber 2."""
-    phi1, phi2 = chamber_fluxes(P1, P2, x_v >= 0.0, par)
+def mass_flows_branch(P1: float, P2: float, x_v: float, forward: bool, par):
+    """(mdot_1, mdot_2) [kg/s] of eq. 9 with the flow direction ``forward`` given (eq. 10's branch for x_v >= 0
+    if True) instead of read from the sign of ``x_v``: the smooth continuation of one branch across x_v = 0,
+    which the integrator uses on a piece of a period where it knows the spool's sign."""
+    phi1, phi2 = chamber_fluxes(P1, P2, forward, par)
     wx = par[P_w] * x_v
     return wx * phi1, wx * phi2
+
+
+@njit(cache=True, inline="always")
+def mass_flows(P1: float, P2: float, x_v: float, par):
+    """(mdot_1, mdot_2) [kg/s] of eq. 9: mdot_1 enters chamber 1, mdot_2 leaves chamber 2."""
+    return mass_flows_branch(P1, P2, x_v, x_v >= 0.0, par)
 
 
 @njit(cache=True, inline="always")
