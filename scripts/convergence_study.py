@@ -1,8 +1,9 @@
 """Convergence study of the RK4 substep count (docs/numerics.md).
 
 For every preset scenario: record the valve commands of a 10 s SMC episode, replay them open loop at
-several substep counts, and compare with a reference 100 x finer than the default. Prints a table and the
-smallest count that keeps positions within 1e-6 m and pressures within 10 Pa in every scenario.
+several substep counts, and compare with a reference of 1500 substeps per period (h = 1.33 us, over 100 x finer
+than any count tested). Prints a table and the smallest count that keeps positions within 1e-6 m and pressures
+within 10 Pa in every scenario.
 
     python scripts/convergence_study.py [--seconds 10]
 """
@@ -11,7 +12,9 @@ from __future__ import annotations
 
 import argparse
 
-from pneutele_gym.analysis.convergence import convergence_rows
+import numpy as np
+
+from pneutele_gym.analysis.convergence import REFERENCE_SUBSTEPS, convergence_rows
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 from pneutele_gym.scenarios.presets import PRESETS
 
@@ -19,17 +22,28 @@ POS_TOL = 1e-6  # m
 PRES_TOL = 10.0  # Pa
 
 
+def observed_order(rows, field: str) -> float:
+    """-slope of log(error) against log(substeps) over the counts >= 4 (the asymptotic range)."""
+    pts = [(r.substeps, getattr(r, field)) for r in rows if r.substeps >= 4]
+    n = np.log([p[0] for p in pts])
+    e = np.log([p[1] for p in pts])
+    return float(-np.polyfit(n, e, 1)[0])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--counts", type=int, nargs="+", default=[4, 6, 8, 10, 12, 15, 20])
+    ap.add_argument("--counts", type=int, nargs="+", default=[2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 20])
     args = ap.parse_args()
     ok_counts = set(args.counts)
-    print(f"reference: {100 * DEFAULT_SUBSTEPS} substeps per 2 ms; episode {args.seconds} s; seed 0")
+    print(f"reference: {REFERENCE_SUBSTEPS} substeps per 2 ms; episode {args.seconds} s; seed 0")
     print("| scenario | substeps | max position error [m] | max pressure error [Pa] |")
     print("|---|---|---|---|")
+    orders = []
     for name in PRESETS:
-        for r in convergence_rows(name, args.seconds, tuple(args.counts)):
+        rows = convergence_rows(name, args.seconds, tuple(args.counts))
+        orders.append((name, observed_order(rows, "max_position_error"), observed_order(rows, "max_pressure_error")))
+        for r in rows:
             pos_ok = r.max_position_error <= POS_TOL
             prs_ok = r.max_pressure_error <= PRES_TOL
             if not (pos_ok and prs_ok):
@@ -37,6 +51,9 @@ def main() -> None:
             pos = f"{r.max_position_error:.2e}" + ("" if pos_ok else " (fails)")
             prs = f"{r.max_pressure_error:.2e}" + ("" if prs_ok else " (fails)")
             print(f"| {name} | {r.substeps} | {pos} | {prs} |")
+    print("\nobserved order (least-squares slope of log error against log substeps, counts >= 4):")
+    for name, p_pos, p_prs in orders:
+        print(f"  {name}: positions {p_pos:.2f}, pressures {p_prs:.2f}")
     best = min(ok_counts) if ok_counts else None
     print(f"\nsmallest substep count meeting 1e-6 m / 10 Pa in every scenario: {best} (default: {DEFAULT_SUBSTEPS})")
 

@@ -42,7 +42,7 @@ CORNERS = corners()
 
 
 def test_table1_and_every_preset_keep_the_default_substeps(make_env):
-    # the substep choice must not change any default result: 15 substeps for Table 1 on every preset and mode
+    # the substep choice must not change any default result: the default count for Table 1 on every preset and mode
     for name in PRESETS:
         for mode in ("direct", "residual"):
             env = make_env(scenario=name, action_mode=mode)

@@ -3,7 +3,8 @@
 A closed loop that chatters can amplify any difference between two step sizes into a different
 trajectory, which says nothing about the integrator. So the study first records the valve commands of one
 closed-loop episode (SMC at the default substep count), then replays that same command sequence open
-loop at several substep counts and compares each to a reference 100 times finer.
+loop at several substep counts and compares each to a reference of :data:`REFERENCE_SUBSTEPS` substeps per
+period (100 times the first default, 15; h = 1.33 us).
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
+from pneutele_gym.physics.integrator import simulate_commands
 from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
+
+REFERENCE_SUBSTEPS = 1500  #: substeps per period of the reference trajectory
 
 
 @dataclass(frozen=True)
@@ -50,16 +53,16 @@ def record_commands(scenario: str, seconds: float, seed: int = 0):
 
 
 def convergence_rows(
-    scenario: str, seconds: float = 10.0, counts: tuple[int, ...] = (4, 6, 8, 10, 15, 20), ref_factor: int = 100,
-    seed: int = 0,
+    scenario: str, seconds: float = 10.0, counts: tuple[int, ...] = (2, 3, 4, 6, 8, 10, 15, 20),
+    ref_substeps: int = REFERENCE_SUBSTEPS, seed: int = 0,
 ) -> list[ConvergenceRow]:
-    """Errors against a ``ref_factor`` x finer reference than the default, for each substep count."""
+    """Errors against a reference of ``ref_substeps`` substeps per period, for each substep count."""
     env, real, x0, cmds = record_commands(scenario, seconds, seed)
     if real.has_python_forces:
         raise ValueError("the convergence study replays compiled scenarios only")
     par = env.params.as_array()
     dt = env.dt
-    ref = simulate_commands(x0, cmds, par, real.packed, dt, ref_factor * DEFAULT_SUBSTEPS, True)
+    ref = simulate_commands(x0, cmds, par, real.packed, dt, ref_substeps, True)
     rows = []
     for n in counts:
         traj = simulate_commands(x0, cmds, par, real.packed, dt, n, True)

@@ -217,8 +217,8 @@ class PneumaticTeleopEnv(gym.Env):
       pressure and temperature; the plant of each episode is drawn from ``params`` with them, from the seeded
       ``np_random`` after the scenario's draws (``plant_params`` is the episode's plant). The SMC keeps
       ``controller_params``. Default None: the plant is ``params`` in every episode.
-    * ``substeps``: RK4 substeps per 2 ms. ``None`` (default): 15 (the convergence study, docs/numerics.md), or
-      more when the parameters and the scenario make the equations stiffer than 15 substeps resolve
+    * ``substeps``: RK4 substeps per 2 ms. ``None`` (default): 9 (``DEFAULT_SUBSTEPS``, docs/numerics.md), or
+      more when the parameters and the scenario make the equations stiffer than 9 substeps resolve
       (``pneutele_gym.physics.integrator.required_substeps``; up to 500, beyond which the parameters are refused
       with a message naming them). An explicit value below the required count is refused.
     * ``render_mode``: ``None``, ``"rgb_array"`` (``render()`` returns an (H, W, 3) uint8 frame) or ``"human"``
@@ -353,7 +353,7 @@ class PneumaticTeleopEnv(gym.Env):
         self._realism = RealisticLoop(self, sensors, estimator, self.channel, observe) if realistic else None
 
     def _choose_substeps(self, substeps: int | None) -> int:
-        """``substeps``, or the default 15 raised to what the stiffness of the parameters and scenario needs."""
+        """``substeps``, or the default (``DEFAULT_SUBSTEPS``) raised to what the stiffness of the parameters and scenario needs."""
         loads = self.scenario.load_bounds()
         if self.operator_override is not None:
             loads["grip_stiffness"], loads["grip_damping"] = self.operator_override.grip()

@@ -18,7 +18,7 @@ from pneutele_gym.physics.loads import stage_loads, time_loads
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_XV
 
-DEFAULT_SUBSTEPS = 15  #: RK4 substeps per 2 ms control period (docs/numerics.md)
+DEFAULT_SUBSTEPS = 9  #: RK4 substeps per 2 ms control period (docs/numerics.md)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
 #: the negative real axis and about 2.8 on the imaginary one; at 1 it damps a decaying mode by 0.375 per substep
 #: instead of exp(-1) = 0.368 and turns an oscillation by 1 rad with an amplitude error of 0.1 %.

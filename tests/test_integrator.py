@@ -1,0 +1,132 @@
+"""The RK4 period: the spool's zero crossing in closed form and the substep split there.
+
+Under a held command the spool obeys the linear eq. 11, tau dx_v/dt = K_v u - x_v, so its crossing time is known;
+the period's substep that contains it is split there and every RK4 step integrates one branch of the flow law
+(eq. 10). On a period where that crossing is the only kink, RK4 then converges at its fourth order; without the
+split the kink inside a substep limits it to a lower order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numba import njit
+
+from pneutele_gym.params import PneumaticParams
+from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period, spool_crossing
+from pneutele_gym.physics.loads import time_loads
+from pneutele_gym.physics.plant import plant_rhs_at
+from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
+from pneutele_gym.scenarios import PRESETS
+
+P = PneumaticParams()
+PAR = P.as_array()
+DT = 0.002
+
+
+def test_spool_crossing_matches_a_fine_numerical_solution_of_the_spool_ode():
+    tau, kv = P.tau, P.K_v
+    for x0, u, expect_cross in ((1.5e-4, -3.0, True), (-4e-4, 2.0, True), (-1e-4, 4.9, True), (2e-4, 1.0, False),
+                                (2e-4, 0.0, False), (0.0, -1.0, False), (-3e-4, -5.0, False)):
+        s_c = spool_crossing(x0, u, PAR)
+        # RK4 with 1e5 steps over 5 tau on the linear ODE, sign change located by linear interpolation
+        n, hh = 100_000, 5 * tau / 100_000
+        x, s, found = x0, 0.0, math.inf
+        target = kv * u
+        for _ in range(n):
+            k1 = (target - x) / tau
+            k2 = (target - (x + 0.5 * hh * k1)) / tau
+            k3 = (target - (x + 0.5 * hh * k2)) / tau
+            k4 = (target - (x + hh * k3)) / tau
+            xn = x + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if x != 0.0 and x * xn <= 0.0:
+                found = s + hh * x / (x - xn)
+                break
+            x, s = xn, s + hh
+        if expect_cross:
+            assert math.isfinite(s_c) and abs(s_c - found) <= 1e-9 * tau
+        else:
+            assert s_c == math.inf and found == math.inf
+
+
+@njit
+def _rk4_unsplit(t0, x, u, par, scen, dt, n_sub, work):
+    """The textbook RK4 period without the split: the flow law's branch from the sign of each stage's x_v."""
+    h = dt / n_sub
+    xt = work[4]
+    for i in range(n_sub):
+        t = t0 + i * h
+        for s in range(4):
+            c = 0.0 if s == 0 else (h if s == 3 else 0.5 * h)
+            for q in range(NX):
+                xt[q] = x[q] + (c * work[s - 1][q] if s > 0 else 0.0)
+            a_t, h_t, r_t = time_loads(t + c, scen)
+            plant_rhs_at(xt, u, par, scen, a_t, h_t, r_t, 0.0, 0.0, False, work[s])
+        for q in range(NX):
+            x[q] += h / 6.0 * (work[0][q] + 2.0 * work[1][q] + 2.0 * work[2][q] + work[3][q])
+
+
+def _smooth_case():
+    """A free-space period whose only kink is the spool's crossing at 0.7 ms: the piston moves one way throughout,
+    both chambers stay subsonic on both branches, nothing touches a stop."""
+    real = PRESETS["free-space"].realize(np.random.default_rng(0), P, 1.0)
+    x = np.zeros(NX)
+    x[X_XS], x[X_VS], x[X_P1], x[X_P2], x[X_XV], x[X_Z] = 0.25, 0.05, 3.5e5, 2.5e5, 1.5e-4, 0.0
+    x[X_XM], x[X_VM] = 0.25, 0.05
+    s_c = 0.7e-3
+    u = x[X_XV] / (P.K_v * (1.0 - math.exp(s_c / P.tau)))  # the command whose spool crosses zero at s_c
+    assert abs(u) < P.u_max and abs(spool_crossing(x[X_XV], u, PAR) - s_c) < 1e-15
+    return real.packed, x, u
+
+
+def _period(scen, x0, u, n_sub, split=True):
+    x = x0.copy()
+    work = np.zeros((WORK_ROWS, NX))
+    if split:
+        rk4_period(0.0, x, u, PAR, scen, DT, n_sub, np.zeros((2 * n_sub + 1, EXT_COLS)), False, work)
+    else:
+        _rk4_unsplit(0.0, x, u, PAR, scen, DT, n_sub, work)
+    return x
+
+
+def _orders(errors, counts):
+    return [math.log(errors[i] / errors[i + 1]) / math.log(counts[i + 1] / counts[i]) for i in range(len(errors) - 1)]
+
+
+def test_split_rk4_converges_at_fourth_order_across_the_spool_crossing():
+    scen, x0, u = _smooth_case()
+    ref = _period(scen, x0, u, 3000)
+    # the case is smooth apart from the crossing: one direction of motion, and pressures within 1.5-4.5 bar keep
+    # every orifice subsonic with r > b = 0.2 and below its upstream pressure (checked at 40 instants)
+    x = x0.copy()
+    for k in range(40):
+        rk4_period(k * DT / 40, x, u, PAR, scen, DT / 40, 100, np.zeros((201, EXT_COLS)), False,
+                   np.zeros((WORK_ROWS, NX)))
+        assert x[X_VS] > 0.0 and 1.5e5 < x[X_P1] < 4.5e5 and 1.5e5 < x[X_P2] < 4.5e5
+    assert np.allclose(x, ref, rtol=1e-9, atol=1e-12)
+    counts = [2, 4, 8, 16]
+    err_p = [max(abs(_period(scen, x0, u, n)[X_P1] - ref[X_P1]), abs(_period(scen, x0, u, n)[X_P2] - ref[X_P2]))
+             for n in counts]
+    err_x = [abs(_period(scen, x0, u, n)[X_XS] - ref[X_XS]) for n in counts]
+    assert min(_orders(err_p, counts)) > 3.5, (err_p, _orders(err_p, counts))
+    assert min(_orders(err_x, counts)) > 3.5, (err_x, _orders(err_x, counts))
+    # without the split the same period converges at a lower order and is far less accurate at 16 substeps
+    err_u = [max(abs(_period(scen, x0, u, n, False)[X_P1] - ref[X_P1]), abs(_period(scen, x0, u, n, False)[X_P2]
+                                                                              - ref[X_P2])) for n in counts]
+    assert max(_orders(err_u, counts)) < 3.0, (err_u, _orders(err_u, counts))
+    assert err_u[-1] > 10.0 * err_p[-1]
+
+
+@pytest.mark.parametrize("u", [-3.0, 0.0, 2.0])
+def test_the_spool_follows_its_closed_form_through_the_split_period(u):
+    # x_v's own equation is linear: an RK4 step of length h multiplies x_v - K_v u by the Taylor polynomial of
+    # exp(-h / tau) to 4th order, off by at most (h / tau)^5 / 120; 16 such steps at most (one substep split)
+    scen, x0, _ = _smooth_case()
+    n_sub = 15
+    x = _period(scen, x0, u, n_sub)
+    gap = x0[X_XV] - P.K_v * u
+    exact = P.K_v * u + gap * math.exp(-DT / P.tau)
+    z = DT / n_sub / P.tau
+    assert abs(x[X_XV] - exact) <= (n_sub + 1) * z**5 / 120 * abs(gap) + 1e-15
