@@ -130,3 +130,23 @@ def test_the_spool_follows_its_closed_form_through_the_split_period(u):
     exact = P.K_v * u + gap * math.exp(-DT / P.tau)
     z = DT / n_sub / P.tau
     assert abs(x[X_XV] - exact) <= (n_sub + 1) * z**5 / 120 * abs(gap) + 1e-15
+
+
+def test_split_rk4_converges_at_fourth_order_across_a_step_of_the_operator_force():
+    # the hand's equilibrium jumps at 0.7 ms, inside a substep for every count below: A(t) jumps by k_m * 0.05 m.
+    # The spool does not cross zero (command and spool of one sign), so the step is the only break of the period.
+    from pneutele_gym.scenarios import FreeSpace, Scenario, StepSequence
+
+    scen = Scenario(StepSequence(start=0.25, positions=(0.30,), times=(0.7e-3,)), FreeSpace())
+    packed = scen.realize(np.random.default_rng(0), P, 1.0).packed
+    _, x0, _ = _smooth_case()
+    u = 1.0
+    assert spool_crossing(x0[X_XV], u, PAR) == math.inf
+    ref = _period(packed, x0, u, 3000)
+    counts = [2, 4, 8, 16]
+    err = [max(abs(_period(packed, x0, u, n)[q] - ref[q]) for q in (X_XM, X_VM)) for n in counts]
+    assert min(_orders(err, counts)) > 3.5, (err, _orders(err, counts))
+    # the textbook period evaluates the force after the step at stages that lie before it (or the reverse): an
+    # error of first order in h whose size depends on where the step falls among the stages, far above the split's
+    err_u = [max(abs(_period(packed, x0, u, n, False)[q] - ref[q]) for q in (X_XM, X_VM)) for n in counts]
+    assert all(eu > 100.0 * e for eu, e in zip(err_u, err, strict=True)), (err_u, err)

@@ -353,7 +353,8 @@ class PneumaticTeleopEnv(gym.Env):
         self._realism = RealisticLoop(self, sensors, estimator, self.channel, observe) if realistic else None
 
     def _choose_substeps(self, substeps: int | None) -> int:
-        """``substeps``, or the default (``DEFAULT_SUBSTEPS``) raised to what the stiffness of the parameters and scenario needs."""
+        """``substeps``, or the default (``DEFAULT_SUBSTEPS``) raised to what the stiffness of the parameters and the
+        scenario needs."""
         loads = self.scenario.load_bounds()
         if self.operator_override is not None:
             loads["grip_stiffness"], loads["grip_damping"] = self.operator_override.grip()

@@ -14,7 +14,7 @@ from numba import njit
 
 from pneutele_gym.params import P_K_v, P_tau
 from pneutele_gym.physics.jit import kernel
-from pneutele_gym.physics.loads import stage_loads, time_loads
+from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_side
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_XV
 
@@ -117,18 +117,27 @@ def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward
 
 
 @njit(cache=True, inline="always")
-def _off_grid_row(t0, h, ts, scen, ext, j, row) -> None:
+def _off_grid_row(t0, h, ts, left, scen, ext, j, row) -> None:
     """Time samples at ``ts`` inside the substep whose stage rows are ``ext[j]``, ``ext[j + 1]``, ``ext[j + 2]``
-    (times t0, t0 + h/2, t0 + h): the profiles from :func:`time_loads` (sin and cos), the user force samples by
-    quadratic interpolation through the substep's three samples (exact for compiled scenarios, whose samples are
-    zero)."""
+    (times t0, t0 + h/2, t0 + h): the profiles from :func:`time_loads_side` (sin and cos; with ``left`` their limits
+    from the left), the user force samples by quadratic interpolation through the substep's three samples (exact for
+    compiled scenarios, whose samples are zero)."""
     th = (ts - t0) / h
     l0 = 2.0 * (th - 0.5) * (th - 1.0)
     l1 = -4.0 * th * (th - 1.0)
     l2 = 2.0 * th * (th - 0.5)
     for c in (EXT_FH, EXT_FE):
         row[c] = l0 * ext[j, c] + l1 * ext[j + 1, c] + l2 * ext[j + 2, c]
-    row[EXT_A], row[EXT_H], row[EXT_R] = time_loads(ts, scen)
+    row[EXT_A], row[EXT_H], row[EXT_R] = time_loads_side(ts, scen, left)
+
+
+@njit(cache=True, inline="always")
+def _spool_forward(x_v0, u_volts, par, s) -> bool:
+    """Whether the spool is on eq. 10's forward branch (x_v >= 0) at time ``s`` after the period's start (closed
+    form of :func:`spool_crossing`; at x_v = 0 the branch the command drives it into)."""
+    target = par[P_K_v] * u_volts
+    xv = target + (x_v0 - target) * math.exp(-s / par[P_tau])
+    return xv > 0.0 or (xv == 0.0 and target >= 0.0)
 
 
 @kernel
@@ -141,40 +150,72 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     (:func:`pneutele_gym.physics.loads.stage_loads`: sin and cos once per harmonic and period, angle addition to
     the stage times). ``work`` is scratch of shape (:data:`WORK_ROWS`, NX).
 
-    The spool's zero crossing (:func:`spool_crossing`), where eq. 10 switches branch and the right-hand side has a
-    kink, is known in closed form: each substep is integrated with the branch the spool is on over it, and the
-    substep that contains the crossing is split there into two RK4 steps, so that every RK4 step integrates one
-    smooth branch; the end stops are also projected at the split. Nothing else is split: the end stops are
-    projected after every substep, and contact onset, LuGre's |v| and the flux's square root at equal pressures
-    stay inside the substeps.
+    Two kinds of non-smooth points are known before the period is integrated, and a substep that contains one is
+    split there into RK4 steps that each integrate a smooth piece:
+
+    * the spool's zero crossing (:func:`spool_crossing`), where eq. 10 switches branch: every piece is integrated
+      with the branch the spool is on over it (its smooth continuation, even where an RK4 stage predicts x_v
+      slightly across zero);
+    * the steps of the scenario's time profiles (a step operator's jumps): the piece that ends on a step sees the
+      profile's limit from the left at its end, the next one the value after the step.
+
+    The end stops are projected after every piece. Nothing else is split: contact onset, LuGre's |v| and the flux's
+    square root at equal pressures stay inside the substeps.
     """
     h = dt / n_sub
     half = 0.5 * h
     n_half = 2 * n_sub
     stage_loads(t0, half, n_half, scen, ext, EXT_A)
-    s_c = spool_crossing(x[X_XV], u_volts, par)
-    fwd0 = x[X_XV] > 0.0 or (x[X_XV] == 0.0 and u_volts >= 0.0)  # the branch before the crossing
-    cut = h * 1e-9  # a crossing closer than this to a substep's end is taken at that end (no sliver of a piece)
+    x_v0 = x[X_XV]
+    s_c = spool_crossing(x_v0, u_volts, par)
+    t_c = t0 + s_c
+    fwd0 = x_v0 > 0.0 or (x_v0 == 0.0 and u_volts >= 0.0)  # the branch before the crossing
+    cut = h * 1e-9  # a break closer than this to a substep's end is taken at that end (no sliver of a piece)
+    t_end = t0 + n_half * half
+    has_steps = next_step_time(scen, t0, t_end) < math.inf
     hits = 0
     for i in range(n_sub):
         j = 2 * i
-        lo = i * h
-        hit = False
-        if s_c <= lo + cut or s_c >= lo + h - cut:
-            forward = fwd0 if s_c >= lo + h - cut else not fwd0
+        lo = t0 + j * half
+        hi = t0 + (j + 2) * half
+        brk = t_c if lo + cut < t_c < hi - cut else math.inf
+        step = next_step_time(scen, lo, hi) if has_steps else math.inf
+        if brk == math.inf and step == math.inf:  # a smooth substep: the stage rows of the table
+            forward = fwd0 if t_c >= hi - cut else not fwd0
             _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
-        else:  # the crossing lies inside this substep: integrate up to it, then on from it
-            t = t0 + lo
-            h1 = s_c - lo
-            h2 = h - h1
-            _off_grid_row(t, h, t + 0.5 * h1, scen, ext, j, work[5])
-            _off_grid_row(t, h, t + h1, scen, ext, j, work[6])
-            _off_grid_row(t, h, t + h1 + 0.5 * h2, scen, ext, j, work[7])
-            _rk4_piece(x, h1, u_volts, par, scen, ext, j, work, 5, work, 6, stops, fwd0, work)
-            if stops:
-                hit = project_stops(x, par)
-            _rk4_piece(x, h2, u_volts, par, scen, work, 6, work, 7, ext, j + 2, stops, not fwd0, work)
-        if stops and (project_stops(x, par) or hit):
+            if stops and project_stops(x, par):
+                hits += 1
+            continue
+        # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end
+        a = lo
+        hit = False
+        while True:
+            b = min(t_c if a + cut < t_c < hi - cut else math.inf, next_step_time(scen, a, hi))
+            on_step = b < math.inf and next_step_time(scen, a, b) == b
+            if b >= hi - cut:
+                b = hi
+            forward = _spool_forward(x_v0, u_volts, par, 0.5 * (a + b) - t0)
+            _off_grid_row(lo, h, 0.5 * (a + b), False, scen, ext, j, work[6])
+            if b == hi and not on_step:
+                end_rows, end_i = ext, j + 2
+            else:
+                _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
+                end_rows, end_i = work, 7
+            if a == lo:
+                _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
+            else:
+                _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
+            if stops and project_stops(x, par):
+                hit = True
+            if b == hi:
+                break
+            if on_step:  # the next piece starts after the step
+                _off_grid_row(lo, h, b, False, scen, ext, j, work[5])
+            else:  # at the spool's crossing the profiles are continuous
+                for c in range(EXT_COLS):
+                    work[5, c] = work[7, c]
+            a = b
+        if hit:
             hits += 1
     return hits
 

@@ -53,6 +53,13 @@ S_HEADER = 13
 @njit(cache=True, inline="always")
 def profile_value(scen, off: int, t: float) -> float:
     """Value of the time profile stored at ``off`` at time ``t``."""
+    return profile_value_side(scen, off, t, False)
+
+
+@njit(cache=True, inline="always")
+def profile_value_side(scen, off: int, t: float, left: bool) -> float:
+    """:func:`profile_value`, or with ``left`` its limit from the left at ``t`` (a step at exactly ``t`` not yet
+    taken): the value an integrator needs at the end of a piece that ends on a step."""
     val = scen[off]
     nh = int(scen[off + 1])
     ns = int(scen[off + 2])
@@ -62,10 +69,26 @@ def profile_value(scen, off: int, t: float) -> float:
         val += scen[p] * math.sin(wt) + scen[p + 1] * math.cos(wt)
         p += 3
     for _ in range(ns):
-        if t >= scen[p]:
+        if t > scen[p] or (t == scen[p] and not left):
             val += scen[p + 1]
         p += 2
     return val
+
+
+@njit(cache=True, inline="always")
+def next_step_time(scen, after: float, upto: float) -> float:
+    """The earliest step instant t_j of the three time profiles with ``after < t_j <= upto``, or ``inf``."""
+    best = math.inf
+    for off_idx in (S_OFF_A, S_OFF_H, S_OFF_R):
+        off = int(scen[off_idx])
+        ns = int(scen[off + 2])
+        p = off + 3 + 3 * int(scen[off + 1])
+        for _ in range(ns):
+            ts = scen[p]
+            if after < ts <= upto and ts < best:
+                best = ts
+            p += 2
+    return best
 
 
 @njit(cache=True, inline="always")
@@ -164,9 +187,15 @@ def time_loads(t: float, scen):
     :func:`operator_force_at`; the integrator takes them at all stage times of a period at once from
     :func:`stage_loads`, without a sin and cos per stage.
     """
-    a_t = profile_value(scen, int(scen[S_OFF_A]), t)
-    h_t = profile_value(scen, int(scen[S_OFF_H]), t)
-    r_t = profile_value(scen, int(scen[S_OFF_R]), t)
+    return time_loads_side(t, scen, False)
+
+
+@njit(cache=True, inline="always")
+def time_loads_side(t: float, scen, left: bool):
+    """:func:`time_loads`, or with ``left`` the limits from the left at ``t`` (:func:`profile_value_side`)."""
+    a_t = profile_value_side(scen, int(scen[S_OFF_A]), t, left)
+    h_t = profile_value_side(scen, int(scen[S_OFF_H]), t, left)
+    r_t = profile_value_side(scen, int(scen[S_OFF_R]), t, left)
     return a_t, h_t, r_t
 
 
