@@ -1,8 +1,10 @@
 """Fixed-step RK4 over one control period with the valve command held (zero-order hold).
 
 ``n_sub`` classical RK4 substeps of ``dt / n_sub`` advance the plant; the end stops are projected after
-every substep (see :mod:`pneutele_gym.physics.plant`). The default ``n_sub`` comes from the convergence
-study in docs/numerics.md (``scripts/convergence_study.py``).
+every substep (see :mod:`pneutele_gym.physics.plant`). A substep that contains the spool's zero crossing (known in
+closed form under the held command) or a step of the scenario's time profiles is split there, so that every RK4
+step integrates a smooth piece (:func:`rk4_period`). The default ``n_sub`` comes from the convergence study and
+the physical invariants in docs/numerics.md (``scripts/convergence_study.py``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_s
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_XV
 
-DEFAULT_SUBSTEPS = 9  #: RK4 substeps per 2 ms control period (docs/numerics.md)
+DEFAULT_SUBSTEPS = 9  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
 #: the negative real axis and about 2.8 on the imaginary one; at 1 it damps a decaying mode by 0.375 per substep
 #: instead of exp(-1) = 0.368 and turns an oscillation by 1 rad with an amplitude error of 0.1 %.
