@@ -28,6 +28,8 @@ __all__ = [
 
 def check_finite(name: str, value: Any) -> float:
     """Return ``value`` as a float, or raise ``ValueError``/``TypeError`` naming ``name``."""
+    if type(value) is float and math.isfinite(value):  # the common case first (a reset checks many)
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
     v = float(value)

@@ -14,6 +14,7 @@ from pneutele_gym.scenarios import (
     FreeSpace,
     HumanForce,
     PeriodicMotion,
+    Profile,
     RandomMotion,
     Scenario,
     Spring,
@@ -127,3 +128,66 @@ def test_mixed_draws_differ_by_seed_and_repeat_with_it():
     b = mixed.sample(np.random.default_rng(1))
     c = mixed.sample(np.random.default_rng(2))
     assert a == b and a != c
+
+
+def _peak_by_exact_grid(c0, h, t_end):
+    """Profile.peak_abs's documented algorithm with every value evaluated directly (numpy sin and cos at every grid
+    point): 32 points per period of the fastest harmonic, the grid maxima within max|p''| dt^2 / 8 of the largest,
+    each refined by 60 bisections of p'(t) = 0 in its two grid intervals."""
+    prof = Profile(c0, h)
+    w = np.abs(h[:, 2])
+    n = max(2, int(np.ceil(t_end * w.max() / (2.0 * np.pi) * 32.0)) + 1)
+    dt = t_end / (n - 1)
+    margin = float(np.sum(np.hypot(h[:, 0], h[:, 1]) * w * w)) * dt * dt / 8.0
+    i = np.arange(n)
+    v = np.abs(prof.value(i * dt))
+    best = float(v.max())
+    inner = i[1:-1][(v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]) & (v[1:-1] >= best - margin)]
+    ts = inner * dt
+    lo, hi = np.maximum(ts - dt, 0.0), np.minimum(ts + dt, t_end)
+    sgn = np.sign(prof.value(ts))
+    ok = (sgn * prof.rate(lo) >= 0.0) & (sgn * prof.rate(hi) <= 0.0)
+    lo, hi, sgn = lo[ok], hi[ok], sgn[ok]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        up = sgn * prof.rate(mid) >= 0.0
+        lo, hi = np.where(up, mid, lo), np.where(up, hi, mid)
+    return max([best, *np.abs(prof.value(0.5 * (lo + hi))).tolist()])
+
+
+def test_peak_abs_is_the_exact_grid_search_to_the_bit():
+    """The compiled peak search scans the grid by angle addition and decides on exact values: its result is the
+    one of evaluating every grid point directly, bit for bit (random profiles, with offsets that put the peak at
+    an end of the interval, short and long episodes)."""
+    rng = np.random.default_rng(42)
+    for _ in range(300):
+        n_h = int(rng.integers(1, 13))
+        h = np.column_stack([rng.normal(size=n_h), rng.normal(size=n_h), 2 * np.pi * rng.uniform(0.05, 20.0, n_h)])
+        c0 = float(rng.choice([0.0, 0.7, -3.0])) * float(np.abs(h[:, :2]).sum())
+        t_end = float(rng.choice([0.3, 10.0, 61.7]))
+        assert Profile(c0, h).peak_abs(t_end) == _peak_by_exact_grid(c0, h, t_end)
+
+
+def test_peak_abs_of_sinusoids_is_their_amplitude():
+    # a sin(w t) + b cos(w t) reaches hypot(a, b) within every period; with an offset c0, |c0| + hypot(a, b)
+    for a, b, c0 in [(3.0, 4.0, 0.0), (-1.0, 0.5, 0.0), (0.2, -0.1, -2.0), (1.0, 1.0, 5.0)]:
+        peak = Profile(c0, np.array([[a, b, 2 * np.pi * 0.7]])).peak_abs(10.0)
+        assert peak == pytest.approx(abs(c0) + np.hypot(a, b), rel=1e-14)
+
+
+def test_profiles_refuse_non_finite_values_on_every_path():
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match="harmonics must be finite"):
+            Profile(0.0, np.array([[1.0, bad, 2.0]]))  # a float64 array of the right shape: the fast path
+        with pytest.raises(ValueError, match="steps must be finite"):
+            Profile(0.0, steps=np.array([[1.0, bad]]))
+        with pytest.raises(ValueError, match="harmonics must be finite"):
+            Profile.from_arrays(0.0, np.array([[1.0, 0.0, bad]]), np.zeros((0, 2)))
+        with pytest.raises(ValueError, match="c0 must be finite"):
+            Profile.from_arrays(bad, np.zeros((0, 3)), np.zeros((0, 2)))
+        with pytest.raises(ValueError, match="must be finite"), np.errstate(over="ignore"):
+            Profile(0.0, np.array([[1e308, 0.0, 1.0]])).scaled(1e10)  # overflows to inf: refused, not kept
+    with pytest.raises(ValueError, match=r"harmonics must have shape \(n, 3\)"):
+        Profile(0.0, np.zeros((2, 2)))
+    big = Profile(0.0, np.array([[1e308, 1e308, 1.0]]))  # large but finite: accepted
+    assert big.harmonics[0, 0] == 1e308 and (big + big).harmonics.shape == (2, 3)

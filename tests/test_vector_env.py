@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode
 
 import pneutele_gym  # noqa: F401
 from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv
-from pneutele_gym.scenarios import FunctionForce, FunctionOperator, Scenario, Spring
+from pneutele_gym.scenarios import PRESETS, FunctionForce, FunctionOperator, Scenario, Spring
 
 SHORT = 0.03  # [s] 15 steps: several autoresets in a short test
 
@@ -72,6 +72,34 @@ def assert_same_as_singles(n: int, steps: int, seed: int, **kwargs) -> None:
 def test_trajectories_equal_single_envs_across_autoresets(scenario, mode):
     assert_same_as_singles(3, 40, seed=7, scenario=scenario, action_mode=mode, episode_seconds=SHORT,
                            reward_weights={"transparency": 0.5})
+
+
+@pytest.mark.parametrize("mode", ["direct", "residual"])
+@pytest.mark.parametrize("scenario", sorted(PRESETS))
+def test_resets_equal_single_env_resets(scenario, mode):
+    """Every preset, both action modes: each copy's reset (first, and a later one continuing its generator) draws
+    the single environment's episode: the same packed scenario, intended position, plant, observation and info."""
+    n = 4
+    venv = make_vec(n, scenario=scenario, action_mode=mode, plant_randomization={"mass": 0.1})
+    singles = [gym.make("PneumaticTeleop-v0", scenario=scenario, action_mode=mode, plant_randomization={"mass": 0.1})
+               for _ in range(n)]
+    mask = np.array([True, False, True, True])
+    for seed, reset_mask in ((5, None), (None, mask), (None, None)):
+        options = None if reset_mask is None else {"reset_mask": reset_mask}
+        obs, info = venv.reset(seed=seed, options=options)
+        for i, env in enumerate(singles):
+            if reset_mask is not None and not reset_mask[i]:
+                continue
+            o, inf = env.reset(seed=None if seed is None else seed + i)
+            drive = env.unwrapped.drive
+            row = venv.unwrapped._drives
+            width = drive.scen.shape[0]
+            assert np.array_equal(row.scen[i, :width], drive.scen) and not row.scen[i, width:].any()
+            assert np.array_equal(row.xd[i, : drive.xd.shape[0]], drive.xd, equal_nan=True)
+            assert np.array_equal(row.par[i], drive.par)
+            assert np.array_equal(obs[i], o)
+            for key, value in inf.items():
+                assert info[key][i] == value
 
 
 def test_parallel_kernel_equals_single_envs():

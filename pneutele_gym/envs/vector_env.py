@@ -313,36 +313,50 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     def _reset_copies(self, mask: np.ndarray) -> None:
         """Draw a new episode for every copy in ``mask`` (with its own generator) and compute its first signals."""
         env = self.template
-        for i in np.flatnonzero(mask).tolist():
+        idx = np.flatnonzero(mask)
+        scens: list[np.ndarray] = []
+        xds: list[np.ndarray] = []
+        python_forces = False
+        for i in idx.tolist():
             rng = self._rngs[i]
             assert rng is not None
             real = env.draw_realization(rng)
             self._reals[i] = real
             self._plants[i], self._drives.par[i] = env.draw_plant(rng)  # after the scenario's draws, as the single env
-            self._put_row("scen", i, real.packed)
-            self._put_row("xd", i, pack_intended(real))
+            scens.append(real.packed)
+            xds.append(pack_intended(real))
             self._x[i] = real.initial_state
-            self._ctl[i] = 0.0
-            self._ctl[i, 1] = self._x[i, X_XS] - self._x[i, X_XM]
-            self._ks[i] = 0
-            self._ext[i] = 0.0
-            self._dext[i] = 0.0
-            if real.has_python_forces:
-                sample_python_forces(real, -self.dt, self.dt, env.stage_offsets, self._ext[i], self._dext[i])
+            python_forces |= real.has_python_forces
+        self._put_rows("scen", idx, scens)
+        self._put_rows("xd", idx, xds)
+        self._ctl[idx] = 0.0
+        self._ctl[idx, 1] = self._x[idx, X_XS] - self._x[idx, X_XM]
+        self._ks[idx] = 0
+        self._ext[idx] = 0.0
+        self._dext[idx] = 0.0
+        if python_forces:
+            for i in idx.tolist():
+                copy_real = self._reals[i]
+                assert copy_real is not None
+                if copy_real.has_python_forces:
+                    sample_python_forces(copy_real, -self.dt, self.dt, env.stage_offsets, self._ext[i],
+                                         self._dext[i])
         self._python_copies = [i for i, r in enumerate(self._reals) if r is not None and r.has_python_forces]
         self._refresh_fn(mask, self._ks, self._bufs, self._drives, env.model)
 
-    def _put_row(self, name: str, i: int, packed: np.ndarray) -> None:
-        """Store copy ``i``'s packed array in row ``i`` of the 2-D array ``name`` of the drives, widening it if
-        needed."""
+    def _put_rows(self, name: str, idx: np.ndarray, packed: list[np.ndarray]) -> None:
+        """Store the packed arrays ``packed`` in the rows ``idx`` of the 2-D array ``name`` of the drives (zero
+        padded), widening it if needed."""
         table: np.ndarray = getattr(self._drives, name)
-        if packed.shape[0] > table.shape[1]:
-            wider = np.zeros((table.shape[0], max(packed.shape[0], 2 * table.shape[1])))
+        width = max((p.shape[0] for p in packed), default=0)
+        if width > table.shape[1]:
+            wider = np.zeros((table.shape[0], max(width, 2 * table.shape[1])))
             wider[:, : table.shape[1]] = table
             table = wider
             self._drives = self._drives._replace(**{name: table})
-        table[i, : packed.shape[0]] = packed
-        table[i, packed.shape[0]:] = 0.0
+        table[idx] = 0.0
+        for i, p in zip(idx.tolist(), packed, strict=True):
+            table[i, : p.shape[0]] = p
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
         cols = self._info_rows.T.copy()  # one row per key, of a fresh array: callers may keep what they get

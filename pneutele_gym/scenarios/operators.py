@@ -59,11 +59,11 @@ def _motion_force(x_d: Profile, params: PneumaticParams, k_h: float, b_h: float)
     k = params.k_m + k_h
     b = params.b_m + b_h
     m = params.m_m
-    h = x_d.harmonics
-    rows = []
-    for a, c, w in h:  # x = a sin + c cos: m xdd + b xd + k x
-        rows.append([(k - m * w * w) * a - b * w * c, (k - m * w * w) * c + b * w * a, w])
-    A = Profile(k * x_d.c0, np.array(rows).reshape(-1, 3), x_d.steps * np.array([1.0, k]))
+    rows = [((k - m * w * w) * a - b * w * c, (k - m * w * w) * c + b * w * a, w)
+            for a, c, w in x_d.harmonics.tolist()]  # x = a sin + c cos: m xdd + b xd + k x
+    steps = x_d.steps.copy()
+    steps[:, 1] *= k
+    A = Profile.from_arrays(k * x_d.c0, np.array(rows).reshape(-1, 3), steps)
     return OperatorForce(A=A, k_h=k_h, b_h=b_h, x_d=x_d)
 
 
@@ -139,9 +139,9 @@ class RandomMotion(Operator):
         f = rng.uniform(self.band[0], self.band[1], n)
         c = rng.uniform(-1.0, 1.0, n) / f
         w = 2.0 * np.pi * f
-        dev = Profile(float(np.sum(c)), np.column_stack([np.zeros(n), -c, w]))
+        dev = Profile.from_arrays(float(np.sum(c)), np.column_stack([np.zeros(n), -c, w]), np.zeros((0, 2)))
         dev = dev.scaled(self.amplitude / dev.peak_abs(duration))
-        x_d = Profile(self.start) + dev
+        x_d = Profile.from_arrays(float(self.start), np.zeros((0, 3)), np.zeros((0, 2))) + dev
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 

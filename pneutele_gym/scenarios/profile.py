@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from pneutele_gym.params import check_finite, check_in_range, check_positive
 
@@ -24,7 +26,19 @@ def check_band(name: str, band: object) -> tuple[float, float]:
 
 
 
+_NO_STEPS = np.zeros((0, 2))
+_NO_STEPS.flags.writeable = False
+
+
+def _finite(arr: np.ndarray) -> bool:
+    """True if every entry of the float64 array ``arr`` is finite."""
+    return arr.size == 0 or bool(np.isfinite(arr).all())
+
+
 def _as_rows(name: str, value: object, width: int) -> np.ndarray:
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 2 and value.shape[1] == width:
+        if _finite(value):
+            return value  # what the checks below return for it, without their cost (a reset makes many)
     arr = np.asarray(value, dtype=np.float64)
     if arr.size == 0:
         return np.zeros((0, width))
@@ -33,6 +47,122 @@ def _as_rows(name: str, value: object, width: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr!r}")
     return arr
+
+
+@njit(cache=True, inline="always")
+def _harm_value(c0, h, t):
+    """c0 + sum_k (a_k sin(w_k t) + b_k cos(w_k t)) for harmonic rows (a_k, b_k, w_k)."""
+    out = c0
+    for k in range(h.shape[0]):
+        wt = h[k, 2] * t
+        out = out + h[k, 0] * math.sin(wt) + h[k, 1] * math.cos(wt)
+    return out
+
+
+@njit(cache=True, inline="always")
+def _harm_rate(h, t):
+    """The time derivative of :func:`_harm_value`."""
+    out = 0.0
+    for k in range(h.shape[0]):
+        w = h[k, 2]
+        wt = w * t
+        out = out + w * (h[k, 0] * math.cos(wt) - h[k, 1] * math.sin(wt))
+    return out
+
+
+_EPS = float(np.finfo(np.float64).eps)
+_ANCHOR = 32  #: grid points between exact evaluations of the harmonics in the rotation of harmonic_peak
+
+
+@njit(cache=True, inline="always")
+def _grid_exact(c0, h, dt, i, exact):
+    """|p(i dt)| evaluated as :func:`_harm_value` does, memoized in ``exact`` (negative: not yet evaluated)."""
+    if exact[i] < 0.0:
+        exact[i] = abs(_harm_value(c0, h, i * dt))
+    return exact[i]
+
+
+@njit(cache=True)
+def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
+    """max |c0 + sum_k (a_k sin(w_k t) + b_k cos(w_k t))| over [0, t_end] (``t_end > 0``, at least one row of
+    ``h``), exact to rounding: the grid search and bisection that :meth:`Profile.peak_abs` describes.
+
+    The grid is first scanned with each harmonic advanced from point to point by angle addition (a rotation by
+    w_k dt, restarted from an exact sin and cos every 32 points), whose values lie within ``tol`` of the exact
+    ones; every decision is then taken on exact values (evaluated where the rotated ones cannot tell), so the
+    result is the one that exact evaluation at every grid point gives, at a fraction of its sin and cos.
+    """
+    n_h = h.shape[0]
+    w_max = 0.0
+    margin = 0.0
+    amp_sum = 0.0
+    for k in range(n_h):
+        w = abs(h[k, 2])
+        w_max = max(w_max, w)
+        amp = math.hypot(h[k, 0], h[k, 1])
+        amp_sum += amp
+        margin += amp * w * w
+    n = max(2, int(math.ceil(t_end * w_max / (2.0 * math.pi) * 32.0)) + 1)
+    dt = t_end / (n - 1)
+    margin *= dt * dt / 8.0
+    # bound on |rotated - exact|: the argument's rounding (eps |w t|) and the rotation's (a few eps per point)
+    # for each harmonic, with a safety factor 8
+    tol = 8.0 * 8.0 * _EPS * ((w_max * t_end + 4.0 * _ANCHOR) * amp_sum + abs(c0))
+    s1 = np.empty(n_h)
+    c1 = np.empty(n_h)
+    sn = np.empty(n_h)
+    cs = np.empty(n_h)
+    for k in range(n_h):
+        s1[k] = math.sin(h[k, 2] * dt)
+        c1[k] = math.cos(h[k, 2] * dt)
+    va = np.empty(n)
+    best_a = 0.0
+    for i in range(n):
+        if i % _ANCHOR == 0:
+            t = i * dt
+            for k in range(n_h):
+                wt = h[k, 2] * t
+                sn[k] = math.sin(wt)
+                cs[k] = math.cos(wt)
+        else:
+            for k in range(n_h):
+                s_k = sn[k]
+                c_k = cs[k]
+                sn[k] = s_k * c1[k] + c_k * s1[k]
+                cs[k] = c_k * c1[k] - s_k * s1[k]
+        out = c0
+        for k in range(n_h):
+            out = out + h[k, 0] * sn[k] + h[k, 1] * cs[k]
+        va[i] = abs(out)
+        best_a = max(best_a, va[i])
+    exact = np.full(n, -1.0)
+    best = 0.0  # the largest exact grid value: at a point whose rotated value is within 2 tol of the largest
+    for i in range(n):
+        if va[i] >= best_a - 2.0 * tol:
+            best = max(best, _grid_exact(c0, h, dt, i, exact))
+    found = 0.0
+    for i in range(1, n - 1):
+        # a grid maximum close enough to the largest to hold the peak: refine it on its two grid intervals
+        if not (va[i] >= va[i - 1] - 2.0 * tol and va[i] >= va[i + 1] - 2.0 * tol and va[i] >= best - margin - tol):
+            continue  # not one even allowing for the rotation's error
+        v_i = _grid_exact(c0, h, dt, i, exact)
+        if not (v_i >= _grid_exact(c0, h, dt, i - 1, exact) and v_i >= _grid_exact(c0, h, dt, i + 1, exact)
+                and v_i >= best - margin):
+            continue
+        ts = i * dt
+        sgn = np.sign(_harm_value(c0, h, ts))
+        lo = max(ts - dt, 0.0)
+        hi = min(ts + dt, t_end)
+        if not (sgn * _harm_rate(h, lo) >= 0.0 and sgn * _harm_rate(h, hi) <= 0.0):
+            continue  # |p| does not rise then fall: no maximum inside
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if sgn * _harm_rate(h, mid) >= 0.0:
+                lo = mid
+            else:
+                hi = mid
+        found = max(found, abs(_harm_value(c0, h, 0.5 * (lo + hi))))
+    return max(best, found)
 
 
 @dataclass(frozen=True)
@@ -68,72 +198,65 @@ class Profile:
             out = out + w * (a * np.cos(w * t) - b * np.sin(w * t))
         return out
 
+    @classmethod
+    def from_arrays(cls, c0: float, harmonics: np.ndarray, steps: np.ndarray) -> Profile:
+        """A profile from a float ``c0`` and float64 arrays of shapes (n, 3) and (m, 2) that the caller computed
+        (a scenario's draws): only their finiteness is checked (the full checks of the constructor cost more
+        than a reset's whole draw). The arrays are kept, not copied: they must not be changed afterwards."""
+        if not (math.isfinite(c0) and _finite(harmonics) and _finite(steps)):
+            return cls(c0, harmonics, steps)  # raises, naming what is not finite
+        prof = object.__new__(cls)
+        object.__setattr__(prof, "c0", float(c0))
+        object.__setattr__(prof, "harmonics", harmonics)
+        object.__setattr__(prof, "steps", steps)
+        return prof
+
     def __add__(self, other: Profile) -> Profile:
-        return Profile(
-            self.c0 + other.c0,
-            np.vstack([self.harmonics, other.harmonics]),
-            np.vstack([self.steps, other.steps]),
-        )
+        c0 = self.c0 + other.c0
+        if not (len(other.harmonics) or len(other.steps)):
+            return Profile.from_arrays(c0, self.harmonics, self.steps)
+        if not (len(self.harmonics) or len(self.steps)):
+            return Profile.from_arrays(c0, other.harmonics, other.steps)
+        return Profile.from_arrays(c0, np.concatenate((self.harmonics, other.harmonics)),
+                                   np.concatenate((self.steps, other.steps)))
 
     def scaled(self, k: float) -> Profile:
         h = self.harmonics.copy()
         h[:, :2] *= k
-        s = self.steps.copy()
-        s[:, 1] *= k
-        return Profile(self.c0 * k, h, s)
+        s = self.steps
+        if len(s):
+            s = s.copy()
+            s[:, 1] *= k
+        return Profile.from_arrays(self.c0 * k, h, s)
 
     def peak_abs(self, t_end: float) -> float:
         """max |p(t)| over [0, t_end], exact to rounding (for profiles without steps).
 
         A grid of 32 points per period of the fastest harmonic finds every candidate: between grid points |p|
         exceeds its grid maximum by at most max|p''| h^2 / 8, so only grid maxima within that margin can hold
-        the peak; each is then refined by bisection of p'(t) = 0 in its grid interval.
+        the peak; each is then refined by bisection of p'(t) = 0 in its grid interval (compiled:
+        :func:`harmonic_peak`).
         """
         if len(self.steps):
             raise ValueError("peak_abs handles profiles without steps")
         t_end = float(t_end)
         if len(self.harmonics) == 0 or t_end <= 0.0:
             return abs(self.c0) if len(self.harmonics) == 0 else float(abs(self.value(0.0)))
-        amp = np.hypot(self.harmonics[:, 0], self.harmonics[:, 1])
-        w = np.abs(self.harmonics[:, 2])
-        w_max = float(np.max(w))
-        n = max(2, int(np.ceil(t_end * w_max / (2.0 * np.pi) * 32.0)) + 1)
-        h = t_end / (n - 1)
-        margin = float(np.sum(amp * w * w)) * h * h / 8.0
-        best = 0.0
-        cand: list[np.ndarray] = []
-        chunk = 1 << 18
-        for start in range(0, n, chunk):  # in chunks: a long episode does not need one huge array
-            idx = np.arange(max(start - 1, 0), min(start + chunk + 1, n))
-            v = np.abs(self.value(idx * h))
-            best = max(best, float(np.max(v)))
-            inner = (v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:])
-            cand.append(idx[1:-1][inner])
-        ts = np.concatenate(cand) * h if cand else np.zeros(0)
-        ts = ts[np.abs(self.value(ts)) >= best - margin]
-        if ts.size:
-            lo, hi = np.maximum(ts - h, 0.0), np.minimum(ts + h, t_end)
-            sgn = np.sign(self.value(ts))
-            g_lo, g_hi = sgn * self.rate(lo), sgn * self.rate(hi)
-            ok = (g_lo >= 0.0) & (g_hi <= 0.0)  # |p| rises then falls: a maximum inside
-            lo, hi, sgn = lo[ok], hi[ok], sgn[ok]
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                up = sgn * self.rate(mid) >= 0.0
-                lo = np.where(up, mid, lo)
-                hi = np.where(up, hi, mid)
-            if lo.size:
-                best = max(best, float(np.max(np.abs(self.value(0.5 * (lo + hi))))))
-        return best
+        return float(harmonic_peak(self.c0, self.harmonics, t_end))
 
     def is_zero(self) -> bool:
+        if not (len(self.harmonics) or len(self.steps)):
+            return self.c0 == 0.0
         return self.c0 == 0.0 and not np.any(self.harmonics[:, :2]) and not np.any(self.steps[:, 1])
 
     def pack(self) -> np.ndarray:
         """Kernel layout: ``[c0, n_harm, n_steps, (a, b, w)*, (t_j, d_j)*]``."""
-        return np.concatenate(
-            [[self.c0, len(self.harmonics), len(self.steps)], self.harmonics.ravel(), self.steps.ravel()]
-        )
+        n_h, n_s = len(self.harmonics), len(self.steps)
+        out = np.empty(3 + 3 * n_h + 2 * n_s)
+        out[0], out[1], out[2] = self.c0, n_h, n_s
+        out[3:3 + 3 * n_h] = self.harmonics.ravel()
+        out[3 + 3 * n_h:] = self.steps.ravel()
+        return out
 
 
 def smooth_random(
@@ -150,5 +273,9 @@ def smooth_random(
     amp = rng.uniform(0.5, 1.0, n_harmonics) / f
     ph = rng.uniform(0.0, 2.0 * np.pi, n_harmonics)
     w = 2.0 * np.pi * f
-    prof = Profile(0.0, np.column_stack([amp * np.cos(ph), amp * np.sin(ph), w]))
+    h = np.empty((n_harmonics, 3))
+    h[:, 0] = amp * np.cos(ph)
+    h[:, 1] = amp * np.sin(ph)
+    h[:, 2] = w
+    prof = Profile.from_arrays(0.0, h, _NO_STEPS)
     return prof.scaled(1.0 / prof.peak_abs(duration))
