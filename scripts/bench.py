@@ -10,19 +10,29 @@ Measures
   (:func:`pneutele_gym.control.smc.smc_law`: the plant's right-hand side at the sample and the command);
 * numba's cache: a fresh process that imports the package and takes its first step, twice (the second must
   find everything compiled; target < 2 s);
+* the reset of 4096 copies (drawing and normalizing every copy's scenario; target <= 0.5 s);
+* end-to-end training: stable-baselines3 PPO steps/s on ``SB3VecEnv`` at 16, 64 and 256 copies next to SB3's
+  ``DummyVecEnv`` of 16 single envs (measured by ``scripts/bench_training.py``'s ``measure``);
+* the Lyapunov tangent path: samples/s of the compiled sampled-loop spectrum (paper-step SMC loop, 3 exponents,
+  measured by ``scripts/bench_stability.py``'s ``bench_closed_loop``) against its target of 1000 s simulated in
+  10 s;
 
-and prints a table with the ratios PneumaticTeleop/Pendulum and vector@4096 against the 500,000 env-steps/s
+and prints a table with the ratios PneumaticTeleop/Pendulum and vector@4096 against the 1,000,000 env-steps/s
 target. Each rate is the best of ``--repeats`` interleaved rounds of about ``--seconds`` each (the best round is
 the one least disturbed by other processes), in wall-clock time and in CPU time of this process (CPU time is
 what the machine's other users cannot take away; for the threaded vector env it sums over the threads).
 
     .venv/bin/python scripts/bench.py            # full run, a few minutes
-    .venv/bin/python scripts/bench.py --quick    # a rough run in well under a minute
+    .venv/bin/python scripts/bench.py --quick    # a rough run in a minute or two
+
+It measures the package of the repository it lives in (the repository's root comes first on the path).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import platform
@@ -31,17 +41,24 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this repository's package, not an installed one
 
-import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
-from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
 
-TARGET_VECTOR = 500_000.0  #: env-steps/s at N = 4096 (the project's speed target, docs/performance.md)
+import pneutele_gym  # noqa: E402, F401  (registers PneumaticTeleop-v0)
+from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES  # noqa: E402
+
+TARGET_VECTOR = 1_000_000.0  #: env-steps/s at N = 4096 (the project's speed target, docs/performance.md)
 TARGET_FIRST_STEP = 2.0  #: [s] second fresh process: import and first step
+TARGET_RESET = 0.5  #: [s] reset of RESET_COPIES copies
+RESET_COPIES = 4096
 VECTOR_SIZES = (1, 16, 256, 4096)
+PPO_COPIES = (16, 64, 256)  #: SB3VecEnv sizes of the end-to-end PPO measurement
+PPO_DUMMY_COPIES = 16  #: DummyVecEnv of this many single envs: the reference
 
 
 @dataclass
@@ -105,13 +122,41 @@ def vector_env_runner(num_envs: int, seconds: float) -> Callable[[], int]:
     return run
 
 
-def reset_cost(num_envs: int) -> float:
-    """Wall seconds per copy of a full reset of the vector env (scenario draws in Python, then compiled)."""
+def reset_cost(num_envs: int, repeats: int) -> dict[str, float]:
+    """Seconds (best of ``repeats``, wall and CPU) of a full reset of the vector env: every copy's scenario drawn
+    and normalized, its first signals computed."""
     venv = gym.make_vec("PneumaticTeleop-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
-    t0 = time.perf_counter()
-    venv.reset(seed=1)
-    return (time.perf_counter() - t0) / num_envs
+    wall = cpu = float("inf")
+    for r in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        venv.reset(seed=1 + r)
+        wall, cpu = min(wall, time.perf_counter() - w0), min(cpu, time.process_time() - c0)
+    return {"copies": num_envs, "wall_s": wall, "cpu_s": cpu}
+
+
+def ppo_rates(steps: int, rollout: int) -> list[dict[str, Any]]:
+    """End-to-end PPO steps/s (``scripts/bench_training.py``'s measurement, torch on one thread): SB3's
+    DummyVecEnv of ``PPO_DUMMY_COPIES`` single envs, then ``SB3VecEnv`` at each of ``PPO_COPIES``."""
+    import torch
+    from bench_training import measure  # scripts/ (this script's directory) is on the path
+
+    torch.set_num_threads(1)
+    rows = [measure("dummy", PPO_DUMMY_COPIES, steps, rollout, 5, 4096)]
+    rows += [measure("native", c, steps, rollout, 5, 4096) for c in PPO_COPIES]
+    return rows
+
+
+def tangent_rate(seconds: float) -> dict[str, Any]:
+    """Samples/s of the Lyapunov tangent path (``scripts/bench_stability.py``'s ``bench_closed_loop``: the
+    compiled sampled-loop spectrum of the paper-step SMC loop, 3 exponents, no twin), ``seconds`` simulated."""
+    from bench_stability import SMC_TARGET, bench_closed_loop
+
+    sim, target_s = SMC_TARGET
+    with contextlib.redirect_stdout(io.StringIO()):  # its own report of the spectrum: not what is measured here
+        out = bench_closed_loop("smc", seconds, target_s * seconds / sim, 3, False)
+    out["target_samples_per_s"] = sim / 0.002 / target_s
+    return out
 
 
 def smc_costs(seconds: float) -> dict[str, float]:
@@ -318,9 +363,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per measurement (best is kept)")
     ap.add_argument("--quick", action="store_true", help="short rounds, one repeat, no fresh-process check")
     ap.add_argument("--json", help="also write the results to this JSON file")
+    ap.add_argument("--ppo-steps", type=int, default=32768, help="timed PPO steps per configuration")
+    ap.add_argument("--ppo-rollout", type=int, default=8192, help="PPO samples per rollout, all copies together")
+    ap.add_argument("--tangent-seconds", type=float, default=200.0, help="simulated seconds of the tangent path")
+    ap.add_argument("--no-training", action="store_true", help="skip the PPO and the tangent-path measurements")
     args = ap.parse_args(argv)
     if args.quick:
         args.seconds, args.repeats = 0.5, 1
+        args.ppo_steps, args.ppo_rollout, args.tangent_seconds = 8192, 4096, 20.0
+    for name in ("ppo_steps", "ppo_rollout", "repeats"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    if not (args.seconds > 0 and args.tangent_seconds > 0):
+        ap.error("--seconds and --tangent-seconds must be > 0")
     info = machine()
     print(f"machine: {info}")
 
@@ -345,10 +400,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     info["numba_threading_layer"] = numba.threading_layer()
     smc = smc_costs(0.5 if args.quick else 1.0)
-    reset_us = reset_cost(256) * 1e6
+    reset = reset_cost(RESET_COPIES, args.repeats)
+    reset_us = reset["cpu_s"] / RESET_COPIES * 1e6
 
     units = unit_costs()
     model = cost_model(256, units)
+    ppo: list[dict[str, Any]] = []
+    tangent: dict[str, Any] = {}
+    if not args.no_training:  # last: torch is imported here
+        tangent = tangent_rate(args.tangent_seconds)
+        ppo = ppo_rates(args.ppo_steps, args.ppo_rollout)
 
     print()
     print(f"while measuring, the machine's CPU time was {100 * load.get('busy', float('nan')):.0f} % busy, "
@@ -374,10 +435,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print()
     print(f"PneumaticTeleop-v0 / Pendulum-v1:   {ratios['teleop_over_pendulum_wall']:.2f} (wall), "
           f"{ratios['teleop_over_pendulum_cpu']:.2f} (CPU)   target >= 1.0")
-    print(f"vector N=4096 / 500,000 env-steps/s: {ratios['vector4096_over_target_wall']:.2f} (wall), "
+    print(f"vector N=4096 / {TARGET_VECTOR:,.0f} env-steps/s: {ratios['vector4096_over_target_wall']:.2f} (wall), "
           f"{ratios['vector4096_over_target_idle']:.2f} (idle machine)   target >= 1.0")
     print(f"vector N=4096 / single env:          {ratios['vector4096_over_single_wall']:.1f} (wall)")
-    print(f"vector env reset: {reset_us:,.0f} us per copy (drawing each copy's scenario in Python)")
+    print(f"vector env reset of {RESET_COPIES} copies: {reset['wall_s']:.3f} s wall, {reset['cpu_s']:.3f} s CPU "
+          f"({reset_us:.0f} us of CPU per copy); target <= {TARGET_RESET} s: "
+          f"{reset['cpu_s'] / TARGET_RESET:.2f} x the target in CPU time")
     print(f"SMC: SMCPolicy.predict {smc['predict_us']:.1f} us per call; compiled law {smc['law_us']:.2f} us per "
           f"evaluation ({100 * smc['law_us'] / smc['env_step_us']:.1f} % of an env step of {smc['env_step_us']:.1f} us "
           "CPU)")
@@ -397,9 +460,23 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ok = cached[-1]["vector_first_step_s"] < TARGET_FIRST_STEP
         print(f"numba cache: second process steps within {cached[-1]['vector_first_step_s']:.2f} s "
               f"({'meets' if ok else 'misses'} the {TARGET_FIRST_STEP:.0f} s target)")
+    if tangent:
+        print(f"Lyapunov tangent path ({tangent['what']}): {tangent['samples_per_s']:,.0f} samples/s wall, "
+              f"{tangent['samples_per_cpu_s']:,.0f} per CPU-second; target {tangent['target_samples_per_s']:,.0f} "
+              f"samples/s: {tangent['samples_per_s'] / tangent['target_samples_per_s']:.2f} (wall)")
+    if ppo:
+        ref = ppo[0]
+        print(f"PPO end to end (MLP 64x64, 5 epochs, batch 4096, rollouts of {args.ppo_rollout} samples, torch on 1 "
+              f"thread, {args.ppo_steps} timed steps each):")
+        print(f"  {'vec env':<22}{'steps/s (wall)':>16}{'per CPU-second':>16}{'x DummyVecEnv':>15}{'env share':>11}")
+        for r in ppo:
+            name = f"{'DummyVecEnv' if r['vec_env'] == 'dummy' else 'SB3VecEnv'} x {r['copies']}"
+            print(f"  {name:<22}{r['steps_per_s']:>16,.0f}{r['steps_per_cpu_s']:>16,.0f}"
+                  f"{r['steps_per_s'] / ref['steps_per_s']:>15.2f}{100 * r['env_share']:>10.0f}%")
     result = {
         "machine": info, "rates": {k: asdict(v) for k, v in rates.items()}, "ratios": ratios, "smc": smc,
-        "vector_reset_us_per_copy": reset_us, "fresh_processes": cached, "seconds": args.seconds,
+        "vector_reset": reset, "vector_reset_us_per_copy": reset_us, "fresh_processes": cached, "ppo": ppo,
+        "tangent_path": tangent, "seconds": args.seconds,
         "repeats": args.repeats, "machine_load_while_measuring": load, "unit_costs_ns": units, "cost_model": model,
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
     }

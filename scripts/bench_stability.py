@@ -103,9 +103,10 @@ def bench_closed_loop(policy_kind: str, seconds: float, target: float, k: int, t
     closed_loop_spectrum(env, policy, t_final=0.2, sequential=False, k=k)
     twin_divergence(env, policy, t_final=0.2, t_transient=0.0, renorm_interval=1)
     warm = time.perf_counter() - t_w
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = closed_loop_spectrum(env, policy, t_final=seconds, sequential=False, k=k, max_seconds=math.inf)
     run = time.perf_counter() - t0
+    run_cpu = time.process_time() - c0
     # the reference path on a short run, for the speed-up
     t1 = time.perf_counter()
     ref_seconds = 2.0
@@ -118,6 +119,7 @@ def bench_closed_loop(policy_kind: str, seconds: float, target: float, k: int, t
         "compile_s": warm,
         "run_s": run,
         "samples_per_s": samples / run,
+        "samples_per_cpu_s": samples / run_cpu,
         "env_steps": res.settings["env_steps"],
         "reference_us_per_sample": 1e6 * ref / (ref_seconds / 0.002),
         "compiled_us_per_sample": 1e6 * run / samples,

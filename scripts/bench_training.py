@@ -54,14 +54,16 @@ def measure(kind: str, copies: int, steps: int, rollout: int, n_epochs: int, bat
     model.learn(n_steps * copies)  # warm-up: compilation, first rollout
     env_s0, _ = env_seconds(venv)
     load0 = os.getloadavg()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(steps, reset_num_timesteps=False)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0  # of this process, all its threads
     env_s = env_seconds(venv)[0] - env_s0
     done = int(model.num_timesteps) - n_steps * copies
     venv.close()
     return {"vec_env": kind, "copies": copies, "n_steps": n_steps, "steps": done, "wall_s": wall,
-            "steps_per_s": done / wall, "env_share": env_s / wall, "load_before": load0[0],
+            "steps_per_s": done / wall, "cpu_s": cpu,
+            "steps_per_cpu_s": done / cpu, "env_share": env_s / wall, "load_before": load0[0],
             "load_after": os.getloadavg()[0]}
 
 

@@ -26,6 +26,7 @@ def check_band(name: str, band: object) -> tuple[float, float]:
 
 
 
+_F64 = np.dtype(np.float64)
 _NO_STEPS = np.zeros((0, 2))
 _NO_STEPS.flags.writeable = False
 
@@ -36,7 +37,7 @@ def _finite(arr: np.ndarray) -> bool:
 
 
 def _as_rows(name: str, value: object, width: int) -> np.ndarray:
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 2 and value.shape[1] == width:
+    if type(value) is np.ndarray and value.dtype is _F64 and value.ndim == 2 and value.shape[1] == width:
         if _finite(value):
             return value  # what the checks below return for it, without their cost (a reset makes many)
     arr = np.asarray(value, dtype=np.float64)
