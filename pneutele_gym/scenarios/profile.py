@@ -158,6 +158,8 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
             continue  # |p| does not rise then fall: no maximum inside
         for _ in range(60):
             mid = 0.5 * (lo + hi)
+            if mid == lo or mid == hi:
+                break  # lo and hi are adjacent (or equal) numbers: the remaining bisections would change nothing
             if sgn * _harm_rate(h, mid) >= 0.0:
                 lo = mid
             else:
