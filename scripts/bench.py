@@ -135,6 +135,35 @@ def reset_cost(num_envs: int, repeats: int) -> dict[str, float]:
     return {"copies": num_envs, "wall_s": wall, "cpu_s": cpu}
 
 
+def step_breakdown(num_envs: int, seconds: float) -> dict[str, float]:
+    """Where a vector step's CPU time goes: the whole ``step`` (random actions) against its compiled kernel called
+    alone, in numba's threads and in the calling thread (microseconds of CPU per call, best of 5 rounds)."""
+    from pneutele_gym.envs.vector_env import vector_step, vector_step_serial
+
+    venv = gym.make_vec("PneumaticTeleop-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    base: Any = venv.unwrapped
+    venv.reset(seed=0)
+    venv.action_space.seed(0)
+    actions = [venv.action_space.sample() for _ in range(16)]
+    venv.step(actions[0])
+    # the kernels as the step calls them, on the env's own buffers (its private attributes: a measurement only)
+    args = (base._all_copies, base._actions, base._ks, base._bufs, base._drives, base.template.model, base._out)
+    calls: dict[str, Callable[[int], Any]] = {
+        "step": lambda j: venv.step(actions[j % 16]),
+        "kernel": lambda j: base._step_fns[vector_step](*args),
+        "kernel_serial": lambda j: base._step_fns[vector_step_serial](*args),
+    }
+    best = dict.fromkeys(calls, float("inf"))
+    for _ in range(5):  # interleaved rounds, so that a change of the machine's load hits all three alike
+        for name, call in calls.items():
+            n, c0 = 0, time.process_time()
+            while n < 3 or time.process_time() - c0 < seconds / 10:
+                call(n)
+                n += 1
+            best[name] = min(best[name], (time.process_time() - c0) / n)
+    return {name + "_cpu_us": v * 1e6 for name, v in best.items()}
+
+
 def ppo_rates(steps: int, rollout: int) -> list[dict[str, Any]]:
     """End-to-end PPO steps/s (``scripts/bench_training.py``'s measurement, torch on one thread): SB3's
     DummyVecEnv of ``PPO_DUMMY_COPIES`` single envs, then ``SB3VecEnv`` at each of ``PPO_COPIES``."""
@@ -401,6 +430,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     info["numba_threading_layer"] = numba.threading_layer()
     smc = smc_costs(0.5 if args.quick else 1.0)
     reset = reset_cost(RESET_COPIES, args.repeats)
+    breakdown = step_breakdown(VECTOR_SIZES[-1], args.seconds)
     reset_us = reset["cpu_s"] / RESET_COPIES * 1e6
 
     units = unit_costs()
@@ -452,6 +482,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"  floor ({what}): {model[key]:.2f} us per env-step -> at most "
               f"{threads * 1e6 / model[key]:,.0f} env-steps/s on {threads} cores")
     print(f"  measured: {1e6 / vec.cpu:.2f} us of CPU per env-step at N=4096")
+    b = breakdown
+    print(f"vector step at N={VECTOR_SIZES[-1]}: {b['step_cpu_us']:,.0f} us of CPU per call, the compiled kernel alone "
+          f"{b['kernel_cpu_us']:,.0f} us in {threads} threads, {b['kernel_serial_cpu_us']:,.0f} us in one; the Python "
+          f"side (action checks, bounds, info dict) {b['step_cpu_us'] - b['kernel_cpu_us']:,.0f} us "
+          f"({100 * (b['step_cpu_us'] - b['kernel_cpu_us']) / b['step_cpu_us']:.1f} %)")
     for i, c in enumerate(cached):
         print(f"fresh process {i + 1}: import + first step {c['single_first_step_s']:.2f} s (single), "
               f"{c['vector_first_step_s']:.2f} s (+ vector env, N=16; {c['vector_first_step_cpu_s']:.2f} s CPU); "
@@ -475,7 +510,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   f"{r['steps_per_s'] / ref['steps_per_s']:>15.2f}{100 * r['env_share']:>10.0f}%")
     result = {
         "machine": info, "rates": {k: asdict(v) for k, v in rates.items()}, "ratios": ratios, "smc": smc,
-        "vector_reset": reset, "vector_reset_us_per_copy": reset_us, "fresh_processes": cached, "ppo": ppo,
+        "vector_reset": reset, "vector_step_breakdown": breakdown, "vector_reset_us_per_copy": reset_us,
+        "fresh_processes": cached, "ppo": ppo,
         "tangent_path": tangent, "seconds": args.seconds,
         "repeats": args.repeats, "machine_load_while_measuring": load, "unit_costs_ns": units, "cost_model": model,
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
