@@ -107,6 +107,30 @@ def test_parallel_kernel_equals_single_envs():
     assert_same_as_singles(PARALLEL_MIN_COPIES + 2, 20, seed=100, episode_seconds=SHORT)
 
 
+def test_threads_or_calling_thread_give_the_same_steps():
+    """The parallel and the serial kernel, and threads="auto" switching between them as it times them, step the
+    copies identically (across autoresets)."""
+    n = PARALLEL_MIN_COPIES + 4
+    envs = {mode: make_vec(n, threads=mode, episode_seconds=SHORT) for mode in ("auto", True, False)}
+    assert not envs[False].uses_threads and envs[True].uses_threads
+    first = [env.reset(seed=21)[0] for env in envs.values()]
+    assert all(np.array_equal(o, first[0]) for o in first)
+    rng = np.random.default_rng(21)
+    for _ in range(140):  # the automatic choice times both kernels, then probes the slower one every 128 steps
+        actions = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        outs = [env.step(actions) for env in envs.values()]
+        for obs, rew, term, trunc, info in outs[1:]:
+            assert np.array_equal(obs, outs[0][0]) and np.array_equal(rew, outs[0][1])
+            assert np.array_equal(term, outs[0][2]) and np.array_equal(trunc, outs[0][3])
+            assert all(np.array_equal(info[k], outs[0][4][k]) for k in info)
+    timed = envs["auto"]._timings
+    assert len(timed[True]) > 0 and len(timed[False]) > 0  # both ways ran
+    with pytest.raises(ValueError, match="threads must be 'auto', True or False"):
+        make_vec(2, threads="yes")
+    with pytest.raises(ValueError, match="threads must be"):
+        make_vec(2, threads=1)
+
+
 def test_python_force_functions_are_sampled_like_the_single_env():
     assert_same_as_singles(2, 25, seed=3, scenario=python_force_scenario(), action_mode="direct",
                            episode_seconds=SHORT)

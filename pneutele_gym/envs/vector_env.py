@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -36,6 +37,13 @@ from pneutele_gym.scenarios.scenario import Realization
 
 #: Below this many stepping copies the serial kernel is used (starting the threads costs more than it saves).
 PARALLEL_MIN_COPIES = 8
+#: With ``threads="auto"``, each kernel is timed for its first ``_FIRST_CALLS`` calls; then the one that took less
+#: wall time per copy (median of its last ``_TIMED`` calls) runs, and the other one runs again once every
+#: ``_PROBE_EVERY`` calls to follow the machine's load.
+_FIRST_CALLS = 3
+_TIMED = 8
+_PROBE_EVERY = 128
+THREAD_MODES = ("auto", True, False)
 
 # numba's default threading layer here is OpenMP (tbb is not installed). OpenMP threads busy-wait between
 # parallel regions, and torch, imported first by stable-baselines3, loads its own OpenMP runtime that numba then
@@ -150,19 +158,25 @@ class PneumaticTeleopVectorEnv(VectorEnv):
 
     ## Threads
 
-    Eight or more stepping copies run in numba's threads (``NUMBA_NUM_THREADS``, one per core by default), fewer in
-    the calling thread. Importing this module makes numba prefer its ``tbb`` threading layer if installed, else
-    ``workqueue``, over OpenMP, whose busy waiting is costly on a shared machine (docs/performance.md), unless
-    ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` is set. The workqueue layer does not allow two
-    Python threads in a parallel region at the same moment, so the parallel step holds a module lock: vector envs
-    stepped from several Python threads take turns in the kernel (safe, never concurrent).
+    ``threads="auto"`` (the default): with eight or more stepping copies, each step runs either in numba's threads
+    (``NUMBA_NUM_THREADS``, one per core by default) or in the calling thread, whichever took less wall time per
+    copy over its last 8 steps; the other way is timed again for 1 step out of every 128, so the choice follows the
+    machine's load (on a machine whose cores are busy with other work, the threads wait for a core and the calling
+    thread alone is faster). Both run the same compiled step per copy, so the results do not depend on the choice.
+    ``threads=True`` always uses the threads from eight copies on, ``threads=False`` never. Fewer than eight copies
+    always run in the calling thread. Importing this module makes numba prefer its ``tbb`` threading layer if
+    installed, else ``workqueue``, over OpenMP, whose busy waiting is costly on a shared machine
+    (docs/performance.md), unless ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` is set. The
+    workqueue layer does not allow two Python threads in a parallel region at the same moment, so the parallel step
+    holds a module lock: vector envs stepped from several Python threads take turns in the kernel (safe, never
+    concurrent).
 
     ## Arguments
 
-    ``num_envs`` and every keyword argument of the single environment (``scenario, operator, episode_seconds,
-    action_mode, residual_scale, reward_weights, params, gains, controller_params, plant_randomization,
-    substeps``); ``render_mode`` must be ``None``. With ``plant_randomization`` each copy draws its own plant per
-    episode from its own generator, as a single environment with that copy's seed does.
+    ``num_envs``, ``threads`` (above) and every keyword argument of the single environment (``scenario, operator,
+    episode_seconds, action_mode, residual_scale, reward_weights, params, gains, controller_params,
+    plant_randomization, substeps``); ``render_mode`` must be ``None``. With ``plant_randomization`` each copy
+    draws its own plant per episode from its own generator, as a single environment with that copy's seed does.
 
     ## Version History
 
@@ -171,9 +185,12 @@ class PneumaticTeleopVectorEnv(VectorEnv):
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, *, threads: str | bool = "auto",
+                 **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not any(threads is m or (isinstance(m, str) and threads == m) for m in THREAD_MODES):
+            raise ValueError(f"threads must be 'auto', True or False, got {threads!r}")
         if render_mode is not None:
             raise ValueError(f"the vector environment does not render; render_mode must be None, got {render_mode!r}")
         #: The single environment that validates the options and draws each copy's scenario.
@@ -220,6 +237,11 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self._seeds: list[int | None] = [None] * n
         self._reals: list[Realization | None] = [None] * n
         self._python_copies: list[int] = []  # copies whose scenario has Python force functions
+        self._threads = threads
+        # wall seconds per copy of the last calls of each kernel (threads, calling thread), for threads="auto"
+        self._timings: dict[bool, list[float]] = {True: [], False: []}
+        self._calls = 0
+        self._prefer_threads: bool | None = None
         self._autoreset = np.zeros(n, dtype=np.bool_)
         self._all_copies = np.ones(n, dtype=np.bool_)
         self._started = False
@@ -288,11 +310,23 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         env = self.template
         n_active = n - int(resetting.sum()) if any_reset else n
         args = (active, self._actions, self._ks, self._bufs, self._drives, env.model, self._out)
-        if n_active >= PARALLEL_MIN_COPIES:
+        if n_active < PARALLEL_MIN_COPIES or self._threads is False:
+            self._step_fns[vector_step_serial](*args)
+        elif self._threads is True:
             with _PARALLEL_LOCK:
                 self._step_fns[vector_step](*args)
         else:
-            self._step_fns[vector_step_serial](*args)
+            parallel = self._pick_threads()
+            t0 = time.perf_counter()
+            if parallel:
+                with _PARALLEL_LOCK:
+                    self._step_fns[vector_step](*args)
+            else:
+                self._step_fns[vector_step_serial](*args)
+            times = self._timings[parallel]
+            times.append((time.perf_counter() - t0) / n_active)
+            if len(times) > _TIMED:
+                del times[0]
         self._ks += active
         if not self._inside.all():  # entries of copies that did not step stay True
             self._raise_outside(active)
@@ -310,6 +344,30 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self.template.close()
 
     # ------------------------------------------------------------------ helpers
+    def _pick_threads(self) -> bool:
+        """For ``threads="auto"``: True to run this step in numba's threads, False in the calling thread (each way
+        is timed for its first calls, then the faster one runs, the other timed again now and then)."""
+        self._calls += 1
+        par, ser = self._timings[True], self._timings[False]
+        if len(par) < _FIRST_CALLS:
+            return True
+        if len(ser) < _FIRST_CALLS:
+            return False
+        if self._prefer_threads is None or self._calls % _PROBE_EVERY == 0:
+            # median wall time per copy of each way's last calls (the list is short: sorting costs little)
+            self._prefer_threads = sorted(par)[len(par) // 2] <= sorted(ser)[len(ser) // 2]
+            if self._calls % _PROBE_EVERY == 0:
+                return not self._prefer_threads  # time the other way again
+        return self._prefer_threads
+
+    @property
+    def uses_threads(self) -> bool:
+        """Whether steps of eight or more copies run in numba's threads (``threads="auto"``: the way found faster
+        so far; True until both ways were timed)."""
+        if self._threads != "auto":
+            return bool(self._threads)
+        return True if self._prefer_threads is None else self._prefer_threads
+
     def _reset_copies(self, mask: np.ndarray) -> None:
         """Draw a new episode for every copy in ``mask`` (with its own generator) and compute its first signals."""
         env = self.template
