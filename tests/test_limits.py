@@ -146,7 +146,8 @@ def test_two_threads_stepping_vector_envs_do_not_abort():
         "import threading, numpy as np\n"
         "from pneutele_gym.envs.vector_env import PneumaticTeleopVectorEnv\n"
         "def run(seed):\n"
-        "    env = PneumaticTeleopVectorEnv(num_envs=16, scenario='soft-spring', action_mode='residual')\n"
+        "    env = PneumaticTeleopVectorEnv(num_envs=16, scenario='soft-spring', action_mode='residual',\n"
+        "                                   threads=True)\n"  # every step a parallel launch, in both threads
         "    env.reset(seed=seed)\n"
         "    for _ in range(300):\n"
         "        env.step(np.zeros((16, 1), dtype=np.float32))\n"
