@@ -191,3 +191,15 @@ def test_profiles_refuse_non_finite_values_on_every_path():
         Profile(0.0, np.zeros((2, 2)))
     big = Profile(0.0, np.array([[1e308, 1e308, 1.0]]))  # large but finite: accepted
     assert big.harmonics[0, 0] == 1e308 and (big + big).harmonics.shape == (2, 3)
+
+
+def test_step_sequence_refuses_what_is_not_a_finite_target_or_time():
+    with pytest.raises(ValueError, match=r"positions\[1\] must be finite"):
+        StepSequence(positions=(0.1, np.nan), times=(1.0, 2.0))
+    with pytest.raises(ValueError, match=r"times\[0\] must be finite"):
+        StepSequence(positions=(0.1,), times=(np.inf,))
+    with pytest.raises(TypeError, match=r"positions\[0\] must be a real number"):
+        StepSequence(positions=("0.1",), times=(1.0,))
+    ints = Scenario(StepSequence(start=0, positions=(1, 0), times=(1, 2)), FreeSpace()).realize(
+        np.random.default_rng(0), P, 3.0)  # integers are accepted and realized as floats
+    assert ints.operator.x_d.steps.dtype == np.float64 and ints.operator.x_d.steps.tolist() == [[1.0, 1.0], [2.0, -1.0]]

@@ -15,6 +15,7 @@ F_m = K_fs F_ext (eq. 23) then pushes the master off x_d, exactly as eq. 1 says.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -104,7 +105,8 @@ class PeriodicMotion(Operator):
 
     def realize(self, rng, params, duration):
         w = 2.0 * np.pi * self.frequency
-        x_d = Profile(self.start + self.amplitude, np.array([[0.0, -self.amplitude, w]]))
+        x_d = Profile.from_arrays(float(self.start + self.amplitude), np.array([[0.0, -float(self.amplitude), w]]),
+                                  np.zeros((0, 2)))
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 
@@ -162,9 +164,11 @@ class StepSequence(Operator):
             raise ValueError(
                 f"positions and times must have the same length, got {len(self.positions)} and {len(self.times)}"
             )
-        for i, (p, t) in enumerate(zip(self.positions, self.times, strict=True)):
-            check_finite(f"positions[{i}]", p)
-            check_nonnegative(f"times[{i}]", t)
+        if not (all(type(p) is float and math.isfinite(p) for p in self.positions)
+                and all(type(t) is float and 0.0 <= t < math.inf for t in self.times)):
+            for i, (p, t) in enumerate(zip(self.positions, self.times, strict=True)):  # name what is wrong
+                check_finite(f"positions[{i}]", p)
+                check_nonnegative(f"times[{i}]", t)
         if list(self.times) != sorted(self.times):
             raise ValueError(f"times must be increasing, got {self.times!r}")
         check_nonnegative("grip_stiffness", self.grip_stiffness)
@@ -175,8 +179,9 @@ class StepSequence(Operator):
 
     def realize(self, rng, params, duration):
         levels = [self.start, *self.positions]
-        steps = np.array([[t, levels[i + 1] - levels[i]] for i, t in enumerate(self.times)]).reshape(-1, 2)
-        x_d = Profile(self.start, steps=steps)
+        steps = np.array([[t, levels[i + 1] - levels[i]] for i, t in enumerate(self.times)],
+                         dtype=np.float64).reshape(-1, 2)
+        x_d = Profile.from_arrays(float(self.start), np.zeros((0, 3)), steps)
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 
