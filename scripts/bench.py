@@ -483,10 +483,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"{threads * 1e6 / model[key]:,.0f} env-steps/s on {threads} cores")
     print(f"  measured: {1e6 / vec.cpu:.2f} us of CPU per env-step at N=4096")
     b = breakdown
+    side = b["step_cpu_us"] - b["kernel_cpu_us"]
+    side_txt = (f"{side:,.0f} us ({100 * side / b['step_cpu_us']:.1f} %)" if side > 0 else
+                f"below this measurement's noise ({side:,.0f} us)")
     print(f"vector step at N={VECTOR_SIZES[-1]}: {b['step_cpu_us']:,.0f} us of CPU per call, the compiled kernel alone "
           f"{b['kernel_cpu_us']:,.0f} us in {threads} threads, {b['kernel_serial_cpu_us']:,.0f} us in one; the Python "
-          f"side (action checks, bounds, info dict) {b['step_cpu_us'] - b['kernel_cpu_us']:,.0f} us "
-          f"({100 * (b['step_cpu_us'] - b['kernel_cpu_us']) / b['step_cpu_us']:.1f} %)")
+          f"side (action checks, bounds, info dict) {side_txt}")
     for i, c in enumerate(cached):
         print(f"fresh process {i + 1}: import + first step {c['single_first_step_s']:.2f} s (single), "
               f"{c['vector_first_step_s']:.2f} s (+ vector env, N=16; {c['vector_first_step_cpu_s']:.2f} s CPU); "
