@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode
 
 import pneutele_gym  # noqa: F401
 from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv
-from pneutele_gym.scenarios import FunctionForce, FunctionOperator, Scenario, Spring
+from pneutele_gym.scenarios import PRESETS, FunctionForce, FunctionOperator, Scenario, Spring
 
 SHORT = 0.03  # [s] 15 steps: several autoresets in a short test
 
@@ -74,9 +74,61 @@ def test_trajectories_equal_single_envs_across_autoresets(scenario, mode):
                            reward_weights={"transparency": 0.5})
 
 
+@pytest.mark.parametrize("mode", ["direct", "residual"])
+@pytest.mark.parametrize("scenario", sorted(PRESETS))
+def test_resets_equal_single_env_resets(scenario, mode):
+    """Every preset, both action modes: each copy's reset (first, and a later one continuing its generator) draws
+    the single environment's episode: the same packed scenario, intended position, plant, observation and info."""
+    n = 4
+    venv = make_vec(n, scenario=scenario, action_mode=mode, plant_randomization={"mass": 0.1})
+    singles = [gym.make("PneumaticTeleop-v0", scenario=scenario, action_mode=mode, plant_randomization={"mass": 0.1})
+               for _ in range(n)]
+    mask = np.array([True, False, True, True])
+    for seed, reset_mask in ((5, None), (None, mask), (None, None)):
+        options = None if reset_mask is None else {"reset_mask": reset_mask}
+        obs, info = venv.reset(seed=seed, options=options)
+        for i, env in enumerate(singles):
+            if reset_mask is not None and not reset_mask[i]:
+                continue
+            o, inf = env.reset(seed=None if seed is None else seed + i)
+            drive = env.unwrapped.drive
+            row = venv.unwrapped._drives
+            width = drive.scen.shape[0]
+            assert np.array_equal(row.scen[i, :width], drive.scen) and not row.scen[i, width:].any()
+            assert np.array_equal(row.xd[i, : drive.xd.shape[0]], drive.xd, equal_nan=True)
+            assert np.array_equal(row.par[i], drive.par)
+            assert np.array_equal(obs[i], o)
+            for key, value in inf.items():
+                assert info[key][i] == value
+
+
 def test_parallel_kernel_equals_single_envs():
     """Enough copies for the threaded kernel (the tests above use the serial one)."""
     assert_same_as_singles(PARALLEL_MIN_COPIES + 2, 20, seed=100, episode_seconds=SHORT)
+
+
+def test_threads_or_calling_thread_give_the_same_steps():
+    """The parallel and the serial kernel, and threads="auto" switching between them as it times them, step the
+    copies identically (across autoresets)."""
+    n = PARALLEL_MIN_COPIES + 4
+    envs = {mode: make_vec(n, threads=mode, episode_seconds=SHORT) for mode in ("auto", True, False)}
+    assert not envs[False].uses_threads and envs[True].uses_threads
+    first = [env.reset(seed=21)[0] for env in envs.values()]
+    assert all(np.array_equal(o, first[0]) for o in first)
+    rng = np.random.default_rng(21)
+    for _ in range(140):  # the automatic choice times both kernels, then probes the slower one every 128 steps
+        actions = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        outs = [env.step(actions) for env in envs.values()]
+        for obs, rew, term, trunc, info in outs[1:]:
+            assert np.array_equal(obs, outs[0][0]) and np.array_equal(rew, outs[0][1])
+            assert np.array_equal(term, outs[0][2]) and np.array_equal(trunc, outs[0][3])
+            assert all(np.array_equal(info[k], outs[0][4][k]) for k in info)
+    timed = envs["auto"]._timings
+    assert len(timed[True]) > 0 and len(timed[False]) > 0  # both ways ran
+    with pytest.raises(ValueError, match="threads must be 'auto', True or False"):
+        make_vec(2, threads="yes")
+    with pytest.raises(ValueError, match="threads must be"):
+        make_vec(2, threads=1)
 
 
 def test_python_force_functions_are_sampled_like_the_single_env():

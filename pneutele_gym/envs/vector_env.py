@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -36,6 +37,13 @@ from pneutele_gym.scenarios.scenario import Realization
 
 #: Below this many stepping copies the serial kernel is used (starting the threads costs more than it saves).
 PARALLEL_MIN_COPIES = 8
+#: With ``threads="auto"``, each kernel is timed for its first ``_FIRST_CALLS`` calls; then the one that took less
+#: wall time per copy (median of its last ``_TIMED`` calls) runs, and the other one runs again once every
+#: ``_PROBE_EVERY`` calls to follow the machine's load.
+_FIRST_CALLS = 3
+_TIMED = 8
+_PROBE_EVERY = 128
+THREAD_MODES = ("auto", True, False)
 
 # numba's default threading layer here is OpenMP (tbb is not installed). OpenMP threads busy-wait between
 # parallel regions, and torch, imported first by stable-baselines3, loads its own OpenMP runtime that numba then
@@ -150,19 +158,25 @@ class PneumaticTeleopVectorEnv(VectorEnv):
 
     ## Threads
 
-    Eight or more stepping copies run in numba's threads (``NUMBA_NUM_THREADS``, one per core by default), fewer in
-    the calling thread. Importing this module makes numba prefer its ``tbb`` threading layer if installed, else
-    ``workqueue``, over OpenMP, whose busy waiting is costly on a shared machine (docs/performance.md), unless
-    ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` is set. The workqueue layer does not allow two
-    Python threads in a parallel region at the same moment, so the parallel step holds a module lock: vector envs
-    stepped from several Python threads take turns in the kernel (safe, never concurrent).
+    ``threads="auto"`` (the default): with eight or more stepping copies, each step runs either in numba's threads
+    (``NUMBA_NUM_THREADS``, one per core by default) or in the calling thread, whichever took less wall time per
+    copy over its last 8 steps; the other way is timed again for 1 step out of every 128, so the choice follows the
+    machine's load (on a machine whose cores are busy with other work, the threads wait for a core and the calling
+    thread alone is faster). Both run the same compiled step per copy, so the results do not depend on the choice.
+    ``threads=True`` always uses the threads from eight copies on, ``threads=False`` never. Fewer than eight copies
+    always run in the calling thread. Importing this module makes numba prefer its ``tbb`` threading layer if
+    installed, else ``workqueue``, over OpenMP, whose busy waiting is costly on a shared machine
+    (docs/performance.md), unless ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` is set. The
+    workqueue layer does not allow two Python threads in a parallel region at the same moment, so the parallel step
+    holds a module lock: vector envs stepped from several Python threads take turns in the kernel (safe, never
+    concurrent).
 
     ## Arguments
 
-    ``num_envs`` and every keyword argument of the single environment (``scenario, operator, episode_seconds,
-    action_mode, residual_scale, reward_weights, params, gains, controller_params, plant_randomization,
-    substeps``); ``render_mode`` must be ``None``. With ``plant_randomization`` each copy draws its own plant per
-    episode from its own generator, as a single environment with that copy's seed does.
+    ``num_envs``, ``threads`` (above) and every keyword argument of the single environment (``scenario, operator,
+    episode_seconds, action_mode, residual_scale, reward_weights, params, gains, controller_params,
+    plant_randomization, substeps``); ``render_mode`` must be ``None``. With ``plant_randomization`` each copy
+    draws its own plant per episode from its own generator, as a single environment with that copy's seed does.
 
     ## Version History
 
@@ -171,9 +185,12 @@ class PneumaticTeleopVectorEnv(VectorEnv):
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, *, threads: str | bool = "auto",
+                 **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not any(threads is m or (isinstance(m, str) and threads == m) for m in THREAD_MODES):
+            raise ValueError(f"threads must be 'auto', True or False, got {threads!r}")
         if render_mode is not None:
             raise ValueError(f"the vector environment does not render; render_mode must be None, got {render_mode!r}")
         #: The single environment that validates the options and draws each copy's scenario.
@@ -220,6 +237,11 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self._seeds: list[int | None] = [None] * n
         self._reals: list[Realization | None] = [None] * n
         self._python_copies: list[int] = []  # copies whose scenario has Python force functions
+        self._threads = threads
+        # wall seconds per copy of the last calls of each kernel (threads, calling thread), for threads="auto"
+        self._timings: dict[bool, list[float]] = {True: [], False: []}
+        self._calls = 0
+        self._prefer_threads: bool | None = None
         self._autoreset = np.zeros(n, dtype=np.bool_)
         self._all_copies = np.ones(n, dtype=np.bool_)
         self._started = False
@@ -288,11 +310,23 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         env = self.template
         n_active = n - int(resetting.sum()) if any_reset else n
         args = (active, self._actions, self._ks, self._bufs, self._drives, env.model, self._out)
-        if n_active >= PARALLEL_MIN_COPIES:
+        if n_active < PARALLEL_MIN_COPIES or self._threads is False:
+            self._step_fns[vector_step_serial](*args)
+        elif self._threads is True:
             with _PARALLEL_LOCK:
                 self._step_fns[vector_step](*args)
         else:
-            self._step_fns[vector_step_serial](*args)
+            parallel = self._pick_threads()
+            t0 = time.perf_counter()
+            if parallel:
+                with _PARALLEL_LOCK:
+                    self._step_fns[vector_step](*args)
+            else:
+                self._step_fns[vector_step_serial](*args)
+            times = self._timings[parallel]
+            times.append((time.perf_counter() - t0) / n_active)
+            if len(times) > _TIMED:
+                del times[0]
         self._ks += active
         if not self._inside.all():  # entries of copies that did not step stay True
             self._raise_outside(active)
@@ -310,39 +344,77 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self.template.close()
 
     # ------------------------------------------------------------------ helpers
+    def _pick_threads(self) -> bool:
+        """For ``threads="auto"``: True to run this step in numba's threads, False in the calling thread (each way
+        is timed for its first calls, then the faster one runs, the other timed again now and then)."""
+        self._calls += 1
+        par, ser = self._timings[True], self._timings[False]
+        if len(par) < _FIRST_CALLS:
+            return True
+        if len(ser) < _FIRST_CALLS:
+            return False
+        if self._prefer_threads is None or self._calls % _PROBE_EVERY == 0:
+            # median wall time per copy of each way's last calls (the list is short: sorting costs little)
+            self._prefer_threads = sorted(par)[len(par) // 2] <= sorted(ser)[len(ser) // 2]
+            if self._calls % _PROBE_EVERY == 0:
+                return not self._prefer_threads  # time the other way again
+        return self._prefer_threads
+
+    @property
+    def uses_threads(self) -> bool:
+        """Whether steps of eight or more copies run in numba's threads (``threads="auto"``: the way found faster
+        so far; True until both ways were timed)."""
+        if self._threads != "auto":
+            return bool(self._threads)
+        return True if self._prefer_threads is None else self._prefer_threads
+
     def _reset_copies(self, mask: np.ndarray) -> None:
         """Draw a new episode for every copy in ``mask`` (with its own generator) and compute its first signals."""
         env = self.template
-        for i in np.flatnonzero(mask).tolist():
+        idx = np.flatnonzero(mask)
+        scens: list[np.ndarray] = []
+        xds: list[np.ndarray] = []
+        python_forces = False
+        for i in idx.tolist():
             rng = self._rngs[i]
             assert rng is not None
             real = env.draw_realization(rng)
             self._reals[i] = real
             self._plants[i], self._drives.par[i] = env.draw_plant(rng)  # after the scenario's draws, as the single env
-            self._put_row("scen", i, real.packed)
-            self._put_row("xd", i, pack_intended(real))
+            scens.append(real.packed)
+            xds.append(pack_intended(real))
             self._x[i] = real.initial_state
-            self._ctl[i] = 0.0
-            self._ctl[i, 1] = self._x[i, X_XS] - self._x[i, X_XM]
-            self._ks[i] = 0
-            self._ext[i] = 0.0
-            self._dext[i] = 0.0
-            if real.has_python_forces:
-                sample_python_forces(real, -self.dt, self.dt, env.stage_offsets, self._ext[i], self._dext[i])
+            python_forces |= real.has_python_forces
+        self._put_rows("scen", idx, scens)
+        self._put_rows("xd", idx, xds)
+        self._ctl[idx] = 0.0
+        self._ctl[idx, 1] = self._x[idx, X_XS] - self._x[idx, X_XM]
+        self._ks[idx] = 0
+        self._ext[idx] = 0.0
+        self._dext[idx] = 0.0
+        if python_forces:
+            for i in idx.tolist():
+                copy_real = self._reals[i]
+                assert copy_real is not None
+                if copy_real.has_python_forces:
+                    sample_python_forces(copy_real, -self.dt, self.dt, env.stage_offsets, self._ext[i],
+                                         self._dext[i])
         self._python_copies = [i for i, r in enumerate(self._reals) if r is not None and r.has_python_forces]
         self._refresh_fn(mask, self._ks, self._bufs, self._drives, env.model)
 
-    def _put_row(self, name: str, i: int, packed: np.ndarray) -> None:
-        """Store copy ``i``'s packed array in row ``i`` of the 2-D array ``name`` of the drives, widening it if
-        needed."""
+    def _put_rows(self, name: str, idx: np.ndarray, packed: list[np.ndarray]) -> None:
+        """Store the packed arrays ``packed`` in the rows ``idx`` of the 2-D array ``name`` of the drives (zero
+        padded), widening it if needed."""
         table: np.ndarray = getattr(self._drives, name)
-        if packed.shape[0] > table.shape[1]:
-            wider = np.zeros((table.shape[0], max(packed.shape[0], 2 * table.shape[1])))
+        width = max((p.shape[0] for p in packed), default=0)
+        if width > table.shape[1]:
+            wider = np.zeros((table.shape[0], max(width, 2 * table.shape[1])))
             wider[:, : table.shape[1]] = table
             table = wider
             self._drives = self._drives._replace(**{name: table})
-        table[i, : packed.shape[0]] = packed
-        table[i, packed.shape[0]:] = 0.0
+        table[idx] = 0.0
+        for i, p in zip(idx.tolist(), packed, strict=True):
+            table[i, : p.shape[0]] = p
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
         cols = self._info_rows.T.copy()  # one row per key, of a fresh array: callers may keep what they get

@@ -15,6 +15,7 @@ F_m = K_fs F_ext (eq. 23) then pushes the master off x_d, exactly as eq. 1 says.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -59,11 +60,11 @@ def _motion_force(x_d: Profile, params: PneumaticParams, k_h: float, b_h: float)
     k = params.k_m + k_h
     b = params.b_m + b_h
     m = params.m_m
-    h = x_d.harmonics
-    rows = []
-    for a, c, w in h:  # x = a sin + c cos: m xdd + b xd + k x
-        rows.append([(k - m * w * w) * a - b * w * c, (k - m * w * w) * c + b * w * a, w])
-    A = Profile(k * x_d.c0, np.array(rows).reshape(-1, 3), x_d.steps * np.array([1.0, k]))
+    rows = [((k - m * w * w) * a - b * w * c, (k - m * w * w) * c + b * w * a, w)
+            for a, c, w in x_d.harmonics.tolist()]  # x = a sin + c cos: m xdd + b xd + k x
+    steps = x_d.steps.copy()
+    steps[:, 1] *= k
+    A = Profile.from_arrays(k * x_d.c0, np.array(rows).reshape(-1, 3), steps)
     return OperatorForce(A=A, k_h=k_h, b_h=b_h, x_d=x_d)
 
 
@@ -104,7 +105,8 @@ class PeriodicMotion(Operator):
 
     def realize(self, rng, params, duration):
         w = 2.0 * np.pi * self.frequency
-        x_d = Profile(self.start + self.amplitude, np.array([[0.0, -self.amplitude, w]]))
+        x_d = Profile.from_arrays(float(self.start + self.amplitude), np.array([[0.0, -float(self.amplitude), w]]),
+                                  np.zeros((0, 2)))
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 
@@ -139,9 +141,9 @@ class RandomMotion(Operator):
         f = rng.uniform(self.band[0], self.band[1], n)
         c = rng.uniform(-1.0, 1.0, n) / f
         w = 2.0 * np.pi * f
-        dev = Profile(float(np.sum(c)), np.column_stack([np.zeros(n), -c, w]))
+        dev = Profile.from_arrays(float(np.sum(c)), np.column_stack([np.zeros(n), -c, w]), np.zeros((0, 2)))
         dev = dev.scaled(self.amplitude / dev.peak_abs(duration))
-        x_d = Profile(self.start) + dev
+        x_d = Profile.from_arrays(float(self.start), np.zeros((0, 3)), np.zeros((0, 2))) + dev
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 
@@ -162,9 +164,11 @@ class StepSequence(Operator):
             raise ValueError(
                 f"positions and times must have the same length, got {len(self.positions)} and {len(self.times)}"
             )
-        for i, (p, t) in enumerate(zip(self.positions, self.times, strict=True)):
-            check_finite(f"positions[{i}]", p)
-            check_nonnegative(f"times[{i}]", t)
+        if not (all(type(p) is float and math.isfinite(p) for p in self.positions)
+                and all(type(t) is float and 0.0 <= t < math.inf for t in self.times)):
+            for i, (p, t) in enumerate(zip(self.positions, self.times, strict=True)):  # name what is wrong
+                check_finite(f"positions[{i}]", p)
+                check_nonnegative(f"times[{i}]", t)
         if list(self.times) != sorted(self.times):
             raise ValueError(f"times must be increasing, got {self.times!r}")
         check_nonnegative("grip_stiffness", self.grip_stiffness)
@@ -175,8 +179,9 @@ class StepSequence(Operator):
 
     def realize(self, rng, params, duration):
         levels = [self.start, *self.positions]
-        steps = np.array([[t, levels[i + 1] - levels[i]] for i, t in enumerate(self.times)]).reshape(-1, 2)
-        x_d = Profile(self.start, steps=steps)
+        steps = np.array([[t, levels[i + 1] - levels[i]] for i, t in enumerate(self.times)],
+                         dtype=np.float64).reshape(-1, 2)
+        x_d = Profile.from_arrays(float(self.start), np.zeros((0, 3)), steps)
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 
