@@ -198,7 +198,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         env = self.template
         if env.realism is not None:
             raise ValueError(
-                "sensors, estimator, a non-ideal channel and observe='estimated' are options of the single "
+                "sensors, estimator, a non-ideal channel and observation='estimated' are options of the single "
                 "environment (their Python loop does not run in the vector kernel); vectorize such environments "
                 "with gymnasium's SyncVectorEnv or AsyncVectorEnv"
             )
