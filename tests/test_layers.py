@@ -257,8 +257,6 @@ NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 #: Private attributes tests still touch, with why: (test file, attribute). ``test_private_allow_list_is_still_needed``
 #: fails when an entry is no longer used.
 ALLOWED_PRIVATE: set[tuple[str, str]] = {
-    # the vector environment has no public way to put one copy into an unphysical state (its step's guard test)
-    ("test_vector_env.py", "_x"),
     # agents.callbacks.LyapunovCallback keeps its evaluation environment private
     ("test_lyapunov_callback.py", "_env"),
 }

@@ -92,7 +92,7 @@ def test_resets_equal_single_env_resets(scenario, mode):
                 continue
             o, inf = env.reset(seed=None if seed is None else seed + i)
             drive = env.unwrapped.drive
-            row = venv.unwrapped._drives
+            row = venv.unwrapped.drives
             width = drive.scen.shape[0]
             assert np.array_equal(row.scen[i, :width], drive.scen) and not row.scen[i, width:].any()
             assert np.array_equal(row.xd[i, : drive.xd.shape[0]], drive.xd, equal_nan=True)
@@ -123,7 +123,7 @@ def test_threads_or_calling_thread_give_the_same_steps():
             assert np.array_equal(obs, outs[0][0]) and np.array_equal(rew, outs[0][1])
             assert np.array_equal(term, outs[0][2]) and np.array_equal(trunc, outs[0][3])
             assert all(np.array_equal(info[k], outs[0][4][k]) for k in info)
-    timed = envs["auto"]._timings
+    timed = envs["auto"].kernel_timings
     assert len(timed[True]) > 0 and len(timed[False]) > 0  # both ways ran
     with pytest.raises(ValueError, match="threads must be 'auto', True or False"):
         make_vec(2, threads="yes")
@@ -201,7 +201,7 @@ def test_bad_input_raises_value_errors_naming_the_problem():
 def test_state_leaving_the_physical_range_names_the_copy():
     venv = make_vec(2, episode_seconds=SHORT)
     venv.reset(seed=0)
-    venv._x[1, 7] = 1.0e3  # master velocity [m/s] of copy 1: the master leaves every physical range
+    venv.buffers.x[1, 7] = 1.0e3  # master velocity [m/s] of copy 1: the master leaves every physical range
     with pytest.raises(FloatingPointError, match=r"copy 1: observation '\w+' = .* left its bound"):
         venv.step(np.zeros((2, 1), np.float32))
 

@@ -22,6 +22,7 @@ from numba import config, prange
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
     N_INFO,
+    CopyBuffers,
     Drive,
     buffers_row,
     copy_refresh,
@@ -461,6 +462,26 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     def np_random_seeds(self) -> list[int | None]:
         """The seed of each copy's generator (as ``np_random_seed`` of a single environment)."""
         return list(self._seeds)
+
+    @property
+    def buffers(self) -> CopyBuffers:
+        """The arrays the compiled step updates in place, one row per copy (:class:`~pneutele_gym.envs.kernel.
+        CopyBuffers` with a leading copy axis). Read them; a value written into ``buffers.x`` directly skips every
+        check and is caught only by the step's guard against an unphysical state (that is how the guard is
+        tested)."""
+        return self._bufs
+
+    @property
+    def drives(self) -> Drive:
+        """Each copy's packed scenario, intended-position table and plant parameters (:class:`~pneutele_gym.envs.
+        kernel.Drive` with a leading copy axis; rows wider than a copy's own tables are zero-padded). Read only."""
+        return self._drives
+
+    @property
+    def kernel_timings(self) -> dict[bool, list[float]]:
+        """For ``threads="auto"``: the wall times per copy [s] of the recent calls of the threaded (True) and the
+        serial (False) kernel that the choice between them is made from (copies of the lists)."""
+        return {k: list(v) for k, v in self._timings.items()}
 
     @property
     def times(self) -> np.ndarray:
