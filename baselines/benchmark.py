@@ -17,6 +17,9 @@ Policies (``--policy``, default all that exist):
 * ``ppo-direct``: the shipped pure PPO policies (no SMC underneath), ``agents/trained/ppo-direct-mixed/seed*/``.
 * ``flagship``: the best learned controller, ``agents/trained/flagship/seed*/`` (a residual PPO on the tuned SMC,
   see agents/trained/flagship/README.md).
+* ``sac``, ``td3``: residual SAC and TD3 on the tuned SMC, trained on the flagship's problem (training mix,
+  randomized plant, log-compressed reward) for a smaller budget, ``agents/trained/sac-residual-mixed/seed*/`` and
+  ``agents/trained/td3-residual-mixed/seed*/`` (their README.md; docs/learning.md compares them with the flagship).
 
 Every policy runs one deterministic episode per (member, scenario, evaluation seed); a learned policy's members
 are its training seeds, so its spread covers training seeds and evaluation seeds. The metrics are those of
@@ -64,8 +67,9 @@ from pneutele_gym.policies import LoadedPolicy, load_policy
 
 REPO = Path(__file__).resolve().parents[1]
 TRAINED = REPO / "agents" / "trained"
-LEARNED = {"ppo-residual": "ppo-residual-mixed", "ppo-direct": "ppo-direct-mixed", "flagship": "flagship"}
-POLICY_ORDER = ("smc", "smc-tuned", "bl-smc", "pid", "ppo-residual", "ppo-direct", "flagship")
+LEARNED = {"ppo-residual": "ppo-residual-mixed", "ppo-direct": "ppo-direct-mixed", "flagship": "flagship",
+           "sac": "sac-residual-mixed", "td3": "td3-residual-mixed"}
+POLICY_ORDER = ("smc", "smc-tuned", "bl-smc", "pid", "ppo-residual", "ppo-direct", "flagship", "sac", "td3")
 #: Tuned SMC baselines: policy name -> the named base whose gains the environment's SMC uses.
 TUNED_SMC = {"smc-tuned": "tuned-smc", "bl-smc": "bl-smc"}
 LYAP = "lyapunov_max"

@@ -91,7 +91,8 @@ def test_normalization_statistics_are_exact(tmp_path: Path):
 def test_shipped_runs_load_safely_and_hold_no_pickle(run: Path):
     assert not list(run.glob("*.pkl")) and not list(run.glob("*.zip")), "shipped runs are in the safe format only"
     policy = load_policy(run)
-    assert policy.normalization is not None and policy.algo == "ppo"
+    algo = "ppo" if run.parent.name == "flagship" else run.parent.name.split("-")[0]  # <algo>-<mode>-<mix>
+    assert policy.normalization is not None and policy.algo == algo
     assert policy.action_mode == ("direct" if "direct" in run.parent.name else "residual")
     obs = observations(policy.action_mode, n_episodes=1, steps=50)
     a, _ = policy.predict(obs)
