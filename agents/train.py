@@ -180,6 +180,9 @@ class ValidationCallback(BaseCallback):
         self.logger.record("eval/mean_reward", m["mean_reward"])
         self.logger.record("eval/rms_error_mm", m["rms_error"])
         self.logger.record("eval/chattering_V_per_s", m["chattering"])
+        # written now: SAC and TD3 dump their logs only every few episodes (log_interval), and a later evaluation
+        # would overwrite these values before that
+        self.logger.dump(steps)
 
     def _on_training_start(self) -> None:
         self._evaluate()  # the starting point (for a zero-initialized residual: its base controller)

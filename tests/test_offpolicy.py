@@ -42,8 +42,22 @@ def test_off_policy_training_round_trips_through_load_policy(tmp_path: Path, alg
                  "learning_rate=0.01", "env_kwargs={episode_seconds: 0.1}", "policy_kwargs={net_arch: [16, 16]}"]
     assert train_main(["--algo", algo, "--seed", "3", "--run-dir", str(run_dir), "--save-freq", "1000",
                        "--eval-freq", "300", "--eval-episodes", "1", "--eval-seconds", "0.05", "--no-progress-bar",
-                       "--no-tensorboard", "--hyperparams", *overrides]) == 0
-    assert capsys.readouterr().out.count("eval ") >= 2
+                       "--hyperparams", *overrides]) == 0
+    evals = [line.split(":")[0].split()[1] for line in capsys.readouterr().out.splitlines()
+             if line.startswith("eval ")]
+    assert len(evals) == 3  # at 0, 300 and 600 steps
+    # every validation reaches TensorBoard at its own step (off-policy algorithms dump their logs only every few
+    # episodes, and a later validation would overwrite an unwritten one)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    logged = []
+    for events in (run_dir / "tb").rglob("events.out.tfevents.*"):
+        acc = EventAccumulator(str(events))
+        acc.Reload()
+        if "eval/mean_reward" in acc.Tags()["scalars"]:
+            logged += [(ev.step, ev.value) for ev in acc.Scalars("eval/mean_reward")]
+    assert sorted(step for step, _ in logged) == sorted(int(s) for s in evals)
+    assert all(np.isfinite(v) for _, v in logged)
     ckpt = run_dir / "checkpoints" / f"{algo}_600_steps.zip"
     for path in (run_dir / "policy.pt", run_dir / "normalization.json", ckpt,
                  run_dir / "checkpoints" / f"{algo}_replay_buffer_600_steps.pkl"):
