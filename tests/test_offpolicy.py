@@ -120,3 +120,23 @@ def test_off_policy_pickle_folder_is_refused_and_runs_nothing(tmp_path: Path, al
         with pytest.raises(PolicyFileError, match=r"refusing to run on raw observations"):
             load_policy(target)
     assert not marker.exists()
+
+
+def test_benchmark_runs_the_shipped_off_policy_policies(tmp_path: Path):
+    """``--policy sac --policy td3``: the three shipped training seeds of each, on the tuned SMC they were trained
+    on, one episode per member."""
+    import csv
+
+    from baselines import benchmark
+
+    for name in OFF_POLICY:
+        bp = benchmark.make_policy(name)
+        assert bp is not None and [label for label, _ in bp.members] == ["seed0", "seed1", "seed2"]
+        assert all(isinstance(m, LoadedPolicy) and m.algo == name for _, m in bp.members)
+        assert bp.env_kwargs == {"action_mode": "residual", "gains": base_gains("tuned-smc").to_dict()}
+    out = tmp_path / "bench"
+    assert benchmark.main(["--suite", "tiny", "--seeds", "1", "--policy", "sac", "--policy", "td3", "--no-lyapunov",
+                           "--no-plots", "-q", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert sorted((r["policy"], r["member"]) for r in rows) == [(a, f"seed{k}") for a in OFF_POLICY for k in range(3)]
+    assert all(np.isfinite(float(r["mean_reward"])) for r in rows)
