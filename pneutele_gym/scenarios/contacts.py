@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pneutele_gym.params import PneumaticParams, check_finite, check_in_range, check_nonnegative, check_positive
-from pneutele_gym.scenarios.profile import Profile, check_band, smooth_random
+from pneutele_gym.scenarios.profile import Profile, check_band, constant, smooth_random
 
 #: Allowed ranges (docs/model.md): a spring from a soft pad to a rigid wall, a human's push, a human's bandwidth.
 SPRING_STIFFNESS_MAX = 1.0e7  #: [N/m]
@@ -36,8 +36,8 @@ class EnvironmentForce:
     x_c: float = 0.0
     D: float = 0.0
     one_sided: bool = True
-    H: Profile = field(default_factory=Profile)
-    R: Profile = field(default_factory=Profile)
+    H: Profile = field(default_factory=constant)
+    R: Profile = field(default_factory=constant)
     v_ref: float = 0.01
     fn: TimeFn | None = None
     r_on_master: bool = False  #: the velocity-dependent force R follows the master's velocity (assistive)
@@ -171,7 +171,7 @@ class HumanForce(SlaveEnvironment):
         v_ref = self.velocity_scale
         if self.mode == "push":
             return EnvironmentForce(H=g.scaled(self.peak), v_ref=v_ref)
-        mag = (Profile(1.0) + g).scaled(0.5 * self.peak)
+        mag = (constant(1.0) + g).scaled(0.5 * self.peak)
         if self.mode == "resistive":
             return EnvironmentForce(R=mag, v_ref=v_ref)
         return EnvironmentForce(R=mag.scaled(-1.0), v_ref=v_ref, r_on_master=True)
@@ -207,8 +207,12 @@ class Combined(SlaveEnvironment):
         for p in self.parts:
             if not isinstance(p, SlaveEnvironment):
                 raise TypeError(f"Combined parts must be SlaveEnvironment objects, got {type(p).__name__}")
-        if sum(isinstance(p, Spring) for p in self._flat()) > 1:
+        flat: list[SlaveEnvironment] = []
+        for p in self.parts:
+            flat.extend(p._flat() if isinstance(p, Combined) else [p])
+        if sum(isinstance(p, Spring) for p in flat) > 1:
             raise ValueError("Combined takes at most one Spring")
+        object.__setattr__(self, "_flat_parts", tuple(flat))  # the parts are frozen: flattened once
 
     def load_bounds(self):
         k = d = r = 0.0
@@ -222,17 +226,16 @@ class Combined(SlaveEnvironment):
             p.check_params(params)
 
     def _flat(self) -> list[SlaveEnvironment]:
-        out: list[SlaveEnvironment] = []
-        for p in self.parts:
-            out.extend(p._flat() if isinstance(p, Combined) else [p])
-        return out
+        return list(self.__dict__["_flat_parts"])
 
     def realize(self, rng, params, duration):
-        out = EnvironmentForce()
+        # the parts' forces summed in order (as EnvironmentForce fields, from those of EnvironmentForce())
+        base = EnvironmentForce()
+        K, x_c, D, one_sided, H, R, v_ref_out = base.K, base.x_c, base.D, base.one_sided, base.H, base.R, base.v_ref
         fns: list[TimeFn] = []
         v_ref = None
         on_master: bool | None = None
-        for p in self._flat():
+        for p in self.__dict__["_flat_parts"]:
             r = p.realize(rng, params, duration)
             if r.fn is not None:
                 fns.append(r.fn)
@@ -242,20 +245,16 @@ class Combined(SlaveEnvironment):
                                      "or all assistive, with one v_ref)")
                 v_ref = r.v_ref
                 on_master = r.r_on_master
-            out = EnvironmentForce(
-                K=out.K + r.K,
-                x_c=r.x_c if r.K > 0 else out.x_c,
-                D=out.D + r.D,
-                one_sided=r.one_sided if r.K > 0 else out.one_sided,
-                H=out.H + r.H,
-                R=out.R + r.R,
-                v_ref=v_ref if v_ref is not None else out.v_ref,
-                r_on_master=bool(on_master),
-            )
+            if r.K > 0:
+                x_c, one_sided = r.x_c, r.one_sided
+            K, D, H, R = K + r.K, D + r.D, H + r.H, R + r.R
+            if v_ref is not None:
+                v_ref_out = v_ref
+        fn: TimeFn | None = None
         if fns:
 
-            def fn(t: np.ndarray) -> np.ndarray:
+            def summed(t: np.ndarray) -> np.ndarray:
                 return sum((f(t) for f in fns), start=np.zeros_like(t))
 
-            out = EnvironmentForce(out.K, out.x_c, out.D, out.one_sided, out.H, out.R, out.v_ref, fn, out.r_on_master)
-        return out
+            fn = summed
+        return EnvironmentForce(K, x_c, D, one_sided, H, R, v_ref_out, fn, bool(on_master))

@@ -62,8 +62,10 @@ def _motion_force(x_d: Profile, params: PneumaticParams, k_h: float, b_h: float)
     m = params.m_m
     rows = [((k - m * w * w) * a - b * w * c, (k - m * w * w) * c + b * w * a, w)
             for a, c, w in x_d.harmonics.tolist()]  # x = a sin + c cos: m xdd + b xd + k x
-    steps = x_d.steps.copy()
-    steps[:, 1] *= k
+    steps = x_d.steps
+    if len(steps):
+        steps = steps.copy()
+        steps[:, 1] *= k
     A = Profile.from_arrays(k * x_d.c0, np.array(rows).reshape(-1, 3), steps)
     return OperatorForce(A=A, k_h=k_h, b_h=b_h, x_d=x_d)
 

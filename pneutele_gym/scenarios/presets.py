@@ -18,7 +18,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, fields
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -31,6 +32,25 @@ from pneutele_gym.scenarios.operators import (
     StepSequence,
 )
 from pneutele_gym.scenarios.scenario import Scenario
+
+_T = TypeVar("_T")
+_DEFAULTS: dict[type, dict[str, Any]] = {}
+_LOG_K_MIN, _LOG_K_MAX = np.log(300.0), np.log(5000.0)  #: the spring stiffness's range [N/m], drawn log-uniform
+_HUMAN_MODES = ("push", "resistive", "assistive")
+
+
+def _drawn(cls: type[_T], **values: Any) -> _T:
+    """``cls(**values)`` for a frozen dataclass of this module's draws, without its constructor's checks: every
+    value is drawn inside the ranges those checks accept (test_scenarios checks that the two construct equal
+    objects)."""
+    defaults = _DEFAULTS.get(cls)
+    if defaults is None:
+        defaults = _DEFAULTS[cls] = {f.name: f.default for f in fields(cls)  # type: ignore[arg-type]
+                                     if f.default is not MISSING}
+    obj = object.__new__(cls)
+    obj.__dict__.update(defaults)
+    obj.__dict__.update(values)
+    return obj
 
 
 @dataclass(frozen=True)
@@ -52,27 +72,26 @@ class MixedScenario(Scenario):
         start = float(rng.uniform(0.06, 0.20))
         kind = int(rng.integers(3))
         if kind == 0:
-            op: Operator = PeriodicMotion(
-                start=start, amplitude=float(rng.uniform(0.02, 0.08)), frequency=float(rng.uniform(0.1, 0.6))
+            op: Operator = _drawn(
+                PeriodicMotion, start=start, amplitude=float(rng.uniform(0.02, 0.08)),
+                frequency=float(rng.uniform(0.1, 0.6)),
             )
         elif kind == 1:
-            op = RandomMotion(start=start + 0.06, amplitude=float(rng.uniform(0.02, 0.06)))
+            op = _drawn(RandomMotion, start=start + 0.06, amplitude=float(rng.uniform(0.02, 0.06)))
         else:
             n = 3
             times = np.sort(rng.uniform(0.2, 8.0, n))
             pos = rng.uniform(0.05, 0.30, n)
-            op = StepSequence(start=start, positions=tuple(map(float, pos)), times=tuple(map(float, times)))
+            op = _drawn(StepSequence, start=start, positions=tuple(pos.tolist()), times=tuple(times.tolist()))
         parts: list[SlaveEnvironment] = []
         if rng.random() < 0.6:
-            parts.append(
-                Spring(stiffness=float(np.exp(rng.uniform(np.log(300.0), np.log(5000.0)))),
-                       contact=float(rng.uniform(0.12, 0.30)))
-            )
+            parts.append(_drawn(Spring, stiffness=float(np.exp(rng.uniform(_LOG_K_MIN, _LOG_K_MAX))),
+                                contact=float(rng.uniform(0.12, 0.30))))
         if rng.random() < 0.5:
-            mode = ("push", "resistive", "assistive")[int(rng.integers(3))]
-            parts.append(HumanForce(peak=float(rng.uniform(20.0, 60.0)), mode=mode))
+            mode = _HUMAN_MODES[int(rng.integers(3))]
+            parts.append(_drawn(HumanForce, peak=float(rng.uniform(20.0, 60.0)), mode=mode))
         env: SlaveEnvironment = Combined(tuple(parts)) if parts else FreeSpace()
-        return Scenario(op, env, start=op.start_position(), name="mixed")
+        return _drawn(Scenario, operator=op, environment=env, start=op.start_position(), name="mixed")
 
 
 def _presets() -> dict[str, Scenario]:

@@ -29,11 +29,23 @@ def check_band(name: str, band: object) -> tuple[float, float]:
 _F64 = np.dtype(np.float64)
 _NO_STEPS = np.zeros((0, 2))
 _NO_STEPS.flags.writeable = False
+_NO_HARMONICS = np.zeros((0, 3))
+_NO_HARMONICS.flags.writeable = False
+
+
+@njit(cache=True)
+def _all_finite(arr):  # pragma: no cover (compiled)
+    """True if every entry of the float64 array ``arr`` is finite (compiled: a tenth of numpy's cost for the small
+    arrays of a reset, which checks many)."""
+    for x in arr.flat:
+        if not math.isfinite(x):
+            return False
+    return True
 
 
 def _finite(arr: np.ndarray) -> bool:
     """True if every entry of the float64 array ``arr`` is finite."""
-    return arr.size == 0 or bool(np.isfinite(arr).all())
+    return arr.size == 0 or (bool(_all_finite(arr)) if arr.flags.c_contiguous else bool(np.isfinite(arr).all()))
 
 
 def _as_rows(name: str, value: object, width: int) -> np.ndarray:
@@ -208,10 +220,13 @@ class Profile:
         than a reset's whole draw). The arrays are kept, not copied: they must not be changed afterwards."""
         if not (math.isfinite(c0) and _finite(harmonics) and _finite(steps)):
             return cls(c0, harmonics, steps)  # raises, naming what is not finite
+        return cls._checked(float(c0), harmonics, steps)
+
+    @classmethod
+    def _checked(cls, c0: float, harmonics: np.ndarray, steps: np.ndarray) -> Profile:
+        """The profile of values already checked (a float ``c0``, finite float64 arrays of shapes (n, 3), (m, 2))."""
         prof = object.__new__(cls)
-        object.__setattr__(prof, "c0", float(c0))
-        object.__setattr__(prof, "harmonics", harmonics)
-        object.__setattr__(prof, "steps", steps)
+        prof.__dict__.update(c0=c0, harmonics=harmonics, steps=steps)  # what the frozen fields hold, set at once
         return prof
 
     def __add__(self, other: Profile) -> Profile:
@@ -254,12 +269,35 @@ class Profile:
 
     def pack(self) -> np.ndarray:
         """Kernel layout: ``[c0, n_harm, n_steps, (a, b, w)*, (t_j, d_j)*]``."""
-        n_h, n_s = len(self.harmonics), len(self.steps)
-        out = np.empty(3 + 3 * n_h + 2 * n_s)
-        out[0], out[1], out[2] = self.c0, n_h, n_s
-        out[3:3 + 3 * n_h] = self.harmonics.ravel()
-        out[3 + 3 * n_h:] = self.steps.ravel()
+        out = np.empty(self.packed_size)
+        self.pack_into(out, 0)
         return out
+
+    @property
+    def packed_size(self) -> int:
+        """The length of :meth:`pack`'s array."""
+        return 3 + 3 * len(self.harmonics) + 2 * len(self.steps)
+
+    def pack_into(self, out: np.ndarray, offset: int) -> None:
+        """Write :meth:`pack`'s array into ``out[offset:offset + packed_size]``."""
+        n_h, n_s = len(self.harmonics), len(self.steps)
+        out[offset] = self.c0
+        out[offset + 1] = n_h
+        out[offset + 2] = n_s
+        o = offset + 3
+        if n_h:
+            out[o:o + 3 * n_h] = self.harmonics.ravel()
+        if n_s:
+            out[o + 3 * n_h:o + 3 * n_h + 2 * n_s] = self.steps.ravel()
+
+
+def constant(c0: float = 0.0) -> Profile:
+    """The constant profile ``p(t) = c0`` (``Profile(c0)`` without the constructor's checks of empty tables: a reset
+    makes many; its empty tables are read-only)."""
+    c0 = float(c0)
+    if not math.isfinite(c0):
+        return Profile(c0)  # raises, naming c0
+    return Profile._checked(c0, _NO_HARMONICS, _NO_STEPS)
 
 
 def smooth_random(

@@ -92,7 +92,7 @@ class Scenario:
         state[X_XM] = x0
         state[X_P1] = self.pressure
         state[X_P2] = self.pressure
-        return Realization(self, op, env, pack(op, env), state)
+        return Realization._of(self, op, env, pack(op, env), state)
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,16 @@ class Realization:
     def __post_init__(self) -> None:
         object.__setattr__(self, "fh_fn", self.operator.fn)
         object.__setattr__(self, "fe_fn", self.environment.fn)
+
+    @classmethod
+    def _of(cls, scenario: Scenario, operator: OperatorForce, environment: EnvironmentForce, packed: np.ndarray,
+            initial_state: np.ndarray) -> Realization:
+        """``Realization(scenario, operator, environment, packed, initial_state)``, its frozen fields set at once
+        (a reset makes one per copy)."""
+        real = object.__new__(cls)
+        real.__dict__.update(scenario=scenario, operator=operator, environment=environment, packed=packed,
+                             initial_state=initial_state, fh_fn=operator.fn, fe_fn=environment.fn)
+        return real
 
     @property
     def has_python_forces(self) -> bool:
@@ -136,21 +146,26 @@ class Realization:
 
 
 def pack(op: OperatorForce, env: EnvironmentForce) -> np.ndarray:
-    """The kernel array of :mod:`pneutele_gym.physics.loads` for a realized operator and environment."""
-    A, H, R = op.A.pack(), env.H.pack(), env.R.pack()
-    head = np.zeros(S_HEADER)
-    head[S_K_H] = op.k_h
-    head[S_B_H] = op.b_h
-    head[S_K_ENV] = env.K
-    head[S_X_C] = env.x_c
-    head[S_D_ENV] = env.D
-    head[S_ONE_SIDED] = 1.0 if env.one_sided else 0.0
-    head[S_V_REF] = env.v_ref
-    head[S_R_MASTER] = 1.0 if env.r_on_master else 0.0
-    head[S_OFF_A] = S_HEADER
-    head[S_OFF_H] = S_HEADER + len(A)
-    head[S_OFF_R] = S_HEADER + len(A) + len(H)
-    return np.concatenate([head, A, H, R])
+    """The kernel array of :mod:`pneutele_gym.physics.loads` for a realized operator and environment: the header,
+    then the packed profiles A, H, R (:meth:`Profile.pack`), written into one array."""
+    A, H, R = op.A, env.H, env.R
+    n_a, n_h = A.packed_size, H.packed_size
+    out = np.zeros(S_HEADER + n_a + n_h + R.packed_size)
+    out[S_K_H] = op.k_h
+    out[S_B_H] = op.b_h
+    out[S_K_ENV] = env.K
+    out[S_X_C] = env.x_c
+    out[S_D_ENV] = env.D
+    out[S_ONE_SIDED] = 1.0 if env.one_sided else 0.0
+    out[S_V_REF] = env.v_ref
+    out[S_R_MASTER] = 1.0 if env.r_on_master else 0.0
+    out[S_OFF_A] = S_HEADER
+    out[S_OFF_H] = S_HEADER + n_a
+    out[S_OFF_R] = S_HEADER + n_a + n_h
+    A.pack_into(out, S_HEADER)
+    H.pack_into(out, S_HEADER + n_a)
+    R.pack_into(out, S_HEADER + n_a + n_h)
+    return out
 
 
 __all__ = ["Scenario", "Realization", "pack", "Profile"]
