@@ -98,6 +98,21 @@ def vector_refresh(mask, ks, bufs, drives, model):
             copy_refresh(ks[i], buffers_row(bufs, i), drive_row(drives, i), model)
 
 
+@compiled
+def _scatter_rows(table, rows, flat, lengths):  # pragma: no cover (compiled)
+    """Row ``rows[j]`` of ``table`` gets the ``lengths[j]`` values of ``flat`` that follow those of the rows before,
+    zero-padded to the table's width."""
+    o = 0
+    for j in range(rows.shape[0]):
+        row = table[rows[j]]
+        n = lengths[j]
+        for c in range(n):
+            row[c] = flat[o + c]
+        for c in range(n, row.shape[0]):
+            row[c] = 0.0
+        o += n
+
+
 class StepOutput(NamedTuple):
     """Per-copy results of a vector step."""
 
@@ -373,19 +388,31 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         """Draw a new episode for every copy in ``mask`` (with its own generator) and compute its first signals."""
         env = self.template
         idx = np.flatnonzero(mask)
+        copies = idx.tolist()
+        rngs, reals, plants = self._rngs, self._reals, self._plants
+        draw_realization, draw_plant = env.draw_realization, env.draw_plant
         scens: list[np.ndarray] = []
         xds: list[np.ndarray] = []
+        pars: list[np.ndarray] = []
+        states: list[np.ndarray] = []
         python_forces = False
-        for i in idx.tolist():
-            rng = self._rngs[i]
+        for i in copies:
+            rng = rngs[i]
             assert rng is not None
-            real = env.draw_realization(rng)
-            self._reals[i] = real
-            self._plants[i], self._drives.par[i] = env.draw_plant(rng)  # after the scenario's draws, as the single env
+            real = draw_realization(rng)
+            reals[i] = real
+            plants[i], par = draw_plant(rng)  # after the scenario's draws, as the single env
+            pars.append(par)
             scens.append(real.packed)
             xds.append(pack_intended(real))
-            self._x[i] = real.initial_state
-            python_forces |= real.has_python_forces
+            states.append(real.initial_state)
+            python_forces |= real.fh_fn is not None or real.fe_fn is not None
+        if copies:
+            if all(p is pars[0] for p in pars):
+                self._drives.par[idx] = pars[0]  # the nominal plant (no randomization): one array for every copy
+            else:
+                self._drives.par[idx] = pars
+            self._x[idx] = states
         self._put_rows("scen", idx, scens)
         self._put_rows("xd", idx, xds)
         self._ctl[idx] = 0.0
@@ -394,28 +421,30 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self._ext[idx] = 0.0
         self._dext[idx] = 0.0
         if python_forces:
-            for i in idx.tolist():
-                copy_real = self._reals[i]
+            for i in copies:
+                copy_real = reals[i]
                 assert copy_real is not None
                 if copy_real.has_python_forces:
                     sample_python_forces(copy_real, -self.dt, self.dt, env.stage_offsets, self._ext[i],
                                          self._dext[i])
-        self._python_copies = [i for i, r in enumerate(self._reals) if r is not None and r.has_python_forces]
+        if python_forces or self._python_copies:
+            self._python_copies = [i for i, r in enumerate(reals) if r is not None and r.has_python_forces]
         self._refresh_fn(mask, self._ks, self._bufs, self._drives, env.model)
 
     def _put_rows(self, name: str, idx: np.ndarray, packed: list[np.ndarray]) -> None:
         """Store the packed arrays ``packed`` in the rows ``idx`` of the 2-D array ``name`` of the drives (zero
         padded), widening it if needed."""
         table: np.ndarray = getattr(self._drives, name)
-        width = max((p.shape[0] for p in packed), default=0)
+        if not packed:
+            return
+        lengths = np.fromiter(map(len, packed), dtype=np.int64, count=len(packed))
+        width = int(lengths.max())
         if width > table.shape[1]:
             wider = np.zeros((table.shape[0], max(width, 2 * table.shape[1])))
             wider[:, : table.shape[1]] = table
             table = wider
             self._drives = self._drives._replace(**{name: table})
-        table[idx] = 0.0
-        for i, p in zip(idx.tolist(), packed, strict=True):
-            table[i, : p.shape[0]] = p
+        _scatter_rows(table, idx, np.concatenate(packed), lengths)
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
         cols = self._info_rows.T.copy()  # one row per key, of a fresh array: callers may keep what they get

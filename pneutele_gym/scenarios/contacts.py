@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pneutele_gym.params import PneumaticParams, check_finite, check_in_range, check_nonnegative, check_positive
-from pneutele_gym.scenarios.profile import Profile, check_band, constant, smooth_random
+from pneutele_gym.scenarios.profile import ZERO, Profile, check_band, constant, smooth_random
 
 #: Allowed ranges (docs/model.md): a spring from a soft pad to a rigid wall, a human's push, a human's bandwidth.
 SPRING_STIFFNESS_MAX = 1.0e7  #: [N/m]
@@ -36,11 +36,14 @@ class EnvironmentForce:
     x_c: float = 0.0
     D: float = 0.0
     one_sided: bool = True
-    H: Profile = field(default_factory=constant)
-    R: Profile = field(default_factory=constant)
+    H: Profile = ZERO
+    R: Profile = ZERO
     v_ref: float = 0.01
     fn: TimeFn | None = None
     r_on_master: bool = False  #: the velocity-dependent force R follows the master's velocity (assistive)
+
+
+_NO_FORCE = EnvironmentForce()
 
 
 class SlaveEnvironment:
@@ -230,7 +233,7 @@ class Combined(SlaveEnvironment):
 
     def realize(self, rng, params, duration):
         # the parts' forces summed in order (as EnvironmentForce fields, from those of EnvironmentForce())
-        base = EnvironmentForce()
+        base = _NO_FORCE
         K, x_c, D, one_sided, H, R, v_ref_out = base.K, base.x_c, base.D, base.one_sided, base.H, base.R, base.v_ref
         fns: list[TimeFn] = []
         v_ref = None

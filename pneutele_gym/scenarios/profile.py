@@ -95,6 +95,38 @@ def _grid_exact(c0, h, dt, i, exact):
     return exact[i]
 
 
+_TAYLOR = 14  #: terms of the Taylor polynomial of the rate in harmonic_peak's bisection
+
+
+@njit(cache=True)
+def _rate_taylor(h, ts, coef):  # pragma: no cover (compiled)
+    """``coef[j]``: the coefficient of d^j of the Taylor polynomial about ``ts`` of :func:`_harm_rate` (degree
+    ``_TAYLOR - 1``): p'(ts + d) = sum_k (u_k cos(w_k d) + v_k sin(w_k d)), u_k = w_k (a_k C_k - b_k S_k),
+    v_k = -w_k (a_k S_k + b_k C_k), S_k, C_k = sin, cos(w_k ts)."""
+    coef[:] = 0.0
+    for k in range(h.shape[0]):
+        a = h[k, 0]
+        b = h[k, 1]
+        w = h[k, 2]
+        wt = w * ts
+        sk = math.sin(wt)
+        ck = math.cos(wt)
+        u = w * (a * ck - b * sk)
+        v = -w * (a * sk + b * ck)
+        term = 1.0  # w^j / j!
+        for j in range(_TAYLOR):
+            q = j % 4  # cos: +1, 0, -1, 0; sin: 0, +1, 0, -1 (coefficients of d^j / (w^j / j!))
+            if q == 0:
+                coef[j] += u * term
+            elif q == 1:
+                coef[j] += v * term
+            elif q == 2:
+                coef[j] -= u * term
+            else:
+                coef[j] -= v * term
+            term *= w / (j + 1)
+
+
 @njit(cache=True)
 def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
     """max |c0 + sum_k (a_k sin(w_k t) + b_k cos(w_k t))| over [0, t_end] (``t_end > 0``, at least one row of
@@ -148,6 +180,15 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
             out = out + h[k, 0] * sn[k] + h[k, 1] * cs[k]
         va[i] = abs(out)
         best_a = max(best_a, va[i])
+    # bound on |Taylor polynomial of the rate - the rate as _harm_rate computes it| within dt of a grid point: the
+    # rate's own rounding (its arguments', sin and cos, the sum over harmonics), the polynomial's (coefficients from
+    # the grid point's sin and cos, Horner's sum) and the truncation (below 1e-20 of it: |w dt| < 0.2), safety 8
+    rate_err = 0.0
+    for k in range(n_h):
+        w = abs(h[k, 2])
+        rate_err += w * (abs(h[k, 0]) + abs(h[k, 1])) * (2.0 * w * t_end + 3.0 * n_h + 64.0)
+    rate_err *= 8.0 * _EPS
+    coef = np.empty(_TAYLOR)
     exact = np.full(n, -1.0)
     best = 0.0  # the largest exact grid value: at a point whose rotated value is within 2 tol of the largest
     for i in range(n):
@@ -168,11 +209,22 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
         hi = min(ts + dt, t_end)
         if not (sgn * _harm_rate(h, lo) >= 0.0 and sgn * _harm_rate(h, hi) <= 0.0):
             continue  # |p| does not rise then fall: no maximum inside
+        _rate_taylor(h, ts, coef)
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             if mid == lo or mid == hi:
                 break  # lo and hi are adjacent (or equal) numbers: the remaining bisections would change nothing
-            if sgn * _harm_rate(h, mid) >= 0.0:
+            # the sign of the exact rate at mid, from its Taylor polynomial where that is farther from 0 than both
+            # errors can reach (the same decision, without the sin and cos), else from the exact rate itself
+            d = mid - ts
+            approx = coef[_TAYLOR - 1]
+            for j in range(_TAYLOR - 2, -1, -1):
+                approx = approx * d + coef[j]
+            if sgn * approx > rate_err:
+                lo = mid
+            elif sgn * approx < -rate_err:
+                hi = mid
+            elif sgn * _harm_rate(h, mid) >= 0.0:
                 lo = mid
             else:
                 hi = mid
@@ -231,12 +283,14 @@ class Profile:
 
     def __add__(self, other: Profile) -> Profile:
         c0 = self.c0 + other.c0
+        if not math.isfinite(c0):
+            return Profile(c0)  # raises, naming c0 (the tables are both profiles' own rows: finite)
         if not (len(other.harmonics) or len(other.steps)):
-            return Profile.from_arrays(c0, self.harmonics, self.steps)
+            return Profile._checked(c0, self.harmonics, self.steps)
         if not (len(self.harmonics) or len(self.steps)):
-            return Profile.from_arrays(c0, other.harmonics, other.steps)
-        return Profile.from_arrays(c0, np.concatenate((self.harmonics, other.harmonics)),
-                                   np.concatenate((self.steps, other.steps)))
+            return Profile._checked(c0, other.harmonics, other.steps)
+        return Profile._checked(c0, np.concatenate((self.harmonics, other.harmonics)),
+                                np.concatenate((self.steps, other.steps)))
 
     def scaled(self, k: float) -> Profile:
         h = self.harmonics.copy()
@@ -298,6 +352,10 @@ def constant(c0: float = 0.0) -> Profile:
     if not math.isfinite(c0):
         return Profile(c0)  # raises, naming c0
     return Profile._checked(c0, _NO_HARMONICS, _NO_STEPS)
+
+
+#: p(t) = 0, shared (immutable: a frozen profile whose empty tables are read-only)
+ZERO = constant(0.0)
 
 
 def smooth_random(
