@@ -44,6 +44,15 @@ class EnvironmentForce:
 
 
 _NO_FORCE = EnvironmentForce()
+_FORCE_DEFAULTS = dict(_NO_FORCE.__dict__)
+
+
+def _force(**values: object) -> EnvironmentForce:
+    """``EnvironmentForce(**values)`` (which checks nothing), its frozen fields set at once: a reset makes many."""
+    out = object.__new__(EnvironmentForce)
+    out.__dict__.update(_FORCE_DEFAULTS)
+    out.__dict__.update(values)
+    return out
 
 
 class SlaveEnvironment:
@@ -73,7 +82,7 @@ class FreeSpace(SlaveEnvironment):
     name = "free"
 
     def realize(self, rng, params, duration):
-        return EnvironmentForce()
+        return _NO_FORCE  # immutable: shared
 
 
 @dataclass(frozen=True)
@@ -108,9 +117,8 @@ class Spring(SlaveEnvironment):
             raise ValueError(f"Spring contact {self.contact!r} m is outside the stroke [0, {params.L}] m")
 
     def realize(self, rng, params, duration):
-        return EnvironmentForce(
-            K=float(self.stiffness), x_c=float(self.contact), D=float(self.damping), one_sided=self.one_sided
-        )
+        return _force(K=float(self.stiffness), x_c=float(self.contact), D=float(self.damping),
+                      one_sided=self.one_sided)
 
 
 HUMAN_MODES = ("push", "resistive", "assistive")
@@ -173,11 +181,11 @@ class HumanForce(SlaveEnvironment):
         g = smooth_random(rng, duration, self.band)
         v_ref = self.velocity_scale
         if self.mode == "push":
-            return EnvironmentForce(H=g.scaled(self.peak), v_ref=v_ref)
+            return _force(H=g.scaled(self.peak), v_ref=v_ref)
         mag = (constant(1.0) + g).scaled(0.5 * self.peak)
         if self.mode == "resistive":
-            return EnvironmentForce(R=mag, v_ref=v_ref)
-        return EnvironmentForce(R=mag.scaled(-1.0), v_ref=v_ref, r_on_master=True)
+            return _force(R=mag, v_ref=v_ref)
+        return _force(R=mag.scaled(-1.0), v_ref=v_ref, r_on_master=True)
 
 
 @dataclass(frozen=True)
@@ -260,4 +268,5 @@ class Combined(SlaveEnvironment):
                 return sum((f(t) for f in fns), start=np.zeros_like(t))
 
             fn = summed
-        return EnvironmentForce(K, x_c, D, one_sided, H, R, v_ref_out, fn, bool(on_master))
+        return _force(K=K, x_c=x_c, D=D, one_sided=one_sided, H=H, R=R, v_ref=v_ref_out, fn=fn,
+                      r_on_master=bool(on_master))

@@ -22,9 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pneutele_gym.params import PneumaticParams, check_finite, check_int, check_nonnegative, check_positive
-from pneutele_gym.scenarios.profile import Profile, check_band, smooth_random
+from pneutele_gym.scenarios.profile import Profile, check_band, constant, smooth_random
 
 TimeFn = Callable[[np.ndarray], np.ndarray]
+_NO_STEPS = np.zeros((0, 2))
+_NO_STEPS.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,9 @@ def _motion_force(x_d: Profile, params: PneumaticParams, k_h: float, b_h: float)
         steps = steps.copy()
         steps[:, 1] *= k
     A = Profile.from_arrays(k * x_d.c0, np.array(rows).reshape(-1, 3), steps)
-    return OperatorForce(A=A, k_h=k_h, b_h=b_h, x_d=x_d)
+    out = object.__new__(OperatorForce)  # OperatorForce(A=A, k_h=k_h, b_h=b_h, x_d=x_d), its fields set at once
+    out.__dict__.update(A=A, k_h=k_h, b_h=b_h, fn=None, x_d=x_d)
+    return out
 
 
 @dataclass(frozen=True)
@@ -108,7 +112,7 @@ class PeriodicMotion(Operator):
     def realize(self, rng, params, duration):
         w = 2.0 * np.pi * self.frequency
         x_d = Profile.from_arrays(float(self.start + self.amplitude), np.array([[0.0, -float(self.amplitude), w]]),
-                                  np.zeros((0, 2)))
+                                  _NO_STEPS)
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 
@@ -143,9 +147,12 @@ class RandomMotion(Operator):
         f = rng.uniform(self.band[0], self.band[1], n)
         c = rng.uniform(-1.0, 1.0, n) / f
         w = 2.0 * np.pi * f
-        dev = Profile.from_arrays(float(np.sum(c)), np.column_stack([np.zeros(n), -c, w]), np.zeros((0, 2)))
+        h = np.zeros((n, 3))
+        h[:, 1] = -c
+        h[:, 2] = w
+        dev = Profile.from_arrays(float(np.sum(c)), h, _NO_STEPS)
         dev = dev.scaled(self.amplitude / dev.peak_abs(duration))
-        x_d = Profile.from_arrays(float(self.start), np.zeros((0, 3)), np.zeros((0, 2))) + dev
+        x_d = constant(self.start) + dev
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
 

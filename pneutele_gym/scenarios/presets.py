@@ -90,7 +90,9 @@ class MixedScenario(Scenario):
         if rng.random() < 0.5:
             mode = _HUMAN_MODES[int(rng.integers(3))]
             parts.append(_drawn(HumanForce, peak=float(rng.uniform(20.0, 60.0)), mode=mode))
-        env: SlaveEnvironment = Combined(tuple(parts)) if parts else FreeSpace()
+        env: SlaveEnvironment = FreeSpace()
+        if parts:
+            env = _drawn(Combined, parts=tuple(parts), _flat_parts=tuple(parts))  # at most one spring, none nested
         return _drawn(Scenario, operator=op, environment=env, start=op.start_position(), name="mixed")
 
 

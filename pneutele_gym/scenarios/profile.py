@@ -48,6 +48,17 @@ def _finite(arr: np.ndarray) -> bool:
     return arr.size == 0 or (bool(_all_finite(arr)) if arr.flags.c_contiguous else bool(np.isfinite(arr).all()))
 
 
+@njit(cache=True)
+def _scale_amplitudes(h, k):  # pragma: no cover (compiled)
+    """A copy of the harmonic rows ``h`` with their amplitudes (columns 0, 1) times ``k``."""
+    out = np.empty_like(h)
+    for i in range(h.shape[0]):
+        out[i, 0] = h[i, 0] * k
+        out[i, 1] = h[i, 1] * k
+        out[i, 2] = h[i, 2]
+    return out
+
+
 def _as_rows(name: str, value: object, width: int) -> np.ndarray:
     if type(value) is np.ndarray and value.dtype is _F64 and value.ndim == 2 and value.shape[1] == width:
         if _finite(value):
@@ -293,8 +304,9 @@ class Profile:
                                 np.concatenate((self.steps, other.steps)))
 
     def scaled(self, k: float) -> Profile:
-        h = self.harmonics.copy()
-        h[:, :2] *= k
+        h = _scale_amplitudes(self.harmonics, float(k)) if self.harmonics.flags.c_contiguous else self.harmonics.copy()
+        if not self.harmonics.flags.c_contiguous:
+            h[:, :2] *= k
         s = self.steps
         if len(s):
             s = s.copy()
