@@ -113,6 +113,78 @@ def _scatter_rows(table, rows, flat, lengths):  # pragma: no cover (compiled)
         o += n
 
 
+# numpy's SeedSequence (its default pool of 4 words, no spawn key) and PCG64 seeding, for reseeding a copy's
+# generator in place: the state PCG64(SeedSequence(seed)) starts from, which a new generator costs 3x as much to get
+# (tests/test_vector_env.py compares the states with numpy's for seeds of 1 to 5 words)
+_M32 = np.uint64(0xFFFFFFFF)
+_INIT_A, _MULT_A = np.uint64(0x43B0D7E5), np.uint64(0x931E8875)
+_INIT_B, _MULT_B = np.uint64(0x8B51F9DD), np.uint64(0x58F38DED)
+_MIX_L, _MIX_R = np.uint64(0xCA01F9DD), np.uint64(0x4973F715)
+_SHIFT = np.uint64(16)
+_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645
+_MASK128 = (1 << 128) - 1
+
+
+@compiled
+def _seed_words(entropy, pool, out):  # pragma: no cover (compiled)
+    """``out`` (8 words): ``SeedSequence(entropy).generate_state(4, np.uint64)`` as 32-bit words, for the 32-bit
+    words ``entropy`` (uint64 array, least significant first); ``pool`` (4 words) is scratch."""
+    n = entropy.shape[0]
+    h = _INIT_A
+    for i in range(4):
+        v = entropy[i] if i < n else np.uint64(0)
+        v = v ^ h
+        h = (h * _MULT_A) & _M32
+        v = (v * h) & _M32
+        pool[i] = v ^ (v >> _SHIFT)
+    for src in range(4):
+        for dst in range(4):
+            if src != dst:
+                v = pool[src] ^ h
+                h = (h * _MULT_A) & _M32
+                v = (v * h) & _M32
+                v = v ^ (v >> _SHIFT)
+                r = (_MIX_L * pool[dst] - _MIX_R * v) & _M32
+                pool[dst] = r ^ (r >> _SHIFT)
+    for src in range(4, n):
+        for dst in range(4):
+            v = entropy[src] ^ h
+            h = (h * _MULT_A) & _M32
+            v = (v * h) & _M32
+            v = v ^ (v >> _SHIFT)
+            r = (_MIX_L * pool[dst] - _MIX_R * v) & _M32
+            pool[dst] = r ^ (r >> _SHIFT)
+    h = _INIT_B
+    for i in range(8):
+        v = pool[i % 4] ^ h
+        h = (h * _MULT_B) & _M32
+        v = (v * h) & _M32
+        out[i] = v ^ (v >> _SHIFT)
+
+
+def pcg64_seed_state(seed: int, scratch: np.ndarray | None = None) -> dict[str, Any]:
+    """The ``bit_generator.state`` of ``np.random.PCG64(np.random.SeedSequence(seed))`` for an int ``seed >= 0``
+    (what ``gymnasium.utils.seeding.np_random(seed)`` starts from)."""
+    words = []
+    n = seed
+    while True:
+        words.append(n & 0xFFFFFFFF)
+        n >>= 32
+        if n == 0:
+            break
+    buf = np.empty(12, dtype=np.uint64) if scratch is None else scratch
+    _seed_words(np.array(words, dtype=np.uint64), buf[:4], buf[4:])
+    w = buf[4:].tolist()
+    # the 32-bit words as 64-bit ones (little-endian pairs), then pairs of those (high, low) as 128-bit numbers
+    initstate = (w[1] << 96) | (w[0] << 64) | (w[3] << 32) | w[2]
+    initseq = (w[5] << 96) | (w[4] << 64) | (w[7] << 32) | w[6]
+    inc = ((initseq << 1) | 1) & _MASK128
+    state = inc  # pcg_setseq_128_srandom_r: state 0, one step, add initstate, one step
+    state = (state + initstate) & _MASK128
+    state = (state * _PCG_MULT + inc) & _MASK128
+    return {"bit_generator": "PCG64", "state": {"state": state, "inc": inc}, "has_uint32": 0, "uinteger": 0}
+
+
 class StepOutput(NamedTuple):
     """Per-copy results of a vector step."""
 
@@ -292,9 +364,16 @@ class PneumaticTeleopVectorEnv(VectorEnv):
                 raise RuntimeError("the first reset() must reset every copy")
         if options:
             raise ValueError(f"unknown reset option(s) {sorted(options)}; known: ['reset_mask']")
-        for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._rngs[i] is None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        scratch = np.empty(12, dtype=np.uint64)
+        rngs = self._rngs
+        for i in np.flatnonzero(mask).tolist():
+            seed_i, rng = seeds[i], rngs[i]
+            if rng is not None and seed_i is not None:
+                # reseeded in place: the state seeding.np_random(seed_i)'s new generator would start from
+                rng.bit_generator.state = pcg64_seed_state(seed_i, scratch)
+                self._seeds[i] = seed_i
+            elif seed_i is not None or rng is None:
+                rngs[i], self._seeds[i] = seeding.np_random(seed_i)
         self._reset_copies(mask)
         self._autoreset[mask] = False
         self._started = True

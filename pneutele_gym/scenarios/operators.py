@@ -20,6 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from pneutele_gym.params import PneumaticParams, check_finite, check_int, check_nonnegative, check_positive
 from pneutele_gym.scenarios.profile import Profile, check_band, constant, smooth_random
@@ -57,18 +58,31 @@ class Operator:
         return float(getattr(self, "grip_stiffness", 0.0)), float(getattr(self, "grip_damping", 0.0))
 
 
+@njit(cache=True)
+def _motion_rows(h, k, b, m):  # pragma: no cover (compiled)
+    """The harmonic rows of m xdd + b xd + k x for the harmonic rows ``h`` of x (x = a sin + c cos per row)."""
+    out = np.empty_like(h)
+    for i in range(h.shape[0]):
+        a = h[i, 0]
+        c = h[i, 1]
+        w = h[i, 2]
+        out[i, 0] = (k - m * w * w) * a - b * w * c
+        out[i, 1] = (k - m * w * w) * c + b * w * a
+        out[i, 2] = w
+    return out
+
+
 def _motion_force(x_d: Profile, params: PneumaticParams, k_h: float, b_h: float) -> OperatorForce:
     """The force that makes the free master (plus grip impedance) follow x_d exactly."""
     k = params.k_m + k_h
     b = params.b_m + b_h
     m = params.m_m
-    rows = [((k - m * w * w) * a - b * w * c, (k - m * w * w) * c + b * w * a, w)
-            for a, c, w in x_d.harmonics.tolist()]  # x = a sin + c cos: m xdd + b xd + k x
+    rows = _motion_rows(x_d.harmonics, float(k), float(b), float(m))
     steps = x_d.steps
     if len(steps):
         steps = steps.copy()
         steps[:, 1] *= k
-    A = Profile.from_arrays(k * x_d.c0, np.array(rows).reshape(-1, 3), steps)
+    A = Profile.from_arrays(k * x_d.c0, rows, steps)
     out = object.__new__(OperatorForce)  # OperatorForce(A=A, k_h=k_h, b_h=b_h, x_d=x_d), its fields set at once
     out.__dict__.update(A=A, k_h=k_h, b_h=b_h, fn=None, x_d=x_d)
     return out
