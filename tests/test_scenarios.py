@@ -201,6 +201,43 @@ def test_profiles_refuse_non_finite_values_on_every_path():
     assert big.harmonics[0, 0] == 1e308 and (big + big).harmonics.shape == (2, 3)
 
 
+def test_profile_arithmetic_refuses_overflow_and_keeps_shared_zeros_immutable():
+    from pneutele_gym.scenarios.profile import ZERO, constant
+
+    with pytest.raises(ValueError, match="c0 must be finite"):
+        Profile(1e308) + Profile(1e308)  # the sum of the constants overflows: refused
+    with pytest.raises(ValueError, match="c0 must be finite"):
+        constant(np.nan)
+    assert ZERO.c0 == 0.0 and ZERO.is_zero() and HumanForce().realize(np.random.default_rng(0), P, 1.0).R is ZERO
+    with pytest.raises(ValueError, match="read-only"):
+        ZERO.harmonics[:] = 1.0  # shared by every force without that term: it cannot be changed
+    h = np.asfortranarray(np.random.default_rng(1).uniform(-1.0, 1.0, (4, 3)))
+    for rows in (h, np.ascontiguousarray(h)):  # the compiled copy and numpy's give a k, b k, w alike
+        scaled = Profile(0.5, rows).scaled(-3.0)
+        assert np.array_equal(scaled.harmonics, h * np.array([-3.0, -3.0, 1.0])) and scaled.c0 == -1.5
+
+
+def test_mixed_draws_are_what_the_checked_constructors_build():
+    """The mixed scenario builds its draws without their constructors' checks (they cost more than the draws): every
+    draw must be an object those constructors accept and build equal (dataclasses.replace runs them)."""
+    import dataclasses
+
+    mixed = PRESETS["mixed"]
+    kinds = set()
+    for seed in range(300):
+        scen = mixed.sample(np.random.default_rng(seed))
+        env = scen.environment
+        parts = env.parts if isinstance(env, Combined) else (env,)
+        for obj in (scen.operator, *parts, env, scen):
+            assert dataclasses.replace(obj) == obj
+        if isinstance(env, Combined):
+            assert env._flat() == list(env.parts) == dataclasses.replace(env)._flat()
+        kinds.add((type(scen.operator).__name__, tuple(type(p).__name__ for p in parts)))
+        realized = scen.realize(np.random.default_rng(seed), P, 10.0)
+        assert realized.packed.dtype == np.float64 and np.isfinite(realized.packed).all()
+    assert len(kinds) == 12  # 3 operators x (free, spring, human, spring + human)
+
+
 def test_step_sequence_refuses_what_is_not_a_finite_target_or_time():
     with pytest.raises(ValueError, match=r"positions\[1\] must be finite"):
         StepSequence(positions=(0.1, np.nan), times=(1.0, 2.0))

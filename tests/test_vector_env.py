@@ -13,7 +13,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import pneutele_gym  # noqa: F401
-from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv
+from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv, pcg64_seed_state
 from pneutele_gym.scenarios import PRESETS, FunctionForce, FunctionOperator, Scenario, Spring
 
 SHORT = 0.03  # [s] 15 steps: several autoresets in a short test
@@ -77,14 +77,15 @@ def test_trajectories_equal_single_envs_across_autoresets(scenario, mode):
 @pytest.mark.parametrize("mode", ["direct", "residual"])
 @pytest.mark.parametrize("scenario", sorted(PRESETS))
 def test_resets_equal_single_env_resets(scenario, mode):
-    """Every preset, both action modes: each copy's reset (first, and a later one continuing its generator) draws
-    the single environment's episode: the same packed scenario, intended position, plant, observation and info."""
+    """Every preset, both action modes: each copy's reset (first, a later one continuing its generator, and one
+    reseeding it) draws the single environment's episode: the same packed scenario, intended position, plant,
+    observation and info."""
     n = 4
     venv = make_vec(n, scenario=scenario, action_mode=mode, plant_randomization={"mass": 0.1})
     singles = [gym.make("PneumaticTeleop-v0", scenario=scenario, action_mode=mode, plant_randomization={"mass": 0.1})
                for _ in range(n)]
     mask = np.array([True, False, True, True])
-    for seed, reset_mask in ((5, None), (None, mask), (None, None)):
+    for seed, reset_mask in ((5, None), (None, mask), (None, None), (2**40 + 3, mask)):
         options = None if reset_mask is None else {"reset_mask": reset_mask}
         obs, info = venv.reset(seed=seed, options=options)
         for i, env in enumerate(singles):
@@ -159,6 +160,21 @@ def test_seeding_follows_sync_vector_env():
     for _ in range(20):  # None keeps each copy's generator, across autoresets too
         assert np.array_equal(native.step(a)[0], sync.step(a)[0])
     assert np.array_equal(native.reset()[0], sync.reset()[0])
+
+
+def test_reseeding_in_place_starts_where_numpys_seeded_generator_starts():
+    """A copy given a seed again is reseeded in place: to the state of numpy's PCG64(SeedSequence(seed)), which
+    gymnasium's np_random(seed) returns, for seeds of one to several 32-bit words."""
+    seeds = [0, 1, 7, 12345, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**63 + 11, 2**64, 2**96 + 5, 2**128 + 2**70 + 9,
+             2**160 - 1, 10**40]
+    for seed in seeds + np.random.default_rng(3).integers(0, 2**63, 200).tolist():
+        assert pcg64_seed_state(seed) == np.random.PCG64(np.random.SeedSequence(seed)).state, seed
+    venv = make_vec(2, scenario="mixed", episode_seconds=SHORT)
+    first, _ = venv.reset(seed=[2**33, 4])
+    for _ in range(20):  # through an autoreset: the generators have moved on
+        venv.step(np.zeros((2, 1), np.float32))
+    again, _ = venv.reset(seed=[2**33, 4])
+    assert np.array_equal(again, first) and venv.np_random_seeds == [2**33, 4]
 
 
 def test_reset_mask_resets_only_the_masked_copies():
