@@ -217,6 +217,20 @@ def test_profile_arithmetic_refuses_overflow_and_keeps_shared_zeros_immutable():
         assert np.array_equal(scaled.harmonics, h * np.array([-3.0, -3.0, 1.0])) and scaled.c0 == -1.5
 
 
+def test_scalar_uniform_draws_are_numpys():
+    """The mixed scenario draws rng.uniform(low, high) as low + (high - low) * rng.random(): numpy's own formula,
+    the same number from the same bits (checked here against numpy, for every range the scenario draws from)."""
+    from pneutele_gym.scenarios.presets import _LOG_K_MAX, _LOG_K_MIN, _uniform
+
+    ranges = [(0.06, 0.20), (0.02, 0.08), (0.1, 0.6), (0.02, 0.06), (_LOG_K_MIN, _LOG_K_MAX), (0.12, 0.30),
+              (20.0, 60.0), (-3.5, 1e5)]
+    for seed in range(20):
+        ours, numpys = np.random.default_rng(seed), np.random.default_rng(seed)
+        for _ in range(200):
+            for low, high in ranges:
+                assert _uniform(ours, low, high) == numpys.uniform(low, high)
+
+
 def test_mixed_draws_are_what_the_checked_constructors_build():
     """The mixed scenario builds its draws without their constructors' checks (they cost more than the draws): every
     draw must be an object those constructors accept and build equal (dataclasses.replace runs them)."""

@@ -35,8 +35,14 @@ from pneutele_gym.scenarios.scenario import Scenario
 
 _T = TypeVar("_T")
 _DEFAULTS: dict[type, dict[str, Any]] = {}
-_LOG_K_MIN, _LOG_K_MAX = np.log(300.0), np.log(5000.0)  #: the spring stiffness's range [N/m], drawn log-uniform
+_LOG_K_MIN, _LOG_K_MAX = float(np.log(300.0)), float(np.log(5000.0))  #: the spring stiffness's log-uniform range
 _HUMAN_MODES = ("push", "resistive", "assistive")
+
+
+def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    """``rng.uniform(low, high)`` for floats ``low < high``: numpy draws it as ``low + (high - low) * rng.random()``
+    (the same number, from the same bits; test_scenarios checks it), which costs less than ``uniform``'s call."""
+    return low + (high - low) * rng.random()
 
 
 def _drawn(cls: type[_T], **values: Any) -> _T:
@@ -69,15 +75,14 @@ class MixedScenario(Scenario):
                 "grip_stiffness": 0.0, "grip_damping": 0.0}
 
     def sample(self, rng: np.random.Generator) -> Scenario:
-        start = float(rng.uniform(0.06, 0.20))
+        start = _uniform(rng, 0.06, 0.20)
         kind = int(rng.integers(3))
         if kind == 0:
             op: Operator = _drawn(
-                PeriodicMotion, start=start, amplitude=float(rng.uniform(0.02, 0.08)),
-                frequency=float(rng.uniform(0.1, 0.6)),
+                PeriodicMotion, start=start, amplitude=_uniform(rng, 0.02, 0.08), frequency=_uniform(rng, 0.1, 0.6),
             )
         elif kind == 1:
-            op = _drawn(RandomMotion, start=start + 0.06, amplitude=float(rng.uniform(0.02, 0.06)))
+            op = _drawn(RandomMotion, start=start + 0.06, amplitude=_uniform(rng, 0.02, 0.06))
         else:
             n = 3
             times = np.sort(rng.uniform(0.2, 8.0, n))
@@ -85,11 +90,11 @@ class MixedScenario(Scenario):
             op = _drawn(StepSequence, start=start, positions=tuple(pos.tolist()), times=tuple(times.tolist()))
         parts: list[SlaveEnvironment] = []
         if rng.random() < 0.6:
-            parts.append(_drawn(Spring, stiffness=float(np.exp(rng.uniform(_LOG_K_MIN, _LOG_K_MAX))),
-                                contact=float(rng.uniform(0.12, 0.30))))
+            parts.append(_drawn(Spring, stiffness=float(np.exp(_uniform(rng, _LOG_K_MIN, _LOG_K_MAX))),
+                                contact=_uniform(rng, 0.12, 0.30)))
         if rng.random() < 0.5:
             mode = _HUMAN_MODES[int(rng.integers(3))]
-            parts.append(_drawn(HumanForce, peak=float(rng.uniform(20.0, 60.0)), mode=mode))
+            parts.append(_drawn(HumanForce, peak=_uniform(rng, 20.0, 60.0), mode=mode))
         env: SlaveEnvironment = FreeSpace()
         if parts:
             env = _drawn(Combined, parts=tuple(parts), _flat_parts=tuple(parts))  # at most one spring, none nested

@@ -100,10 +100,27 @@ _ANCHOR = 32  #: grid points between exact evaluations of the harmonics in the r
 
 @njit(cache=True, inline="always")
 def _grid_exact(c0, h, dt, i, exact):
-    """|p(i dt)| evaluated as :func:`_harm_value` does, memoized in ``exact`` (negative: not yet evaluated)."""
-    if exact[i] < 0.0:
-        exact[i] = abs(_harm_value(c0, h, i * dt))
-    return exact[i]
+    """|p(i dt)| evaluated as :func:`_harm_value` does, p(i dt) memoized in ``exact`` (NaN: not yet evaluated)."""
+    if math.isnan(exact[i]):
+        exact[i] = _harm_value(c0, h, i * dt)
+    return abs(exact[i])
+
+
+@njit(cache=True, inline="always")
+def _rate_sign(h, coef, ts, t, sgn, rate_err):
+    """The sign (1, 0, -1) of ``sgn`` times :func:`_harm_rate` at ``t`` (within a grid step of ``ts``): from the
+    Taylor polynomial ``coef`` about ``ts`` where it is farther from 0 than ``rate_err`` (the bound on its
+    difference from the computed rate), else from the computed rate itself; the same sign either way."""
+    d = t - ts
+    approx = coef[_TAYLOR - 1]
+    for j in range(_TAYLOR - 2, -1, -1):
+        approx = approx * d + coef[j]
+    if sgn * approx > rate_err:
+        return 1
+    if sgn * approx < -rate_err:
+        return -1
+    r = sgn * _harm_rate(h, t)
+    return 1 if r > 0.0 else (-1 if r < 0.0 else 0)
 
 
 _TAYLOR = 14  #: terms of the Taylor polynomial of the rate in harmonic_peak's bisection
@@ -200,7 +217,7 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
         rate_err += w * (abs(h[k, 0]) + abs(h[k, 1])) * (2.0 * w * t_end + 3.0 * n_h + 64.0)
     rate_err *= 8.0 * _EPS
     coef = np.empty(_TAYLOR)
-    exact = np.full(n, -1.0)
+    exact = np.full(n, np.nan)
     best = 0.0  # the largest exact grid value: at a point whose rotated value is within 2 tol of the largest
     for i in range(n):
         if va[i] >= best_a - 2.0 * tol:
@@ -215,27 +232,19 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
                 and v_i >= best - margin):
             continue
         ts = i * dt
-        sgn = np.sign(_harm_value(c0, h, ts))
+        sgn = np.sign(exact[i])  # of p(ts), evaluated above
         lo = max(ts - dt, 0.0)
         hi = min(ts + dt, t_end)
-        if not (sgn * _harm_rate(h, lo) >= 0.0 and sgn * _harm_rate(h, hi) <= 0.0):
-            continue  # |p| does not rise then fall: no maximum inside
+        # every sign of the exact rate below comes from its Taylor polynomial about ts where that is farther from 0
+        # than both errors can reach (the same decision, without the sin and cos), else from the exact rate itself
         _rate_taylor(h, ts, coef)
+        if not (_rate_sign(h, coef, ts, lo, sgn, rate_err) >= 0 and _rate_sign(h, coef, ts, hi, sgn, rate_err) <= 0):
+            continue  # |p| does not rise then fall: no maximum inside
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             if mid == lo or mid == hi:
                 break  # lo and hi are adjacent (or equal) numbers: the remaining bisections would change nothing
-            # the sign of the exact rate at mid, from its Taylor polynomial where that is farther from 0 than both
-            # errors can reach (the same decision, without the sin and cos), else from the exact rate itself
-            d = mid - ts
-            approx = coef[_TAYLOR - 1]
-            for j in range(_TAYLOR - 2, -1, -1):
-                approx = approx * d + coef[j]
-            if sgn * approx > rate_err:
-                lo = mid
-            elif sgn * approx < -rate_err:
-                hi = mid
-            elif sgn * _harm_rate(h, mid) >= 0.0:
+            if _rate_sign(h, coef, ts, mid, sgn, rate_err) >= 0:
                 lo = mid
             else:
                 hi = mid
