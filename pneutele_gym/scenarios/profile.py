@@ -163,7 +163,10 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
     The grid is first scanned with each harmonic advanced from point to point by angle addition (a rotation by
     w_k dt, restarted from an exact sin and cos every 32 points), whose values lie within ``tol`` of the exact
     ones; every decision is then taken on exact values (evaluated where the rotated ones cannot tell), so the
-    result is the one that exact evaluation at every grid point gives, at a fraction of its sin and cos.
+    result is the one that exact evaluation at every grid point gives, at a fraction of its sin and cos. Likewise
+    the signs of the rate p' that the refinement tests (rise then fall, then each bisection step) are read from
+    p''s Taylor polynomial about the grid point where it lies farther from 0 than its error bound ``rate_err``, and
+    from the exact rate only where it does not: the same decisions, most of them without sin and cos.
     """
     n_h = h.shape[0]
     w_max = 0.0
