@@ -217,6 +217,18 @@ def test_profile_arithmetic_refuses_overflow_and_keeps_shared_zeros_immutable():
         assert np.array_equal(scaled.harmonics, h * np.array([-3.0, -3.0, 1.0])) and scaled.c0 == -1.5
 
 
+def test_combined_flattens_nested_parts_also_when_unpickled_without_its_cache():
+    import pickle
+
+    inner = Combined((Spring(500.0, 0.1), HumanForce(20.0)))
+    outer = Combined((inner, HumanForce(30.0, mode="push")))
+    assert outer._flat() == [Spring(500.0, 0.1), HumanForce(20.0), HumanForce(30.0, mode="push")]
+    state = pickle.loads(pickle.dumps(outer))
+    del state.__dict__["_flat_parts"]  # as an object pickled before the flattened parts were kept
+    assert state == outer and state._flat() == outer._flat()
+    assert np.array_equal(realize(PeriodicMotion(), state, seed=3), realize(PeriodicMotion(), outer, seed=3))
+
+
 def test_scalar_uniform_draws_are_numpys():
     """The mixed scenario draws rng.uniform(low, high) as low + (high - low) * rng.random(): numpy's own formula,
     the same number from the same bits (checked here against numpy, for every range the scenario draws from)."""

@@ -237,7 +237,18 @@ class Combined(SlaveEnvironment):
             p.check_params(params)
 
     def _flat(self) -> list[SlaveEnvironment]:
-        return list(self.__dict__["_flat_parts"])
+        return list(self._flat_tuple())
+
+    def _flat_tuple(self) -> tuple[SlaveEnvironment, ...]:
+        """The parts, nested Combined ones flattened (once: the parts are frozen)."""
+        flat = self.__dict__.get("_flat_parts")
+        if flat is None:  # e.g. unpickled from a version that did not keep it
+            out: list[SlaveEnvironment] = []
+            for p in self.parts:
+                out.extend(p._flat_tuple() if isinstance(p, Combined) else (p,))
+            flat = tuple(out)
+            object.__setattr__(self, "_flat_parts", flat)
+        return flat
 
     def realize(self, rng, params, duration):
         # the parts' forces summed in order (as EnvironmentForce fields, from those of EnvironmentForce())
@@ -246,7 +257,7 @@ class Combined(SlaveEnvironment):
         fns: list[TimeFn] = []
         v_ref = None
         on_master: bool | None = None
-        for p in self.__dict__["_flat_parts"]:
+        for p in self._flat_tuple():
             r = p.realize(rng, params, duration)
             if r.fn is not None:
                 fns.append(r.fn)
