@@ -220,47 +220,61 @@ def test_profile_arithmetic_refuses_overflow_and_keeps_shared_zeros_immutable():
 def test_combined_flattens_nested_parts_also_when_unpickled_without_its_cache():
     import pickle
 
-    inner = Combined((Spring(500.0, 0.1), HumanForce(20.0)))
-    outer = Combined((inner, HumanForce(30.0, mode="push")))
-    assert outer._flat() == [Spring(500.0, 0.1), HumanForce(20.0), HumanForce(30.0, mode="push")]
+    inner = Combined((Spring(500.0, 0.1, damping=3.0), HumanForce(20.0, mode="resistive")))
+    outer = Combined((inner, HumanForce(20.0, mode="resistive", band=(0.2, 2.0))))  # one v_ref: they may add
+    assert outer.load_bounds() == (500.0, 3.0, 2 * 20.0 / HumanForce(20.0).velocity_scale)  # each at its slope
     state = pickle.loads(pickle.dumps(outer))
     del state.__dict__["_flat_parts"]  # as an object pickled before the flattened parts were kept
-    assert state == outer and state._flat() == outer._flat()
+    assert state == outer and state.load_bounds() == outer.load_bounds()
     assert np.array_equal(realize(PeriodicMotion(), state, seed=3), realize(PeriodicMotion(), outer, seed=3))
 
 
-def test_scalar_uniform_draws_are_numpys():
-    """The mixed scenario draws rng.uniform(low, high) as low + (high - low) * rng.random(): numpy's own formula,
-    the same number from the same bits (checked here against numpy, for every range the scenario draws from)."""
-    from pneutele_gym.scenarios.presets import _LOG_K_MAX, _LOG_K_MIN, _uniform
+def _mixed_reference(rng):
+    """The mixed scenario's documented draw, with numpy's rng.uniform and the checked public constructors."""
+    start = float(rng.uniform(0.06, 0.20))
+    kind = int(rng.integers(3))
+    if kind == 0:
+        op = PeriodicMotion(start=start, amplitude=float(rng.uniform(0.02, 0.08)),
+                            frequency=float(rng.uniform(0.1, 0.6)))
+    elif kind == 1:
+        op = RandomMotion(start=start + 0.06, amplitude=float(rng.uniform(0.02, 0.06)))
+    else:
+        times = np.sort(rng.uniform(0.2, 8.0, 3))
+        pos = rng.uniform(0.05, 0.30, 3)
+        op = StepSequence(start=start, positions=tuple(map(float, pos)), times=tuple(map(float, times)))
+    parts = []
+    if rng.random() < 0.6:
+        parts.append(Spring(stiffness=float(np.exp(rng.uniform(np.log(300.0), np.log(5000.0)))),
+                            contact=float(rng.uniform(0.12, 0.30))))
+    if rng.random() < 0.5:
+        parts.append(HumanForce(peak=float(rng.uniform(20.0, 60.0)),
+                                mode=("push", "resistive", "assistive")[int(rng.integers(3))]))
+    env = Combined(tuple(parts)) if parts else FreeSpace()
+    return Scenario(op, env, start=op.start_position(), name="mixed")
 
-    ranges = [(0.06, 0.20), (0.02, 0.08), (0.1, 0.6), (0.02, 0.06), (_LOG_K_MIN, _LOG_K_MAX), (0.12, 0.30),
-              (20.0, 60.0), (-3.5, 1e5)]
-    for seed in range(20):
-        ours, numpys = np.random.default_rng(seed), np.random.default_rng(seed)
-        for _ in range(200):
-            for low, high in ranges:
-                assert _uniform(ours, low, high) == numpys.uniform(low, high)
 
-
-def test_mixed_draws_are_what_the_checked_constructors_build():
-    """The mixed scenario builds its draws without their constructors' checks (they cost more than the draws): every
-    draw must be an object those constructors accept and build equal (dataclasses.replace runs them)."""
+def test_mixed_draws_are_what_numpy_and_the_checked_constructors_give():
+    """The mixed scenario builds its draws without their constructors' checks (they cost more than the draws) and
+    draws its scalar uniforms as numpy's formula low + (high - low) * rng.random(): every draw must equal the
+    reference draw with rng.uniform and the checked constructors, leave the generator where it does, and realize
+    to the same packed arrays."""
     import dataclasses
 
     mixed = PRESETS["mixed"]
     kinds = set()
-    for seed in range(300):
-        scen = mixed.sample(np.random.default_rng(seed))
+    for seed in range(400):
+        ours, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+        scen, expected = mixed.sample(ours), _mixed_reference(ref)
+        assert scen == expected and ours.random() == ref.random()
         env = scen.environment
         parts = env.parts if isinstance(env, Combined) else (env,)
         for obj in (scen.operator, *parts, env, scen):
-            assert dataclasses.replace(obj) == obj
-        if isinstance(env, Combined):
-            assert env._flat() == list(env.parts) == dataclasses.replace(env)._flat()
+            assert dataclasses.replace(obj) == obj  # the checks accept it
+        assert env.load_bounds() == expected.environment.load_bounds()
         kinds.add((type(scen.operator).__name__, tuple(type(p).__name__ for p in parts)))
-        realized = scen.realize(np.random.default_rng(seed), P, 10.0)
-        assert realized.packed.dtype == np.float64 and np.isfinite(realized.packed).all()
+        a = scen.realize(np.random.default_rng(seed), P, 10.0)
+        b = expected.realize(np.random.default_rng(seed), P, 10.0)
+        assert np.array_equal(a.packed, b.packed) and np.array_equal(a.initial_state, b.initial_state)
     assert len(kinds) == 12  # 3 operators x (free, spring, human, spring + human)
 
 
