@@ -382,6 +382,19 @@ def constant(c0: float = 0.0) -> Profile:
 ZERO = constant(0.0)
 
 
+@njit(cache=True)
+def _smooth_rows(f, amp, cos_ph, sin_ph, two_pi):  # pragma: no cover (compiled)
+    """Harmonic rows (a / f cos(ph), a / f sin(ph), 2 pi f) of :func:`smooth_random`, the operations of numpy's
+    ``amp = a / f``, ``amp * cos_ph``, ``amp * sin_ph``, ``two_pi * f`` in one loop."""
+    h = np.empty((f.shape[0], 3))
+    for i in range(f.shape[0]):
+        a = amp[i] / f[i]
+        h[i, 0] = a * cos_ph[i]
+        h[i, 1] = a * sin_ph[i]
+        h[i, 2] = two_pi * f[i]
+    return h
+
+
 def smooth_random(
     rng: np.random.Generator, duration: float, band_hz: tuple[float, float], n_harmonics: int = 8
 ) -> Profile:
@@ -393,12 +406,8 @@ def smooth_random(
     """
     lo, hi = band_hz
     f = rng.uniform(lo, hi, n_harmonics)
-    amp = rng.uniform(0.5, 1.0, n_harmonics) / f
+    amp = rng.uniform(0.5, 1.0, n_harmonics)
     ph = rng.uniform(0.0, 2.0 * np.pi, n_harmonics)
-    w = 2.0 * np.pi * f
-    h = np.empty((n_harmonics, 3))
-    h[:, 0] = amp * np.cos(ph)
-    h[:, 1] = amp * np.sin(ph)
-    h[:, 2] = w
+    h = _smooth_rows(f, amp, np.cos(ph), np.sin(ph), 2.0 * np.pi)
     prof = Profile.from_arrays(0.0, h, _NO_STEPS)
     return prof.scaled(1.0 / prof.peak_abs(duration))
