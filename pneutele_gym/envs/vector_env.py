@@ -369,7 +369,8 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         for i in np.flatnonzero(mask).tolist():
             seed_i, rng = seeds[i], rngs[i]
             if rng is not None and seed_i is not None:
-                # reseeded in place: the state seeding.np_random(seed_i)'s new generator would start from
+                # reseeded in place: the state seeding.np_random(seed_i)'s new generator would start from (the
+                # generators are the env's own; only their draws are used, not their seed_seq or spawn())
                 rng.bit_generator.state = pcg64_seed_state(seed_i, scratch)
                 self._seeds[i] = seed_i
             elif seed_i is not None or rng is None:
