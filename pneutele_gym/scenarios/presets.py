@@ -54,8 +54,9 @@ def _drawn(cls: type[_T], **values: Any) -> _T:
         defaults = _DEFAULTS[cls] = {f.name: f.default for f in fields(cls)  # type: ignore[arg-type]
                                      if f.default is not MISSING}
     obj = object.__new__(cls)
-    obj.__dict__.update(defaults)
-    obj.__dict__.update(values)
+    attrs = obj.__dict__
+    attrs.update(defaults)
+    attrs.update(values)
     return obj
 
 

@@ -45,13 +45,13 @@ def _all_finite(arr):  # pragma: no cover (compiled)
 
 def _finite(arr: np.ndarray) -> bool:
     """True if every entry of the float64 array ``arr`` is finite."""
-    return arr.size == 0 or (bool(_all_finite(arr)) if arr.flags.c_contiguous else bool(np.isfinite(arr).all()))
+    return arr.size == 0 or bool(_all_finite(arr))
 
 
 @njit(cache=True)
 def _scale_amplitudes(h, k):  # pragma: no cover (compiled)
-    """A copy of the harmonic rows ``h`` with their amplitudes (columns 0, 1) times ``k``."""
-    out = np.empty_like(h)
+    """A copy (C-ordered) of the harmonic rows ``h`` with their amplitudes (columns 0, 1) times ``k``."""
+    out = np.empty(h.shape)
     for i in range(h.shape[0]):
         out[i, 0] = h[i, 0] * k
         out[i, 1] = h[i, 1] * k
@@ -316,9 +316,7 @@ class Profile:
                                 np.concatenate((self.steps, other.steps)))
 
     def scaled(self, k: float) -> Profile:
-        h = _scale_amplitudes(self.harmonics, float(k)) if self.harmonics.flags.c_contiguous else self.harmonics.copy()
-        if not self.harmonics.flags.c_contiguous:
-            h[:, :2] *= k
+        h = _scale_amplitudes(self.harmonics, float(k))
         s = self.steps
         if len(s):
             s = s.copy()
