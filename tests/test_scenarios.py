@@ -201,6 +201,83 @@ def test_profiles_refuse_non_finite_values_on_every_path():
     assert big.harmonics[0, 0] == 1e308 and (big + big).harmonics.shape == (2, 3)
 
 
+def test_profile_arithmetic_refuses_overflow_and_keeps_shared_zeros_immutable():
+    from pneutele_gym.scenarios.profile import ZERO, constant
+
+    with pytest.raises(ValueError, match="c0 must be finite"):
+        Profile(1e308) + Profile(1e308)  # the sum of the constants overflows: refused
+    with pytest.raises(ValueError, match="c0 must be finite"):
+        constant(np.nan)
+    assert ZERO.c0 == 0.0 and ZERO.is_zero() and HumanForce().realize(np.random.default_rng(0), P, 1.0).R is ZERO
+    with pytest.raises(ValueError, match="read-only"):
+        ZERO.harmonics[:] = 1.0  # shared by every force without that term: it cannot be changed
+    h = np.asfortranarray(np.random.default_rng(1).uniform(-1.0, 1.0, (4, 3)))
+    for rows in (h, np.ascontiguousarray(h)):  # the compiled copy and numpy's give a k, b k, w alike
+        scaled = Profile(0.5, rows).scaled(-3.0)
+        assert np.array_equal(scaled.harmonics, h * np.array([-3.0, -3.0, 1.0])) and scaled.c0 == -1.5
+
+
+def test_combined_flattens_nested_parts_also_when_unpickled_without_its_cache():
+    import pickle
+
+    inner = Combined((Spring(500.0, 0.1, damping=3.0), HumanForce(20.0, mode="resistive")))
+    outer = Combined((inner, HumanForce(20.0, mode="resistive", band=(0.2, 2.0))))  # one v_ref: they may add
+    assert outer.load_bounds() == (500.0, 3.0, 2 * 20.0 / HumanForce(20.0).velocity_scale)  # each at its slope
+    state = pickle.loads(pickle.dumps(outer))
+    del state.__dict__["_flat_parts"]  # as an object pickled before the flattened parts were kept
+    assert state == outer and state.load_bounds() == outer.load_bounds()
+    assert np.array_equal(realize(PeriodicMotion(), state, seed=3), realize(PeriodicMotion(), outer, seed=3))
+
+
+def _mixed_reference(rng):
+    """The mixed scenario's documented draw, with numpy's rng.uniform and the checked public constructors."""
+    start = float(rng.uniform(0.06, 0.20))
+    kind = int(rng.integers(3))
+    if kind == 0:
+        op = PeriodicMotion(start=start, amplitude=float(rng.uniform(0.02, 0.08)),
+                            frequency=float(rng.uniform(0.1, 0.6)))
+    elif kind == 1:
+        op = RandomMotion(start=start + 0.06, amplitude=float(rng.uniform(0.02, 0.06)))
+    else:
+        times = np.sort(rng.uniform(0.2, 8.0, 3))
+        pos = rng.uniform(0.05, 0.30, 3)
+        op = StepSequence(start=start, positions=tuple(map(float, pos)), times=tuple(map(float, times)))
+    parts = []
+    if rng.random() < 0.6:
+        parts.append(Spring(stiffness=float(np.exp(rng.uniform(np.log(300.0), np.log(5000.0)))),
+                            contact=float(rng.uniform(0.12, 0.30))))
+    if rng.random() < 0.5:
+        parts.append(HumanForce(peak=float(rng.uniform(20.0, 60.0)),
+                                mode=("push", "resistive", "assistive")[int(rng.integers(3))]))
+    env = Combined(tuple(parts)) if parts else FreeSpace()
+    return Scenario(op, env, start=op.start_position(), name="mixed")
+
+
+def test_mixed_draws_are_what_numpy_and_the_checked_constructors_give():
+    """The mixed scenario builds its draws without their constructors' checks (they cost more than the draws) and
+    draws its scalar uniforms as numpy's formula low + (high - low) * rng.random(): every draw must equal the
+    reference draw with rng.uniform and the checked constructors, leave the generator where it does, and realize
+    to the same packed arrays."""
+    import dataclasses
+
+    mixed = PRESETS["mixed"]
+    kinds = set()
+    for seed in range(400):
+        ours, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+        scen, expected = mixed.sample(ours), _mixed_reference(ref)
+        assert scen == expected and ours.random() == ref.random()
+        env = scen.environment
+        parts = env.parts if isinstance(env, Combined) else (env,)
+        for obj in (scen.operator, *parts, env, scen):
+            assert dataclasses.replace(obj) == obj  # the checks accept it
+        assert env.load_bounds() == expected.environment.load_bounds()
+        kinds.add((type(scen.operator).__name__, tuple(type(p).__name__ for p in parts)))
+        a = scen.realize(np.random.default_rng(seed), P, 10.0)
+        b = expected.realize(np.random.default_rng(seed), P, 10.0)
+        assert np.array_equal(a.packed, b.packed) and np.array_equal(a.initial_state, b.initial_state)
+    assert len(kinds) == 12  # 3 operators x (free, spring, human, spring + human)
+
+
 def test_step_sequence_refuses_what_is_not_a_finite_target_or_time():
     with pytest.raises(ValueError, match=r"positions\[1\] must be finite"):
         StepSequence(positions=(0.1, np.nan), times=(1.0, 2.0))

@@ -98,6 +98,93 @@ def vector_refresh(mask, ks, bufs, drives, model):
             copy_refresh(ks[i], buffers_row(bufs, i), drive_row(drives, i), model)
 
 
+@compiled
+def _scatter_rows(table, rows, flat, lengths):  # pragma: no cover (compiled)
+    """Row ``rows[j]`` of ``table`` gets the ``lengths[j]`` values of ``flat`` that follow those of the rows before,
+    zero-padded to the table's width."""
+    o = 0
+    for j in range(rows.shape[0]):
+        row = table[rows[j]]
+        n = lengths[j]
+        for c in range(n):
+            row[c] = flat[o + c]
+        for c in range(n, row.shape[0]):
+            row[c] = 0.0
+        o += n
+
+
+# numpy's SeedSequence (its default pool of 4 words, no spawn key) and PCG64 seeding, for reseeding a copy's
+# generator in place: the state PCG64(SeedSequence(seed)) starts from, which a new generator costs 3x as much to get
+# (tests/test_vector_env.py compares the states with numpy's for seeds of 1 to 5 words)
+_M32 = np.uint64(0xFFFFFFFF)
+_INIT_A, _MULT_A = np.uint64(0x43B0D7E5), np.uint64(0x931E8875)
+_INIT_B, _MULT_B = np.uint64(0x8B51F9DD), np.uint64(0x58F38DED)
+_MIX_L, _MIX_R = np.uint64(0xCA01F9DD), np.uint64(0x4973F715)
+_SHIFT = np.uint64(16)
+_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645
+_MASK128 = (1 << 128) - 1
+
+
+@compiled
+def _seed_words(entropy, pool, out):  # pragma: no cover (compiled)
+    """``out`` (8 words): ``SeedSequence(entropy).generate_state(4, np.uint64)`` as 32-bit words, for the 32-bit
+    words ``entropy`` (uint64 array, least significant first); ``pool`` (4 words) is scratch."""
+    n = entropy.shape[0]
+    h = _INIT_A
+    for i in range(4):
+        v = entropy[i] if i < n else np.uint64(0)
+        v = v ^ h
+        h = (h * _MULT_A) & _M32
+        v = (v * h) & _M32
+        pool[i] = v ^ (v >> _SHIFT)
+    for src in range(4):
+        for dst in range(4):
+            if src != dst:
+                v = pool[src] ^ h
+                h = (h * _MULT_A) & _M32
+                v = (v * h) & _M32
+                v = v ^ (v >> _SHIFT)
+                r = (_MIX_L * pool[dst] - _MIX_R * v) & _M32
+                pool[dst] = r ^ (r >> _SHIFT)
+    for src in range(4, n):
+        for dst in range(4):
+            v = entropy[src] ^ h
+            h = (h * _MULT_A) & _M32
+            v = (v * h) & _M32
+            v = v ^ (v >> _SHIFT)
+            r = (_MIX_L * pool[dst] - _MIX_R * v) & _M32
+            pool[dst] = r ^ (r >> _SHIFT)
+    h = _INIT_B
+    for i in range(8):
+        v = pool[i % 4] ^ h
+        h = (h * _MULT_B) & _M32
+        v = (v * h) & _M32
+        out[i] = v ^ (v >> _SHIFT)
+
+
+def pcg64_seed_state(seed: int, scratch: np.ndarray | None = None) -> dict[str, Any]:
+    """The ``bit_generator.state`` of ``np.random.PCG64(np.random.SeedSequence(seed))`` for an int ``seed >= 0``
+    (what ``gymnasium.utils.seeding.np_random(seed)`` starts from)."""
+    words = []
+    n = seed
+    while True:
+        words.append(n & 0xFFFFFFFF)
+        n >>= 32
+        if n == 0:
+            break
+    buf = np.empty(12, dtype=np.uint64) if scratch is None else scratch
+    _seed_words(np.array(words, dtype=np.uint64), buf[:4], buf[4:])
+    w = buf[4:].tolist()
+    # the 32-bit words as 64-bit ones (little-endian pairs), then pairs of those (high, low) as 128-bit numbers
+    initstate = (w[1] << 96) | (w[0] << 64) | (w[3] << 32) | w[2]
+    initseq = (w[5] << 96) | (w[4] << 64) | (w[7] << 32) | w[6]
+    inc = ((initseq << 1) | 1) & _MASK128
+    state = inc  # pcg_setseq_128_srandom_r: state 0, one step, add initstate, one step
+    state = (state + initstate) & _MASK128
+    state = (state * _PCG_MULT + inc) & _MASK128
+    return {"bit_generator": "PCG64", "state": {"state": state, "inc": inc}, "has_uint32": 0, "uinteger": 0}
+
+
 class StepOutput(NamedTuple):
     """Per-copy results of a vector step."""
 
@@ -277,9 +364,17 @@ class PneumaticTeleopVectorEnv(VectorEnv):
                 raise RuntimeError("the first reset() must reset every copy")
         if options:
             raise ValueError(f"unknown reset option(s) {sorted(options)}; known: ['reset_mask']")
-        for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._rngs[i] is None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        scratch = np.empty(12, dtype=np.uint64)
+        rngs = self._rngs
+        for i in np.flatnonzero(mask).tolist():
+            seed_i, rng = seeds[i], rngs[i]
+            if rng is not None and seed_i is not None:
+                # reseeded in place: the state seeding.np_random(seed_i)'s new generator would start from (the
+                # generators are the env's own; only their draws are used, not their seed_seq or spawn())
+                rng.bit_generator.state = pcg64_seed_state(seed_i, scratch)
+                self._seeds[i] = seed_i
+            elif seed_i is not None or rng is None:
+                rngs[i], self._seeds[i] = seeding.np_random(seed_i)
         self._reset_copies(mask)
         self._autoreset[mask] = False
         self._started = True
@@ -373,19 +468,31 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         """Draw a new episode for every copy in ``mask`` (with its own generator) and compute its first signals."""
         env = self.template
         idx = np.flatnonzero(mask)
+        copies = idx.tolist()
+        rngs, reals, plants = self._rngs, self._reals, self._plants
+        draw_realization, draw_plant = env.draw_realization, env.draw_plant
         scens: list[np.ndarray] = []
         xds: list[np.ndarray] = []
+        pars: list[np.ndarray] = []
+        states: list[np.ndarray] = []
         python_forces = False
-        for i in idx.tolist():
-            rng = self._rngs[i]
+        for i in copies:
+            rng = rngs[i]
             assert rng is not None
-            real = env.draw_realization(rng)
-            self._reals[i] = real
-            self._plants[i], self._drives.par[i] = env.draw_plant(rng)  # after the scenario's draws, as the single env
+            real = draw_realization(rng)
+            reals[i] = real
+            plants[i], par = draw_plant(rng)  # after the scenario's draws, as the single env
+            pars.append(par)
             scens.append(real.packed)
             xds.append(pack_intended(real))
-            self._x[i] = real.initial_state
-            python_forces |= real.has_python_forces
+            states.append(real.initial_state)
+            python_forces |= real.fh_fn is not None or real.fe_fn is not None
+        if copies:
+            if all(p is pars[0] for p in pars):
+                self._drives.par[idx] = pars[0]  # the nominal plant (no randomization): one array for every copy
+            else:
+                self._drives.par[idx] = pars
+            self._x[idx] = states
         self._put_rows("scen", idx, scens)
         self._put_rows("xd", idx, xds)
         self._ctl[idx] = 0.0
@@ -394,28 +501,30 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self._ext[idx] = 0.0
         self._dext[idx] = 0.0
         if python_forces:
-            for i in idx.tolist():
-                copy_real = self._reals[i]
+            for i in copies:
+                copy_real = reals[i]
                 assert copy_real is not None
                 if copy_real.has_python_forces:
                     sample_python_forces(copy_real, -self.dt, self.dt, env.stage_offsets, self._ext[i],
                                          self._dext[i])
-        self._python_copies = [i for i, r in enumerate(self._reals) if r is not None and r.has_python_forces]
+        if python_forces or self._python_copies:
+            self._python_copies = [i for i, r in enumerate(reals) if r is not None and r.has_python_forces]
         self._refresh_fn(mask, self._ks, self._bufs, self._drives, env.model)
 
     def _put_rows(self, name: str, idx: np.ndarray, packed: list[np.ndarray]) -> None:
         """Store the packed arrays ``packed`` in the rows ``idx`` of the 2-D array ``name`` of the drives (zero
         padded), widening it if needed."""
         table: np.ndarray = getattr(self._drives, name)
-        width = max((p.shape[0] for p in packed), default=0)
+        if not packed:
+            return
+        lengths = np.fromiter(map(len, packed), dtype=np.int64, count=len(packed))
+        width = int(lengths.max())
         if width > table.shape[1]:
             wider = np.zeros((table.shape[0], max(width, 2 * table.shape[1])))
             wider[:, : table.shape[1]] = table
             table = wider
             self._drives = self._drives._replace(**{name: table})
-        table[idx] = 0.0
-        for i, p in zip(idx.tolist(), packed, strict=True):
-            table[i, : p.shape[0]] = p
+        _scatter_rows(table, idx, np.concatenate(packed), lengths)
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
         cols = self._info_rows.T.copy()  # one row per key, of a fresh array: callers may keep what they get

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pneutele_gym.params import PneumaticParams, check_finite, check_in_range, check_nonnegative, check_positive
-from pneutele_gym.scenarios.profile import Profile, check_band, smooth_random
+from pneutele_gym.scenarios.profile import ZERO, Profile, check_band, constant, smooth_random
 
 #: Allowed ranges (docs/model.md): a spring from a soft pad to a rigid wall, a human's push, a human's bandwidth.
 SPRING_STIFFNESS_MAX = 1.0e7  #: [N/m]
@@ -36,11 +36,23 @@ class EnvironmentForce:
     x_c: float = 0.0
     D: float = 0.0
     one_sided: bool = True
-    H: Profile = field(default_factory=Profile)
-    R: Profile = field(default_factory=Profile)
+    H: Profile = ZERO
+    R: Profile = ZERO
     v_ref: float = 0.01
     fn: TimeFn | None = None
     r_on_master: bool = False  #: the velocity-dependent force R follows the master's velocity (assistive)
+
+
+_NO_FORCE = EnvironmentForce()
+_FORCE_DEFAULTS = dict(_NO_FORCE.__dict__)
+
+
+def _force(**values: object) -> EnvironmentForce:
+    """``EnvironmentForce(**values)`` (which checks nothing), its frozen fields set at once: a reset makes many."""
+    out = object.__new__(EnvironmentForce)
+    out.__dict__.update(_FORCE_DEFAULTS)
+    out.__dict__.update(values)
+    return out
 
 
 class SlaveEnvironment:
@@ -70,7 +82,7 @@ class FreeSpace(SlaveEnvironment):
     name = "free"
 
     def realize(self, rng, params, duration):
-        return EnvironmentForce()
+        return _NO_FORCE  # immutable: shared
 
 
 @dataclass(frozen=True)
@@ -105,9 +117,8 @@ class Spring(SlaveEnvironment):
             raise ValueError(f"Spring contact {self.contact!r} m is outside the stroke [0, {params.L}] m")
 
     def realize(self, rng, params, duration):
-        return EnvironmentForce(
-            K=float(self.stiffness), x_c=float(self.contact), D=float(self.damping), one_sided=self.one_sided
-        )
+        return _force(K=float(self.stiffness), x_c=float(self.contact), D=float(self.damping),
+                      one_sided=self.one_sided)
 
 
 HUMAN_MODES = ("push", "resistive", "assistive")
@@ -170,11 +181,11 @@ class HumanForce(SlaveEnvironment):
         g = smooth_random(rng, duration, self.band)
         v_ref = self.velocity_scale
         if self.mode == "push":
-            return EnvironmentForce(H=g.scaled(self.peak), v_ref=v_ref)
-        mag = (Profile(1.0) + g).scaled(0.5 * self.peak)
+            return _force(H=g.scaled(self.peak), v_ref=v_ref)
+        mag = (constant(1.0) + g).scaled(0.5 * self.peak)
         if self.mode == "resistive":
-            return EnvironmentForce(R=mag, v_ref=v_ref)
-        return EnvironmentForce(R=mag.scaled(-1.0), v_ref=v_ref, r_on_master=True)
+            return _force(R=mag, v_ref=v_ref)
+        return _force(R=mag.scaled(-1.0), v_ref=v_ref, r_on_master=True)
 
 
 @dataclass(frozen=True)
@@ -207,8 +218,12 @@ class Combined(SlaveEnvironment):
         for p in self.parts:
             if not isinstance(p, SlaveEnvironment):
                 raise TypeError(f"Combined parts must be SlaveEnvironment objects, got {type(p).__name__}")
-        if sum(isinstance(p, Spring) for p in self._flat()) > 1:
+        flat: list[SlaveEnvironment] = []
+        for p in self.parts:
+            flat.extend(p._flat() if isinstance(p, Combined) else [p])
+        if sum(isinstance(p, Spring) for p in flat) > 1:
             raise ValueError("Combined takes at most one Spring")
+        object.__setattr__(self, "_flat_parts", tuple(flat))  # the parts are frozen: flattened once
 
     def load_bounds(self):
         k = d = r = 0.0
@@ -222,17 +237,27 @@ class Combined(SlaveEnvironment):
             p.check_params(params)
 
     def _flat(self) -> list[SlaveEnvironment]:
-        out: list[SlaveEnvironment] = []
-        for p in self.parts:
-            out.extend(p._flat() if isinstance(p, Combined) else [p])
-        return out
+        return list(self._flat_tuple())
+
+    def _flat_tuple(self) -> tuple[SlaveEnvironment, ...]:
+        """The parts, nested Combined ones flattened (once: the parts are frozen)."""
+        flat = self.__dict__.get("_flat_parts")
+        if flat is None:  # e.g. unpickled from a version that did not keep it
+            out: list[SlaveEnvironment] = []
+            for p in self.parts:
+                out.extend(p._flat_tuple() if isinstance(p, Combined) else (p,))
+            flat = tuple(out)
+            object.__setattr__(self, "_flat_parts", flat)
+        return flat
 
     def realize(self, rng, params, duration):
-        out = EnvironmentForce()
+        # the parts' forces summed in order (as EnvironmentForce fields, from those of EnvironmentForce())
+        base = _NO_FORCE
+        K, x_c, D, one_sided, H, R, v_ref_out = base.K, base.x_c, base.D, base.one_sided, base.H, base.R, base.v_ref
         fns: list[TimeFn] = []
         v_ref = None
         on_master: bool | None = None
-        for p in self._flat():
+        for p in self._flat_tuple():
             r = p.realize(rng, params, duration)
             if r.fn is not None:
                 fns.append(r.fn)
@@ -242,20 +267,17 @@ class Combined(SlaveEnvironment):
                                      "or all assistive, with one v_ref)")
                 v_ref = r.v_ref
                 on_master = r.r_on_master
-            out = EnvironmentForce(
-                K=out.K + r.K,
-                x_c=r.x_c if r.K > 0 else out.x_c,
-                D=out.D + r.D,
-                one_sided=r.one_sided if r.K > 0 else out.one_sided,
-                H=out.H + r.H,
-                R=out.R + r.R,
-                v_ref=v_ref if v_ref is not None else out.v_ref,
-                r_on_master=bool(on_master),
-            )
+            if r.K > 0:
+                x_c, one_sided = r.x_c, r.one_sided
+            K, D, H, R = K + r.K, D + r.D, H + r.H, R + r.R
+            if v_ref is not None:
+                v_ref_out = v_ref
+        fn: TimeFn | None = None
         if fns:
 
-            def fn(t: np.ndarray) -> np.ndarray:
+            def summed(t: np.ndarray) -> np.ndarray:
                 return sum((f(t) for f in fns), start=np.zeros_like(t))
 
-            out = EnvironmentForce(out.K, out.x_c, out.D, out.one_sided, out.H, out.R, out.v_ref, fn, out.r_on_master)
-        return out
+            fn = summed
+        return _force(K=K, x_c=x_c, D=D, one_sided=one_sided, H=H, R=R, v_ref=v_ref_out, fn=fn,
+                      r_on_master=bool(on_master))

@@ -29,11 +29,34 @@ def check_band(name: str, band: object) -> tuple[float, float]:
 _F64 = np.dtype(np.float64)
 _NO_STEPS = np.zeros((0, 2))
 _NO_STEPS.flags.writeable = False
+_NO_HARMONICS = np.zeros((0, 3))
+_NO_HARMONICS.flags.writeable = False
+
+
+@njit(cache=True)
+def _all_finite(arr):  # pragma: no cover (compiled)
+    """True if every entry of the float64 array ``arr`` is finite (compiled: a tenth of numpy's cost for the small
+    arrays of a reset, which checks many)."""
+    for x in arr.flat:
+        if not math.isfinite(x):
+            return False
+    return True
 
 
 def _finite(arr: np.ndarray) -> bool:
     """True if every entry of the float64 array ``arr`` is finite."""
-    return arr.size == 0 or bool(np.isfinite(arr).all())
+    return arr.size == 0 or bool(_all_finite(arr))
+
+
+@njit(cache=True)
+def _scale_amplitudes(h, k):  # pragma: no cover (compiled)
+    """A copy (C-ordered) of the harmonic rows ``h`` with their amplitudes (columns 0, 1) times ``k``."""
+    out = np.empty(h.shape)
+    for i in range(h.shape[0]):
+        out[i, 0] = h[i, 0] * k
+        out[i, 1] = h[i, 1] * k
+        out[i, 2] = h[i, 2]
+    return out
 
 
 def _as_rows(name: str, value: object, width: int) -> np.ndarray:
@@ -77,10 +100,59 @@ _ANCHOR = 32  #: grid points between exact evaluations of the harmonics in the r
 
 @njit(cache=True, inline="always")
 def _grid_exact(c0, h, dt, i, exact):
-    """|p(i dt)| evaluated as :func:`_harm_value` does, memoized in ``exact`` (negative: not yet evaluated)."""
-    if exact[i] < 0.0:
-        exact[i] = abs(_harm_value(c0, h, i * dt))
-    return exact[i]
+    """|p(i dt)| evaluated as :func:`_harm_value` does, p(i dt) memoized in ``exact`` (NaN: not yet evaluated)."""
+    if math.isnan(exact[i]):
+        exact[i] = _harm_value(c0, h, i * dt)
+    return abs(exact[i])
+
+
+@njit(cache=True, inline="always")
+def _rate_sign(h, coef, ts, t, sgn, rate_err):
+    """The sign (1, 0, -1) of ``sgn`` times :func:`_harm_rate` at ``t`` (within a grid step of ``ts``): from the
+    Taylor polynomial ``coef`` about ``ts`` where it is farther from 0 than ``rate_err`` (the bound on its
+    difference from the computed rate), else from the computed rate itself; the same sign either way."""
+    d = t - ts
+    approx = coef[_TAYLOR - 1]
+    for j in range(_TAYLOR - 2, -1, -1):
+        approx = approx * d + coef[j]
+    if sgn * approx > rate_err:
+        return 1
+    if sgn * approx < -rate_err:
+        return -1
+    r = sgn * _harm_rate(h, t)
+    return 1 if r > 0.0 else (-1 if r < 0.0 else 0)
+
+
+_TAYLOR = 14  #: terms of the Taylor polynomial of the rate in harmonic_peak's bisection
+
+
+@njit(cache=True)
+def _rate_taylor(h, ts, coef):  # pragma: no cover (compiled)
+    """``coef[j]``: the coefficient of d^j of the Taylor polynomial about ``ts`` of :func:`_harm_rate` (degree
+    ``_TAYLOR - 1``): p'(ts + d) = sum_k (u_k cos(w_k d) + v_k sin(w_k d)), u_k = w_k (a_k C_k - b_k S_k),
+    v_k = -w_k (a_k S_k + b_k C_k), S_k, C_k = sin, cos(w_k ts)."""
+    coef[:] = 0.0
+    for k in range(h.shape[0]):
+        a = h[k, 0]
+        b = h[k, 1]
+        w = h[k, 2]
+        wt = w * ts
+        sk = math.sin(wt)
+        ck = math.cos(wt)
+        u = w * (a * ck - b * sk)
+        v = -w * (a * sk + b * ck)
+        term = 1.0  # w^j / j!
+        for j in range(_TAYLOR):
+            q = j % 4  # cos: +1, 0, -1, 0; sin: 0, +1, 0, -1 (coefficients of d^j / (w^j / j!))
+            if q == 0:
+                coef[j] += u * term
+            elif q == 1:
+                coef[j] += v * term
+            elif q == 2:
+                coef[j] -= u * term
+            else:
+                coef[j] -= v * term
+            term *= w / (j + 1)
 
 
 @njit(cache=True)
@@ -91,7 +163,10 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
     The grid is first scanned with each harmonic advanced from point to point by angle addition (a rotation by
     w_k dt, restarted from an exact sin and cos every 32 points), whose values lie within ``tol`` of the exact
     ones; every decision is then taken on exact values (evaluated where the rotated ones cannot tell), so the
-    result is the one that exact evaluation at every grid point gives, at a fraction of its sin and cos.
+    result is the one that exact evaluation at every grid point gives, at a fraction of its sin and cos. Likewise
+    the signs of the rate p' that the refinement tests (rise then fall, then each bisection step) are read from
+    p''s Taylor polynomial about the grid point where it lies farther from 0 than its error bound ``rate_err``, and
+    from the exact rate only where it does not: the same decisions, most of them without sin and cos.
     """
     n_h = h.shape[0]
     w_max = 0.0
@@ -136,7 +211,16 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
             out = out + h[k, 0] * sn[k] + h[k, 1] * cs[k]
         va[i] = abs(out)
         best_a = max(best_a, va[i])
-    exact = np.full(n, -1.0)
+    # bound on |Taylor polynomial of the rate - the rate as _harm_rate computes it| within dt of a grid point: the
+    # rate's own rounding (its arguments', sin and cos, the sum over harmonics), the polynomial's (coefficients from
+    # the grid point's sin and cos, Horner's sum) and the truncation (below 1e-20 of it: |w dt| < 0.2), safety 8
+    rate_err = 0.0
+    for k in range(n_h):
+        w = abs(h[k, 2])
+        rate_err += w * (abs(h[k, 0]) + abs(h[k, 1])) * (2.0 * w * t_end + 3.0 * n_h + 64.0)
+    rate_err *= 8.0 * _EPS
+    coef = np.empty(_TAYLOR)
+    exact = np.full(n, np.nan)
     best = 0.0  # the largest exact grid value: at a point whose rotated value is within 2 tol of the largest
     for i in range(n):
         if va[i] >= best_a - 2.0 * tol:
@@ -151,16 +235,19 @@ def harmonic_peak(c0, h, t_end):  # pragma: no cover (compiled)
                 and v_i >= best - margin):
             continue
         ts = i * dt
-        sgn = np.sign(_harm_value(c0, h, ts))
+        sgn = np.sign(exact[i])  # of p(ts), evaluated above
         lo = max(ts - dt, 0.0)
         hi = min(ts + dt, t_end)
-        if not (sgn * _harm_rate(h, lo) >= 0.0 and sgn * _harm_rate(h, hi) <= 0.0):
+        # every sign of the exact rate below comes from its Taylor polynomial about ts where that is farther from 0
+        # than both errors can reach (the same decision, without the sin and cos), else from the exact rate itself
+        _rate_taylor(h, ts, coef)
+        if not (_rate_sign(h, coef, ts, lo, sgn, rate_err) >= 0 and _rate_sign(h, coef, ts, hi, sgn, rate_err) <= 0):
             continue  # |p| does not rise then fall: no maximum inside
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             if mid == lo or mid == hi:
                 break  # lo and hi are adjacent (or equal) numbers: the remaining bisections would change nothing
-            if sgn * _harm_rate(h, mid) >= 0.0:
+            if _rate_sign(h, coef, ts, mid, sgn, rate_err) >= 0:
                 lo = mid
             else:
                 hi = mid
@@ -208,24 +295,28 @@ class Profile:
         than a reset's whole draw). The arrays are kept, not copied: they must not be changed afterwards."""
         if not (math.isfinite(c0) and _finite(harmonics) and _finite(steps)):
             return cls(c0, harmonics, steps)  # raises, naming what is not finite
+        return cls._checked(float(c0), harmonics, steps)
+
+    @classmethod
+    def _checked(cls, c0: float, harmonics: np.ndarray, steps: np.ndarray) -> Profile:
+        """The profile of values already checked (a float ``c0``, finite float64 arrays of shapes (n, 3), (m, 2))."""
         prof = object.__new__(cls)
-        object.__setattr__(prof, "c0", float(c0))
-        object.__setattr__(prof, "harmonics", harmonics)
-        object.__setattr__(prof, "steps", steps)
+        prof.__dict__.update(c0=c0, harmonics=harmonics, steps=steps)  # what the frozen fields hold, set at once
         return prof
 
     def __add__(self, other: Profile) -> Profile:
         c0 = self.c0 + other.c0
+        if not math.isfinite(c0):
+            return Profile(c0)  # raises, naming c0 (the tables are both profiles' own rows: finite)
         if not (len(other.harmonics) or len(other.steps)):
-            return Profile.from_arrays(c0, self.harmonics, self.steps)
+            return Profile._checked(c0, self.harmonics, self.steps)
         if not (len(self.harmonics) or len(self.steps)):
-            return Profile.from_arrays(c0, other.harmonics, other.steps)
-        return Profile.from_arrays(c0, np.concatenate((self.harmonics, other.harmonics)),
-                                   np.concatenate((self.steps, other.steps)))
+            return Profile._checked(c0, other.harmonics, other.steps)
+        return Profile._checked(c0, np.concatenate((self.harmonics, other.harmonics)),
+                                np.concatenate((self.steps, other.steps)))
 
     def scaled(self, k: float) -> Profile:
-        h = self.harmonics.copy()
-        h[:, :2] *= k
+        h = _scale_amplitudes(self.harmonics, float(k))
         s = self.steps
         if len(s):
             s = s.copy()
@@ -254,12 +345,52 @@ class Profile:
 
     def pack(self) -> np.ndarray:
         """Kernel layout: ``[c0, n_harm, n_steps, (a, b, w)*, (t_j, d_j)*]``."""
-        n_h, n_s = len(self.harmonics), len(self.steps)
-        out = np.empty(3 + 3 * n_h + 2 * n_s)
-        out[0], out[1], out[2] = self.c0, n_h, n_s
-        out[3:3 + 3 * n_h] = self.harmonics.ravel()
-        out[3 + 3 * n_h:] = self.steps.ravel()
+        out = np.empty(self.packed_size)
+        self.pack_into(out, 0)
         return out
+
+    @property
+    def packed_size(self) -> int:
+        """The length of :meth:`pack`'s array."""
+        return 3 + 3 * len(self.harmonics) + 2 * len(self.steps)
+
+    def pack_into(self, out: np.ndarray, offset: int) -> None:
+        """Write :meth:`pack`'s array into ``out[offset:offset + packed_size]``."""
+        n_h, n_s = len(self.harmonics), len(self.steps)
+        out[offset] = self.c0
+        out[offset + 1] = n_h
+        out[offset + 2] = n_s
+        o = offset + 3
+        if n_h:
+            out[o:o + 3 * n_h] = self.harmonics.ravel()
+        if n_s:
+            out[o + 3 * n_h:o + 3 * n_h + 2 * n_s] = self.steps.ravel()
+
+
+def constant(c0: float = 0.0) -> Profile:
+    """The constant profile ``p(t) = c0`` (``Profile(c0)`` without the constructor's checks of empty tables: a reset
+    makes many; its empty tables are read-only)."""
+    c0 = float(c0)
+    if not math.isfinite(c0):
+        return Profile(c0)  # raises, naming c0
+    return Profile._checked(c0, _NO_HARMONICS, _NO_STEPS)
+
+
+#: p(t) = 0, shared (immutable: a frozen profile whose empty tables are read-only)
+ZERO = constant(0.0)
+
+
+@njit(cache=True)
+def _smooth_rows(f, amp, cos_ph, sin_ph, two_pi):  # pragma: no cover (compiled)
+    """Harmonic rows (a / f cos(ph), a / f sin(ph), 2 pi f) of :func:`smooth_random`, the operations of numpy's
+    ``amp = a / f``, ``amp * cos_ph``, ``amp * sin_ph``, ``two_pi * f`` in one loop."""
+    h = np.empty((f.shape[0], 3))
+    for i in range(f.shape[0]):
+        a = amp[i] / f[i]
+        h[i, 0] = a * cos_ph[i]
+        h[i, 1] = a * sin_ph[i]
+        h[i, 2] = two_pi * f[i]
+    return h
 
 
 def smooth_random(
@@ -273,12 +404,8 @@ def smooth_random(
     """
     lo, hi = band_hz
     f = rng.uniform(lo, hi, n_harmonics)
-    amp = rng.uniform(0.5, 1.0, n_harmonics) / f
+    amp = rng.uniform(0.5, 1.0, n_harmonics)
     ph = rng.uniform(0.0, 2.0 * np.pi, n_harmonics)
-    w = 2.0 * np.pi * f
-    h = np.empty((n_harmonics, 3))
-    h[:, 0] = amp * np.cos(ph)
-    h[:, 1] = amp * np.sin(ph)
-    h[:, 2] = w
+    h = _smooth_rows(f, amp, np.cos(ph), np.sin(ph), 2.0 * np.pi)
     prof = Profile.from_arrays(0.0, h, _NO_STEPS)
     return prof.scaled(1.0 / prof.peak_abs(duration))
