@@ -185,12 +185,23 @@ class ValidationCallback(BaseCallback):
         self._evaluate()  # the starting point (for a zero-initialized residual: its base controller)
         self._next = int(self.num_timesteps) + self.every
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
+        # A rollout starts right after an update: the policy scored is the one the last update produced (scoring
+        # inside _on_step would score the policy of the rollout being collected, the one before the next update).
         if self.num_timesteps >= self._next:
             self._evaluate()
+            self.logger.dump(int(self.num_timesteps))  # at the step scored, not at the next rollout's dump
             while self._next <= self.num_timesteps:
                 self._next += self.every
+
+    def _on_step(self) -> bool:
         return True
+
+    def _on_training_end(self) -> None:
+        # the final policy, the one the run saves (unless the last look already scored it)
+        if not self.history or self.history[-1]["timesteps"] != int(self.num_timesteps):
+            self._evaluate()
+            self.logger.dump(int(self.num_timesteps))
 
 
 def run_directory(log_folder: Path, cfg: RunConfig, seed: int) -> Path:
@@ -247,6 +258,41 @@ def build_model(cfg: RunConfig, venv: VecEnv, seed: int, tensorboard_log: str | 
     return model
 
 
+def init_from_run(model: BaseAlgorithm, venv: VecEnv, run_dir: Path) -> None:
+    """Start ``model`` from the safe files of ``run_dir`` (fine-tuning): the policy's weights from ``policy.pt``
+    (read with ``weights_only=True``; the network shapes must match) and, if ``venv`` is a ``VecNormalize``, its
+    observation statistics from ``normalization.json`` (the reward statistics start afresh: the safe format does
+    not hold them, and the fine-tuning reward may differ). The optimizer starts afresh too."""
+    import torch
+
+    from pneutele_gym.policies import read_normalization, read_weights
+
+    run_dir = Path(run_dir)
+    weights = run_dir / WEIGHTS_FILE
+    if not weights.is_file():
+        raise FileNotFoundError(f"init_from: {run_dir} holds no {WEIGHTS_FILE}")
+    state = read_weights(weights)
+    own = model.policy.state_dict()
+    if set(state) != set(own) or any(tuple(state[k].shape) != tuple(own[k].shape) for k in own):
+        raise ValueError(f"init_from: the weights in {weights} do not fit this configuration's policy "
+                         "(another algorithm or network size)")
+    with torch.no_grad():
+        model.policy.load_state_dict(state)
+    norm = run_dir / NORMALIZATION_FILE
+    if isinstance(venv, VecNormalize) and venv.norm_obs:
+        if not norm.is_file():
+            raise FileNotFoundError(f"init_from: {run_dir} holds no {NORMALIZATION_FILE}, and this run normalizes "
+                                    "observations")
+        stats = read_normalization(norm)
+        if stats.mean.shape != venv.obs_rms.mean.shape:
+            raise ValueError(f"init_from: {norm} has {stats.mean.size} observation entries, the env "
+                             f"{venv.obs_rms.mean.size}")
+        venv.obs_rms.mean = np.array(stats.mean, dtype=np.float64)
+        venv.obs_rms.var = np.array(stats.var, dtype=np.float64)
+        count = json.loads(norm.read_text()).get("count")
+        venv.obs_rms.count = float(count) if count is not None else 1e6
+
+
 def _checkpoint_files(checkpoint: Path) -> tuple[Path, Path, Path]:
     """(run directory, VecNormalize file, replay buffer file) of a checkpoint ``<algo>_<n>_steps.zip``."""
     stem = checkpoint.stem
@@ -276,6 +322,7 @@ def train(
     eval_seconds: float = 4.0,
     lyapunov_every: int = 0,
     lyapunov_kwargs: dict[str, Any] | None = None,
+    init_from: Path | None = None,
 ) -> Path:
     """Train (or resume) one run of ``cfg`` with ``seed``; returns its run directory.
 
@@ -283,7 +330,8 @@ def train(
     a folder holding a previous run (:class:`ExistingRunError`) unless ``overwrite``, which deletes that run's
     files first. ``eval_every`` > 0 runs the validation of :class:`ValidationCallback` that often;
     ``lyapunov_every`` > 0 the stability evaluation of :class:`agents.callbacks.LyapunovCallback` (its options in
-    ``lyapunov_kwargs``: ``scenario``, ``t_final``, ``max_seconds``, ...).
+    ``lyapunov_kwargs``: ``scenario``, ``t_final``, ``max_seconds``, ...). ``init_from`` (a fresh run only) starts
+    the model from a run folder's safe files instead of a fresh initialization (:func:`init_from_run`).
     """
     if save_every <= 0:
         raise ValueError(f"save_every must be > 0 environment steps, got {save_every!r}")
@@ -315,6 +363,8 @@ def train(
     if resume is None:
         venv = make_train_env(cfg, seed, gamma)
         model = build_model(cfg, venv, seed, tb_dir, verbose)
+        if init_from is not None:
+            init_from_run(model, venv, Path(init_from))
     else:
         raw: VecEnv = make_raw_env(cfg)
         raw.seed(TRAIN_SEED_STRIDE * seed + 100 * resume_count)
@@ -462,6 +512,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", type=Path, default=None, metavar="CHECKPOINT",
                         help="continue the run of this checkpoint (.zip; SB3 pickles: only your own runs); "
                         "settings come from its config.yml (--hyperparams n_timesteps=N extends the budget)")
+    parser.add_argument("--init-from", type=Path, default=None, metavar="RUN_DIR",
+                        help="fine-tune: start a fresh run from this run folder's policy.pt and normalization.json "
+                        "(same algorithm and network; optimizer and reward statistics start afresh)")
     parser.add_argument("--save-freq", type=int, default=50_000, help="checkpoint period [env steps] (> 0)")
     parser.add_argument("--eval-freq", type=int, default=100_000,
                         help="validation period [env steps] (0: no validation)")
@@ -512,6 +565,11 @@ def main(argv: list[str] | None = None) -> int:
               "lyapunov_every": args.lyapunov_freq,
               "lyapunov_kwargs": {"scenario": args.lyapunov_scenario, "t_final": args.lyapunov_seconds,
                                   "max_seconds": args.lyapunov_max_seconds}}
+    if args.init_from is not None:
+        if args.resume is not None:
+            parser.error("--init-from starts a fresh run; it cannot be combined with --resume")
+        if not (args.init_from / WEIGHTS_FILE).is_file():
+            parser.error(f"--init-from: {args.init_from} holds no {WEIGHTS_FILE}")
     if args.resume is not None:
         if not args.resume.exists():
             parser.error(f"--resume: no checkpoint at {args.resume}")
@@ -552,7 +610,7 @@ def main(argv: list[str] | None = None) -> int:
                          "--resume CHECKPOINT to continue it")
     for seed in seeds:
         out = train(cfg, seed, log_folder=args.log_folder, run_dir=args.run_dir, overwrite=args.overwrite,
-                    **common)  # type: ignore[arg-type]
+                    init_from=args.init_from, **common)  # type: ignore[arg-type]
         _report(out)
     return 0
 

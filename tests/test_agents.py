@@ -366,3 +366,54 @@ def test_log_reward_is_the_documented_monotone_transform():
         assert np.all(r_log <= 0.0)
     plain.close()
     logged.close()
+
+
+def test_validation_scores_the_policy_after_each_update_and_the_final_one():
+    """Each look scores the policy the last update produced (at a rollout's start), the last one the final policy:
+    the same numbers as batch_metrics of the trained model. Scoring inside a rollout's steps scored the policy before
+    the last update instead."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.metrics import batch_metrics
+    from agents.train import ValidationCallback
+
+    cfg = load_config("ppo", overrides=dict(TINY))
+    venv = make_train_env(cfg, seed=3)
+    model = build_model(cfg, venv, seed=3, tensorboard_log=None, verbose=0)
+    cb = ValidationCallback(cfg.env_kwargs, every=128, episodes=2, seconds=0.05, log=lambda s: None)
+    model.learn(total_timesteps=cfg.n_timesteps, callback=cb)
+    assert [h["timesteps"] for h in cb.history] == [0, 128, 256]
+    assert isinstance(venv, VecNormalize)
+    final = batch_metrics(LearnedPolicy(model, venv, cfg.env_kwargs), {k: v for k, v in cfg.env_kwargs.items()
+                                                                       if k != "episode_seconds"},
+                          cb.seeds, 0.05)
+    for key in ("mean_reward", "rms_error", "chattering"):
+        assert cb.history[-1][key] == final[key], key
+
+
+def test_init_from_starts_a_fresh_run_at_the_given_runs_policy(tmp_path: Path):
+    from agents.train import init_from_run
+
+    cfg = load_config("ppo", overrides=dict(TINY))
+    source = train(cfg, seed=4, run_dir=tmp_path / "a", save_every=256, progress_bar=False, tensorboard=False)
+    venv = make_train_env(cfg, seed=9)
+    model = build_model(cfg, venv, seed=9, tensorboard_log=None, verbose=0)
+    init_from_run(model, venv, source)
+    loaded = load_policy(source)
+    obs = np.random.default_rng(1).normal(size=(40, 15)).astype(np.float32)
+    assert np.array_equal(LearnedPolicy(model, venv, cfg.env_kwargs).predict(obs)[0], loaded.predict(obs)[0])
+    stats = json.loads((source / "normalization.json").read_text())
+    assert np.array_equal(venv.obs_rms.mean, np.asarray(stats["obs_mean"]))  # type: ignore[attr-defined]
+    other = load_config("ppo", overrides={**TINY, "policy_kwargs": {"net_arch": [8]}})
+    venv2 = make_train_env(other, seed=9)
+    with pytest.raises(ValueError, match="init_from"):
+        init_from_run(build_model(other, venv2, seed=9, tensorboard_log=None, verbose=0), venv2, source)
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        init_from_run(model, venv, tmp_path / "nothing")
+
+
+def test_init_from_is_refused_with_resume_and_without_weights(tmp_path: Path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        train_main(["--init-from", str(tmp_path), "--log-folder", str(tmp_path / "runs"), *TINY_ARGS])
+    assert exc.value.code == 2 and "--init-from" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
