@@ -417,3 +417,22 @@ def test_init_from_is_refused_with_resume_and_without_weights(tmp_path: Path, ca
         train_main(["--init-from", str(tmp_path), "--log-folder", str(tmp_path / "runs"), *TINY_ARGS])
     assert exc.value.code == 2 and "--init-from" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_learning_curves_read_a_training_logs_validation_lines():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "learning_curves.py"
+    spec = importlib.util.spec_from_file_location("learning_curves", path)
+    assert spec is not None and spec.loader is not None
+    lc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(lc)
+    text = "\n".join(["noise", "eval 0: reward -2.5, RMS error 1.25 mm, chattering 100.0 V/s (2 validation episodes)",
+                      "eval 128: reward -1.5, RMS error 1.0 mm, chattering 50.0 V/s (2 validation episodes)",
+                      "eval 0: reward -3.0, RMS error 2.0 mm, chattering 10.0 V/s (2 validation episodes)"])
+    runs = lc.from_log(text, ["a", "b"])
+    assert runs["a"]["eval/mean_reward"] == ([0, 128], [-2.5, -1.5])
+    assert runs["a"]["eval/chattering_V_per_s"] == ([0, 128], [100.0, 50.0])
+    assert runs["b"]["eval/rms_error_mm"] == ([0], [2.0])
+    with pytest.raises(ValueError, match="--log-names"):
+        lc.from_log(text, ["only-one"])
