@@ -180,6 +180,9 @@ class ValidationCallback(BaseCallback):
         self.logger.record("eval/mean_reward", m["mean_reward"])
         self.logger.record("eval/rms_error_mm", m["rms_error"])
         self.logger.record("eval/chattering_V_per_s", m["chattering"])
+        # written now: SAC and TD3 dump their logs only every few episodes (log_interval), and a later evaluation
+        # would overwrite these values before that
+        self.logger.dump(steps)
 
     def _on_training_start(self) -> None:
         self._evaluate()  # the starting point (for a zero-initialized residual: its base controller)
@@ -190,7 +193,6 @@ class ValidationCallback(BaseCallback):
         # inside _on_step would score the policy of the rollout being collected, the one before the next update).
         if self.num_timesteps >= self._next:
             self._evaluate()
-            self.logger.dump(int(self.num_timesteps))  # at the step scored, not at the next rollout's dump
             while self._next <= self.num_timesteps:
                 self._next += self.every
 
@@ -201,7 +203,6 @@ class ValidationCallback(BaseCallback):
         # the final policy, the one the run saves (unless the last look already scored it)
         if not self.history or self.history[-1]["timesteps"] != int(self.num_timesteps):
             self._evaluate()
-            self.logger.dump(int(self.num_timesteps))
 
 
 def run_directory(log_folder: Path, cfg: RunConfig, seed: int) -> Path:

@@ -45,8 +45,8 @@ def scalars(run: Path) -> dict[str, tuple[list[int], list[float]]]:
     return out
 
 
-def from_log(text: str, names: list[str] | None = None) -> dict[str, dict[str, tuple[list[int], list[float]]]]:
-    """The validation scalars of each run in a training log (a run starts at each ``eval 0`` line)."""
+def log_runs(text: str) -> list[dict[str, tuple[list[int], list[float]]]]:
+    """The validation scalars of each run in a training log's text (a run starts at each ``eval 0`` line)."""
     runs: list[dict[str, tuple[list[int], list[float]]]] = []
     for line in text.splitlines():
         m = EVAL_LINE.match(line.strip())
@@ -58,7 +58,18 @@ def from_log(text: str, names: list[str] | None = None) -> dict[str, dict[str, t
         for (tag, _), value in zip(TAGS[:3], m.groups()[1:], strict=True):
             steps, values = runs[-1].setdefault(tag, ([], []))
             steps.append(step)
-            values.append(float(value))
+            values.append(float(value.rstrip(",")))
+    return runs
+
+
+def log_evaluations(path: Path) -> list[dict[str, tuple[list[int], list[float]]]]:
+    """:func:`log_runs` of a log file."""
+    return log_runs(path.read_text())
+
+
+def from_log(text: str, names: list[str] | None = None) -> dict[str, dict[str, tuple[list[int], list[float]]]]:
+    """The validation scalars of each run in a training log, labelled ``names`` (default run0, run1, ...)."""
+    runs = log_runs(text)
     labels = names or [f"run{k}" for k in range(len(runs))]
     if len(labels) != len(runs):
         raise ValueError(f"--log-names gives {len(labels)} names for {len(runs)} runs in the log")
@@ -89,7 +100,14 @@ def main(argv: list[str] | None = None) -> int:
     data: dict[str, dict[str, tuple[list[int], list[float]]]] = {run.name: scalars(run) for run in args.runs}
     for log in args.log:
         if not log.is_file():
-            ap.error(f"--log: no file {log}")
+            ap.error(f"--log: no such file {log}")
+        if args.runs:  # the log's runs replace the given folders' validation scalars, in order
+            logged = log_evaluations(log)
+            if len(logged) != len(args.runs):
+                ap.error(f"--log: {log} holds {len(logged)} runs (eval 0 lines), {len(args.runs)} run folders given")
+            for run, evals in zip(args.runs, logged, strict=True):
+                data[run.name].update(evals)
+            continue
         try:
             data.update(from_log(log.read_text(), args.log_names))
         except ValueError as exc:
