@@ -40,6 +40,7 @@ nothing read from a file is ever evaluated.
 from __future__ import annotations
 
 import copy
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -112,6 +113,11 @@ def hyperparams_path(algo: str, directory: Path | None = None) -> Path:
     return (directory or HYPERPARAMS_DIR) / f"{algo}.yml"
 
 
+#: a number in exponent notation that YAML 1.1 leaves a string (its floats need a dot and a signed exponent:
+#: ``1e-4``, ``2e6``, ``1.5e7``)
+_FLOAT_WITHOUT_DOT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+")
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """``name=value`` with the value read as YAML (``n_timesteps=2000``, ``policy_kwargs={net_arch: [8]}``)."""
     if "=" not in text:
@@ -120,7 +126,11 @@ def parse_override(text: str) -> tuple[str, Any]:
     name = name.strip()
     if not name:
         raise ValueError(f"hyperparameter override has no name: {text!r}")
-    return name, yaml.safe_load(value)
+    parsed = yaml.safe_load(value)
+    if isinstance(parsed, str) and _FLOAT_WITHOUT_DOT.fullmatch(parsed.strip()):
+        # PyYAML reads 1e-4 and 1.5e7 as strings; a user means the number
+        parsed = float(parsed)
+    return name, parsed
 
 
 def load_config(

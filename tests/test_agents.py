@@ -196,6 +196,12 @@ def test_config_layout_and_errors():
     with pytest.raises(ValueError, match="env_kwargs must not set"):
         load_config("ppo", overrides={"env_kwargs": {"action_mode": "direct"}})
     assert parse_override("policy_kwargs={net_arch: [8]}") == ("policy_kwargs", {"net_arch": [8]})
+    # YAML 1.1 reads these as strings (a float needs a dot and a signed exponent there); they are numbers
+    for text, value in (("1e-4", 1e-4), ("2e6", 2e6), ("1.5e7", 1.5e7), ("-3E+2", -300.0), ("1.0e-3", 1e-3)):
+        name, parsed = parse_override(f"learning_rate={text}")
+        assert name == "learning_rate" and isinstance(parsed, float) and parsed == value
+    assert parse_override("activation_fn=tanh") == ("activation_fn", "tanh")
+    assert parse_override("seed=e5") == ("seed", "e5")  # not a number: stays what YAML says
     with pytest.raises(ValueError, match="name=value"):
         parse_override("n_timesteps")
 
