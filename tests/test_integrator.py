@@ -15,7 +15,7 @@ import pytest
 from numba import njit
 
 from pneutele_gym.params import PneumaticParams
-from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period, spool_crossing
+from pneutele_gym.physics.integrator import EXT_COLS, ROW_COUNTS, WORK_ROWS, rk4_period, spool_crossing
 from pneutele_gym.physics.loads import time_loads
 from pneutele_gym.physics.plant import plant_rhs_at
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
@@ -52,8 +52,9 @@ def test_spool_crossing_matches_a_fine_numerical_solution_of_the_spool_ode():
 
 
 @njit
-def _rk4_unsplit(t0, x, u, par, scen, dt, n_sub, work):
-    """The textbook RK4 period without the split: the flow law's branch from the sign of each stage's x_v."""
+def _rk4_unsplit(t0, x, u, par, scen, dt, n_sub, work, stops=False):
+    """The textbook RK4 period without the split (and without the pressure limiter): the flow law's branch from the
+    sign of each stage's x_v."""
     h = dt / n_sub
     xt = work[4]
     for i in range(n_sub):
@@ -63,7 +64,7 @@ def _rk4_unsplit(t0, x, u, par, scen, dt, n_sub, work):
             for q in range(NX):
                 xt[q] = x[q] + (c * work[s - 1][q] if s > 0 else 0.0)
             a_t, h_t, r_t = time_loads(t + c, scen)
-            plant_rhs_at(xt, u, par, scen, a_t, h_t, r_t, 0.0, 0.0, False, work[s])
+            plant_rhs_at(xt, u, par, scen, a_t, h_t, r_t, 0.0, 0.0, stops, work[s])
         for q in range(NX):
             x[q] += h / 6.0 * (work[0][q] + 2.0 * work[1][q] + 2.0 * work[2][q] + work[3][q])
 
@@ -81,13 +82,13 @@ def _smooth_case():
     return real.packed, x, u
 
 
-def _period(scen, x0, u, n_sub, split=True):
+def _period(scen, x0, u, n_sub, split=True, stops=False, work=None):
     x = x0.copy()
-    work = np.zeros((WORK_ROWS, NX))
+    work = np.zeros((WORK_ROWS, NX)) if work is None else work
     if split:
-        rk4_period(0.0, x, u, PAR, scen, DT, n_sub, np.zeros((2 * n_sub + 1, EXT_COLS)), False, work)
+        rk4_period(0.0, x, u, PAR, scen, DT, n_sub, np.zeros((2 * n_sub + 1, EXT_COLS)), stops, work)
     else:
-        _rk4_unsplit(0.0, x, u, PAR, scen, DT, n_sub, work)
+        _rk4_unsplit(0.0, x, u, PAR, scen, DT, n_sub, work, stops)
     return x
 
 
@@ -150,3 +151,97 @@ def test_split_rk4_converges_at_fourth_order_across_a_step_of_the_operator_force
     # error of first order in h whose size depends on where the step falls among the stages, far above the split's
     err_u = [max(abs(_period(packed, x0, u, n, False)[q] - ref[q]) for q in (X_XM, X_VM)) for n in counts]
     assert all(eu > 100.0 * e for eu, e in zip(err_u, err, strict=True)), (err_u, err)
+
+
+def _near_source_case(v_s, u):
+    """Chamber 1 50 Pa below the supply, chamber 2 50 Pa above the atmosphere, the spool open toward the command's
+    side (so it does not cross zero), the piston mid-stroke at velocity ``v_s``: where the flux's square root
+    decides the pressures."""
+    x = np.zeros(NX)
+    x[X_XS], x[X_VS], x[X_XV] = 0.25, v_s, P.K_v * u
+    x[X_P1], x[X_P2] = (P.P_s - 50.0, P.P_a + 50.0) if u > 0 else (P.P_a + 50.0, P.P_s - 50.0)
+    x[X_XM], x[X_VM] = 0.25, 0.0
+    return PRESETS["free-space"].realize(np.random.default_rng(0), P, 1.0).packed, x
+
+
+def _bounds_of_the_exact_solution(x0, traj, u):
+    """Eqs. 5-8 with k = alpha gamma: P_i V_i^k changes only through the flux, toward P_src V_i^k. So over the
+    trajectory (rows: states at instants from x0 on) P_i V_i^k stays within [min(Pi_0, P_src min V_i^k),
+    max(Pi_0, P_src max V_i^k)]. Returns, per chamber, (lower, upper) bounds of P_i at the last instant."""
+    k = P.alpha * P.gamma
+    vols = np.stack([P.V0 + P.A * traj[:, X_XS], P.V0 + P.A * (P.L - traj[:, X_XS])])
+    v_start = np.array([P.V0 + P.A * x0[X_XS], P.V0 + P.A * (P.L - x0[X_XS])])
+    src = (P.P_s, P.P_a) if u > 0 else (P.P_a, P.P_s)
+    out = []
+    for i, col in enumerate((X_P1, X_P2)):
+        pi0 = x0[col] * v_start[i] ** k
+        lo = min(pi0, src[i] * np.min(vols[i]) ** k)
+        hi = max(pi0, src[i] * np.max(vols[i]) ** k)
+        out.append((lo / vols[i, -1] ** k, hi / vols[i, -1] ** k))
+    return out
+
+
+@pytest.mark.parametrize("v_s", [-0.3, 0.0, 0.3])
+@pytest.mark.parametrize("u", [4.0, -4.0])
+def test_the_fine_solution_obeys_the_bounds_the_pressure_limiter_projects_on(v_s, u):
+    # the comparison principle behind the limiter, checked on a fine solution (3000 substeps per period, sampled
+    # at 200 instants), from states where the pressures start 50 Pa from their sources
+    scen, x0 = _near_source_case(v_s, u)
+    x = x0.copy()
+    traj = [x0.copy()]
+    for k in range(200):
+        rk4_period(k * DT / 200, x, u, PAR, scen, DT / 200, 15, np.zeros((31, EXT_COLS)), False,
+                   np.zeros((WORK_ROWS, NX)))
+        traj.append(x.copy())
+    traj_a = np.array(traj)
+    for (lo, hi), col in zip(_bounds_of_the_exact_solution(x0, traj_a, u), (X_P1, X_P2), strict=True):
+        assert lo * (1 - 1e-12) <= x[col] <= hi * (1 + 1e-12)
+
+
+def test_the_limiter_keeps_a_pressure_from_rising_where_nothing_compresses_the_chamber():
+    # chamber 1 50 Pa above the supply it is connected to, the piston resting on the stop the pressures push it
+    # onto (the volumes are constant), the spool opening: the exact P1 falls to P_s, arrives in finite time (the
+    # flux vanishes like a square root) and stays. Textbook RK4 stalls short of P_s, at an offset that grows with
+    # the opening, so its P1 rises again: unphysical. The limited period never lets it rise or cross P_s, and ends
+    # closer to the fine solution.
+    scen, x0 = _near_source_case(0.0, 5.0)
+    x0[X_XS], x0[X_P1], x0[X_P2], x0[X_XV] = P.L, P.P_s + 50.0, P.P_a - 50.0, 2e-5
+    steps = 5
+    for n in (3, 4, 5):
+        plain, x, fine = x0.copy(), x0.copy(), x0.copy()
+        work = np.zeros((WORK_ROWS, NX))
+        plain_rise = 0.0
+        for i in range(steps * n):  # substep by substep, over 5 periods
+            before, before_plain = x[X_P1], plain[X_P1]
+            _rk4_unsplit(i * DT / n, plain, 5.0, PAR, scen, DT / n, 1, work, True)
+            rk4_period(i * DT / n, x, 5.0, PAR, scen, DT / n, 1, np.zeros((3, EXT_COLS)), True, work)
+            rk4_period(i * DT / n, fine, 5.0, PAR, scen, DT / n, 1000, np.zeros((2001, EXT_COLS)), True,
+                       np.zeros((WORK_ROWS, NX)))
+            plain_rise = max(plain_rise, plain[X_P1] - before_plain)
+            assert x[X_XS] == P.L and P.P_s <= x[X_P1] <= before
+        assert plain_rise > 0.01, (n, plain_rise)
+        assert work[ROW_COUNTS, 0] >= 1
+        assert P.P_s <= fine[X_P1] < P.P_s + 1e-3  # arrived
+        assert abs(x[X_P1] - fine[X_P1]) < abs(plain[X_P1] - fine[X_P1])
+
+
+def test_the_limiter_keeps_the_pistons_compression_beyond_the_supply():
+    # the piston driven into chamber 1 at 0.3 m/s while it is fed from the supply: over the first 0.5 ms the exact
+    # P1 rises above P_s (the orifice cannot vent it as fast), which is physics: the limited RK4 keeps it, to RK4's
+    # accuracy
+    scen, x0 = _near_source_case(-0.3, 4.0)
+
+    def run(n):
+        x = x0.copy()
+        work = np.zeros((WORK_ROWS, NX))
+        rk4_period(0.0, x, 4.0, PAR, scen, DT / 4, n, np.zeros((2 * n + 1, EXT_COLS)), False, work)
+        return x, work[ROW_COUNTS, 0]
+
+    ref = run(3000)[0]
+    assert ref[X_P1] > P.P_s + 100.0
+    for n in (1, 2, 3, 5):
+        x, limited = run(n)
+        plain = x0.copy()
+        _rk4_unsplit(0.0, plain, 4.0, PAR, scen, DT / 4, n, np.zeros((WORK_ROWS, NX)))
+        assert limited == 0 and x[X_P1] > P.P_s + 100.0
+        assert abs(x[X_P1] - plain[X_P1]) < 1e-6 and abs(x[X_P1] - ref[X_P1]) < 2.0

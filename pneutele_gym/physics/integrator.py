@@ -3,8 +3,10 @@
 ``n_sub`` classical RK4 substeps of ``dt / n_sub`` advance the plant; the end stops are projected after
 every substep (see :mod:`pneutele_gym.physics.plant`). A substep that contains the spool's zero crossing (known in
 closed form under the held command) or a step of the scenario's time profiles is split there, so that every RK4
-step integrates a smooth piece (:func:`rk4_period`). The default ``n_sub`` comes from the convergence study and
-the physical invariants in docs/numerics.md (``scripts/convergence_study.py``).
+step integrates a smooth piece (:func:`rk4_period`). After every RK4 step the chamber pressures are kept within
+bounds that the exact solution obeys (:func:`limit_pressures`), which removes RK4's excursions at the flux's square
+root where a chamber reaches the pressure it is fed from or vents to. The default ``n_sub`` comes from the
+convergence study and the physical invariants in docs/numerics.md (``scripts/convergence_study.py``).
 """
 
 from __future__ import annotations
@@ -14,13 +16,13 @@ import math
 import numpy as np
 from numba import njit
 
-from pneutele_gym.params import P_K_v, P_tau
+from pneutele_gym.params import P_A, P_L, P_V0, P_alpha, P_gamma, P_K_v, P_P_a, P_P_s, P_tau
 from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_side
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
-from pneutele_gym.physics.state import NX, X_XV
+from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS, X_XV
 
-DEFAULT_SUBSTEPS = 9  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
+DEFAULT_SUBSTEPS = 5  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
 #: the negative real axis and about 2.8 on the imaginary one; at 1 it damps a decaying mode by 0.375 per substep
 #: instead of exp(-1) = 0.368 and turns an oscillation by 1 rad with an amplitude error of 0.1 %.
@@ -31,9 +33,11 @@ MAX_SUBSTEPS = 500
 #: caller's extra F_h and F_ext samples, then the scenario's profiles A(t), H(t), R(t) (filled by the integrator).
 EXT_FH, EXT_FE, EXT_A, EXT_H, EXT_R = 0, 1, 2, 3, 4
 EXT_COLS = 5
-#: Rows of the integrator's scratch ``work`` (NX columns): the four RK4 slopes, the stage state, and three rows of
-#: time samples (columns as ``ext``) at the off-grid stage times of a substep split at the spool's crossing.
-WORK_ROWS = 8
+#: Rows of the integrator's scratch ``work`` (NX columns): the four RK4 slopes, the stage state, three rows of
+#: time samples (columns as ``ext``) at the off-grid stage times of a substep split at the spool's crossing, and
+#: the row of counts (:data:`ROW_COUNTS`).
+WORK_ROWS = 9
+ROW_COUNTS = 8  #: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds
 assert NX >= EXT_COLS  # a scratch row holds one row of time samples
 
 
@@ -142,6 +146,83 @@ def _spool_forward(x_v0, u_volts, par, s) -> bool:
     return xv > 0.0 or (xv == 0.0 and target >= 0.0)
 
 
+@njit(cache=True, inline="always")
+def _pressure_bound(p, p0, src, v_start, v_end, v_far, k, upper) -> float:
+    """The pressure ``p`` at the end of an RK4 piece, moved onto the bound the exact solution obeys if it lies
+    beyond it (:func:`limit_pressures`); ``upper`` selects the side. ``v_far`` is the chamber's largest
+    (``upper``) or smallest volume over the piece. Returns ``p`` itself when it is within the bound."""
+    if upper:
+        # p(t1) <= max(p0 (v_start / v_end)^k, src (v_far / v_end)^k); cheap acceptance first, by Bernoulli's
+        # inequality r^k >= 1 + k (r - 1) (k >= 1): p <= src, or p v_end <= p0 (v_end + k (v_start - v_end))
+        if p <= src or p * v_end <= p0 * (v_end + k * (v_start - v_end)):
+            return p
+        bound = max(p0 * (v_start / v_end) ** k, src * (v_far / v_end) ** k)
+        return bound if p > bound else p
+    # p(t1) >= min(p0 (v_start / v_end)^k, src (v_far / v_end)^k); accept p >= src, or p >= p0 / (1 + k (1/r - 1))
+    # >= p0 r^k (Bernoulli's inequality for 1 / r)
+    den = v_start + k * (v_end - v_start)
+    if p >= src or (den > 0.0 and p * den >= p0 * v_start):
+        return p
+    bound = min(p0 * (v_start / v_end) ** k, src * (v_far / v_end) ** k)
+    return bound if p < bound else p
+
+
+@njit(cache=True, inline="always")
+def limit_pressures(x, xs0, vs0, p10, p20, hp, forward, par) -> bool:
+    """Keep both chamber pressures of ``x`` (the state at the end of an RK4 piece of length ``hp`` that started
+    at x_s = ``xs0``, xdot_s = ``vs0``, P1 = ``p10``, P2 = ``p20``, integrated on the valve branch ``forward``)
+    within the bounds the exact solution obeys; True if one was moved.
+
+    With k = alpha gamma, eqs. 5-8 give d(P_i V_i^k)/dt = +-gamma R T V_i^(k-1) mdot_i: the piston's work
+    changes P_i only along the polytrope P V^k = const, and the orifice flow changes Pi_i = P_i V_i^k toward
+    P_src V_i^k, where P_src is the pressure the chamber is fed from or vents to on this branch (eq. 10 with the
+    spool on the branch's side; its flux is zero at P_src and changes sign there). So Pi_i never leaves
+    [min(Pi_i(t0), min_t P_src V_i(t)^k), max(Pi_i(t0), max_t P_src V_i(t)^k)] over the piece, and P_i(t1) lies
+    within these bounds divided by V_i(t1)^k. Where RK4 steps across P_src, at which the flux goes to zero like a
+    square root, it can overshoot beyond them (by O(h^2)); the pressure is then put on the bound, which moves it
+    toward the exact value (never away: the exact value lies within the bound). The piston's own compression or
+    expansion (beyond [P_a, P_s] when it is faster than the orifice) is within the bounds and is never touched.
+    The volumes over the piece come from the piece's ends and, where xdot_s changes sign within it, the extremum
+    of x_s under constant acceleration.
+    """
+    k = par[P_alpha] * par[P_gamma]
+    a = par[P_A]
+    v0 = par[P_V0]
+    length = par[P_L]
+    xs1 = x[X_XS]
+    vs1 = x[X_VS]
+    x_hi = max(xs0, xs1)
+    x_lo = min(xs0, xs1)
+    if vs0 * vs1 < 0.0:  # x_s has an extremum inside the piece: where constant acceleration puts it
+        dv = vs0 - vs1
+        ext = max(xs0 + 0.5 * hp * vs0 * vs0 / dv, xs1 + 0.5 * hp * vs1 * vs1 / dv) if vs0 > 0.0 else min(
+            xs0 + 0.5 * hp * vs0 * vs0 / dv, xs1 + 0.5 * hp * vs1 * vs1 / dv)
+        x_hi = max(x_hi, ext)
+        x_lo = min(x_lo, ext)
+    p_s = par[P_P_s]
+    p_a = par[P_P_a]
+    src1 = p_s if forward else p_a
+    src2 = p_a if forward else p_s
+    moved = False
+    # chamber 1: V1 = V0 + A x_s
+    p1 = x[X_P1]
+    vst = v0 + a * xs0
+    ven = v0 + a * xs1
+    q = _pressure_bound(p1, p10, src1, vst, ven, v0 + a * (x_hi if p1 > src1 else x_lo), k, p1 > src1)
+    if q != p1:
+        x[X_P1] = q
+        moved = True
+    # chamber 2: V2 = V0 + A (L - x_s)
+    p2 = x[X_P2]
+    vst = v0 + a * (length - xs0)
+    ven = v0 + a * (length - xs1)
+    q = _pressure_bound(p2, p20, src2, vst, ven, v0 + a * (length - (x_lo if p2 > src2 else x_hi)), k, p2 > src2)
+    if q != p2:
+        x[X_P2] = q
+        moved = True
+    return moved
+
+
 @compiled
 def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
@@ -161,8 +242,10 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     * the steps of the scenario's time profiles (a step operator's jumps): the piece that ends on a step sees the
       profile's limit from the left at its end, the next one the value after the step.
 
-    The end stops are projected after every piece. Nothing else is split: contact onset, LuGre's |v| and the flux's
-    square root at equal pressures stay inside the substeps.
+    After every piece the chamber pressures are kept within the bounds the exact solution obeys
+    (:func:`limit_pressures`; the pieces where one was moved are counted in ``work[ROW_COUNTS, 0]``, which this
+    function adds to and never resets), then the end stops are projected. Nothing else is split: contact onset,
+    LuGre's |v| and the flux's square root at equal pressures stay inside the substeps.
     """
     h = dt / n_sub
     half = 0.5 * h
@@ -184,7 +267,10 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
         step = next_step_time(scen, lo, hi) if has_steps else math.inf
         if brk == math.inf and step == math.inf:  # a smooth substep: the stage rows of the table
             forward = fwd0 if t_c >= hi - cut else not fwd0
+            xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
             _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
+            if limit_pressures(x, xs0, vs0, p10, p20, h, forward, par):
+                work[ROW_COUNTS, 0] += 1.0
             if stops and project_stops(x, par):
                 hits += 1
             continue
@@ -203,10 +289,13 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
             else:
                 _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
                 end_rows, end_i = work, 7
+            xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
             if a == lo:
                 _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
             else:
                 _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
+            if limit_pressures(x, xs0, vs0, p10, p20, b - a, forward, par):
+                work[ROW_COUNTS, 0] += 1.0
             if stops and project_stops(x, par):
                 hit = True
             if b == hi:
@@ -234,7 +323,7 @@ def simulate_commands(x0, u_seq, par, scen, dt, n_sub, stops):
     x = x0.copy()
     out[0] = x
     ext = np.zeros((2 * n_sub + 1, EXT_COLS))
-    work = np.empty((WORK_ROWS, NX))
+    work = np.zeros((WORK_ROWS, NX))
     for k in range(n):
         rk4_period(k * dt, x, u_seq[k], par, scen, dt, n_sub, ext, stops, work)
         out[k + 1] = x
