@@ -8,7 +8,7 @@ from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 
 @pytest.fixture(scope="module")
 def rows():
-    # human-force has the largest error of the full 10 s study; 2 s keeps the test fast
+    # human-force has the largest error at the default (4) in the full 10 s study on seed 0; 2 s keeps the test fast
     coarse, default = convergence_rows("human-force", seconds=2.0, counts=(2, DEFAULT_SUBSTEPS))
     return coarse, default
 

@@ -245,3 +245,25 @@ def test_the_limiter_keeps_the_pistons_compression_beyond_the_supply():
         _rk4_unsplit(0.0, plain, 4.0, PAR, scen, DT / 4, n, np.zeros((WORK_ROWS, NX)))
         assert limited == 0 and x[X_P1] > P.P_s + 100.0
         assert abs(x[X_P1] - plain[X_P1]) < 1e-6 and abs(x[X_P1] - ref[X_P1]) < 2.0
+
+
+def test_split_rk4_converges_at_fourth_order_across_a_velocity_reversal():
+    # the piston moving into chamber 1 at 5 cm/s against 1 bar of pressure difference: it stops and reverses about
+    # 1 ms into the period, where LuGre's |v| (eq. 4) puts a kink into the piston's equation. The spool does not
+    # cross zero (command and spool of one sign) and the orifices stay subsonic, so the reversal is the only break.
+    scen, x0, _ = _smooth_case()
+    x0[X_VS] = -0.05
+    u = 2.0
+    assert spool_crossing(x0[X_XV], u, PAR) == math.inf
+    ref = _period(scen, x0, u, 3000)
+    assert ref[X_VS] > 0.0
+    counts = [2, 4, 8, 16]
+    err = [max(abs(_period(scen, x0, u, n)[X_XS] - ref[X_XS]) * 1e4, abs(_period(scen, x0, u, n)[X_VS] - ref[X_VS]))
+           for n in counts]
+    assert min(_orders(err, counts)) > 3.5, (err, _orders(err, counts))
+    # the textbook period steps across the kink: an error whose size depends on where the reversal falls among
+    # the stages, far above the split's
+    err_u = [max(abs(_period(scen, x0, u, n, False)[X_XS] - ref[X_XS]) * 1e4,
+                 abs(_period(scen, x0, u, n, False)[X_VS] - ref[X_VS])) for n in counts]
+    assert _orders([err_u[1], err_u[3]], [4, 16])[0] < 3.0, (err_u, err)
+    assert err_u[2] > 5.0 * err[2] and err_u[3] > 5.0 * err[3], (err_u, err)

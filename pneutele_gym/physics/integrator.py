@@ -2,11 +2,12 @@
 
 ``n_sub`` classical RK4 substeps of ``dt / n_sub`` advance the plant; the end stops are projected after
 every substep (see :mod:`pneutele_gym.physics.plant`). A substep that contains the spool's zero crossing (known in
-closed form under the held command) or a step of the scenario's time profiles is split there, so that every RK4
-step integrates a smooth piece (:func:`rk4_period`). After every RK4 step the chamber pressures are kept within
-bounds that the exact solution obeys (:func:`limit_pressures`), which removes RK4's excursions at the flux's square
-root where a chamber reaches the pressure it is fed from or vents to. The default ``n_sub`` comes from the
-convergence study and the physical invariants in docs/numerics.md (``scripts/convergence_study.py``).
+closed form under the held command), a step of the scenario's time profiles or a reversal of the piston's velocity
+is split there, so that every RK4 step integrates a smooth piece (:func:`rk4_period`). After every RK4 step the
+chamber pressures are kept within bounds that the exact solution obeys (:func:`limit_pressures`), which removes
+RK4's excursions at the flux's square root where a chamber reaches the pressure it is fed from or vents to. The
+default ``n_sub`` comes from the convergence study and the physical invariants in docs/numerics.md
+(``scripts/convergence_study.py``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_s
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS, X_XV
 
-DEFAULT_SUBSTEPS = 5  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
+DEFAULT_SUBSTEPS = 4  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
 #: the negative real axis and about 2.8 on the imaginary one; at 1 it damps a decaying mode by 0.375 per substep
 #: instead of exp(-1) = 0.368 and turns an oscillation by 1 rad with an amplitude error of 0.1 %.
@@ -36,8 +37,9 @@ EXT_COLS = 5
 #: Rows of the integrator's scratch ``work`` (NX columns): the four RK4 slopes, the stage state, three rows of
 #: time samples (columns as ``ext``) at the off-grid stage times of a substep split at the spool's crossing, and
 #: the row of counts (:data:`ROW_COUNTS`).
-WORK_ROWS = 9
+WORK_ROWS = 10
 ROW_COUNTS = 8  #: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds
+ROW_SAVED = 9  #: row of ``work`` holding the state at a substep's start, to redo it split at a velocity reversal
 assert NX >= EXT_COLS  # a scratch row holds one row of time samples
 
 
@@ -242,10 +244,15 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     * the steps of the scenario's time profiles (a step operator's jumps): the piece that ends on a step sees the
       profile's limit from the left at its end, the next one the value after the step.
 
+    A third is found after the fact: where the piston's velocity changes sign over a substep that has neither
+    (LuGre's |v| puts a kink into eqs. 2 and 4 there), the substep is integrated again from its start in two
+    pieces, split where the linear interpolation of xdot_s between the substep's ends is zero.
+
     After every piece the chamber pressures are kept within the bounds the exact solution obeys
     (:func:`limit_pressures`; the pieces where one was moved are counted in ``work[ROW_COUNTS, 0]``, which this
     function adds to and never resets), then the end stops are projected. Nothing else is split: contact onset,
-    LuGre's |v| and the flux's square root at equal pressures stay inside the substeps.
+    LuGre's |v| inside a substep already split, and the flux's square root at equal pressures stay inside the
+    substeps.
     """
     h = dt / n_sub
     half = 0.5 * h
@@ -265,20 +272,32 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
         hi = t0 + (j + 2) * half
         brk = t_c if lo + cut < t_c < hi - cut else math.inf
         step = next_step_time(scen, lo, hi) if has_steps else math.inf
+        t_rev = math.inf
         if brk == math.inf and step == math.inf:  # a smooth substep: the stage rows of the table
             forward = fwd0 if t_c >= hi - cut else not fwd0
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
+            saved = work[ROW_SAVED]
+            for q in range(NX):
+                saved[q] = x[q]
             _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
-            if limit_pressures(x, xs0, vs0, p10, p20, h, forward, par):
-                work[ROW_COUNTS, 0] += 1.0
-            if stops and project_stops(x, par):
-                hits += 1
-            continue
+            vs1 = x[X_VS]
+            if not vs0 * vs1 < 0.0:
+                if limit_pressures(x, xs0, vs0, p10, p20, h, forward, par):
+                    work[ROW_COUNTS, 0] += 1.0
+                if stops and project_stops(x, par):
+                    hits += 1
+                continue
+            # the piston's velocity changed sign: LuGre's |v| has a kink there. Redo the substep in two pieces,
+            # split where the velocity's linear interpolation between the substep's ends is zero
+            t_rev = lo + h * vs0 / (vs0 - vs1)
+            for q in range(NX):
+                x[q] = saved[q]
         # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end
         a = lo
         hit = False
         while True:
-            b = min(t_c if a + cut < t_c < hi - cut else math.inf, next_step_time(scen, a, hi))
+            b = min(t_c if a + cut < t_c < hi - cut else math.inf, next_step_time(scen, a, hi),
+                    t_rev if a + cut < t_rev < hi - cut else math.inf)
             on_step = b < math.inf and next_step_time(scen, a, b) == b
             if b >= hi - cut:
                 b = hi
@@ -302,7 +321,7 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
                 break
             if on_step:  # the next piece starts after the step
                 _off_grid_row(lo, h, b, False, scen, ext, j, work[5])
-            else:  # at the spool's crossing the profiles are continuous
+            else:  # at the spool's crossing or a velocity reversal the profiles are continuous
                 for c in range(EXT_COLS):
                     work[5, c] = work[7, c]
             a = b
