@@ -35,8 +35,8 @@ MAX_SUBSTEPS = 500
 EXT_FH, EXT_FE, EXT_A, EXT_H, EXT_R = 0, 1, 2, 3, 4
 EXT_COLS = 5
 #: Rows of the integrator's scratch ``work`` (NX columns): the four RK4 slopes, the stage state, three rows of
-#: time samples (columns as ``ext``) at the off-grid stage times of a substep split at the spool's crossing, and
-#: the row of counts (:data:`ROW_COUNTS`).
+#: time samples (columns as ``ext``) at the off-grid stage times of a split substep, the row of counts
+#: (:data:`ROW_COUNTS`) and the saved state (:data:`ROW_SAVED`).
 WORK_ROWS = 10
 ROW_COUNTS = 8  #: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds
 ROW_SAVED = 9  #: row of ``work`` holding the state at a substep's start, to redo it split at a velocity reversal
