@@ -7,6 +7,11 @@ comparison is exact (``np.array_equal``), which is well within "floating-point t
 
 from __future__ import annotations
 
+import ast
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -275,3 +280,20 @@ def test_vector_actions_follow_the_single_env_rules():
         with pytest.raises(exc, match="actions"):
             env.step(bad)
     env.step([0, 1])  # integers are real numbers
+
+
+@pytest.mark.parametrize("torch_first", [False, True])
+def test_threading_layer_preference_follows_torch(torch_first):
+    """Without torch loaded, OpenMP comes before numba's workqueue layer (its fixed shares left one thread idle for
+    15-40 % of a 4096-copy step); with torch imported first (training), workqueue comes first (OpenMP's threads
+    would spin in torch's runtime); a layer the user names is left alone."""
+    code = ("import sys\n" + ("import torch\n" if torch_first else "")
+            + "import pneutele_gym.envs.vector_env\nfrom numba import config\nprint(config.THREADING_LAYER_PRIORITY)\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING_LAYER")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    order = ast.literal_eval(out.strip())
+    first, second = ("workqueue", "omp") if torch_first else ("omp", "workqueue")
+    assert order.index("tbb") == 0 and order.index(first) < order.index(second)
+    env["NUMBA_THREADING_LAYER"] = "workqueue"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    assert ast.literal_eval(out.strip()) == ["tbb", "omp", "workqueue"]  # numba's own default, untouched

@@ -9,6 +9,7 @@ N single environments seeded ``seed, seed + 1, ..., seed + N - 1`` (gymnasium's 
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import time
 from typing import Any, NamedTuple
@@ -49,10 +50,14 @@ THREAD_MODES = ("auto", True, False)
 # numba's default threading layer here is OpenMP (tbb is not installed). OpenMP threads busy-wait between
 # parallel regions, and torch, imported first by stable-baselines3, loads its own OpenMP runtime that numba then
 # shares: on a machine whose cores are busy, one parallel step then cost 0.1 to 6 ms of spinning. numba's own
-# workqueue layer sleeps instead (tens of microseconds per step). Unless the user chose a layer, prefer tbb (if
-# installed), then workqueue. The layer is fixed at numba's first parallel launch in the process.
+# workqueue layer sleeps instead (tens of microseconds per step), but it hands each thread one fixed share and a
+# thread woken late leaves the other waiting: at N = 4096 under random actions its threads were busy 1.2-1.85 of
+# 2 (CPU time / wall time), OpenMP's 1.98-2.0 (about 1.3x the env-steps per wall second). Unless the user chose
+# a layer: with torch already imported (training), prefer tbb (if installed), then workqueue; without it, tbb,
+# then OpenMP. The layer is fixed at numba's first parallel launch in the process.
 if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
-    setattr(config, "THREADING_LAYER_PRIORITY", ["tbb", "workqueue", "omp"])  # noqa: B010 (not in the stubs)
+    _LAYERS = ["tbb", "workqueue", "omp"] if "torch" in sys.modules else ["tbb", "omp", "workqueue"]
+    setattr(config, "THREADING_LAYER_PRIORITY", _LAYERS)  # noqa: B010 (not in the stubs)
 #: numba's workqueue threading layer aborts the process when two Python threads enter a parallel region at once
 #: ("Concurrent access"); every parallel launch of this module holds this lock, so two threads stepping vector
 #: envs take turns in the parallel kernel instead (each launch already uses every core).
@@ -409,14 +414,12 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         if n_active < PARALLEL_MIN_COPIES or self._threads is False:
             self._step_fns[vector_step_serial](*args)
         elif self._threads is True:
-            with _PARALLEL_LOCK:
-                self._step_fns[vector_step](*args)
+            self._step_in_threads(args)
         else:
             parallel = self._pick_threads()
             t0 = time.perf_counter()
             if parallel:
-                with _PARALLEL_LOCK:
-                    self._step_fns[vector_step](*args)
+                self._step_in_threads(args)
             else:
                 self._step_fns[vector_step_serial](*args)
             times = self._timings[parallel]
@@ -440,6 +443,11 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self.template.close()
 
     # ------------------------------------------------------------------ helpers
+    def _step_in_threads(self, args: tuple[Any, ...]) -> None:
+        """The threaded kernel (one launch at a time in the process: ``_PARALLEL_LOCK``)."""
+        with _PARALLEL_LOCK:
+            self._step_fns[vector_step](*args)
+
     def _pick_threads(self) -> bool:
         """For ``threads="auto"``: True to run this step in numba's threads, False in the calling thread (each way
         is timed for its first calls, then the faster one runs, the other timed again now and then)."""
