@@ -25,8 +25,9 @@ from pneutele_gym.scenarios import PRESETS
 #: momentum squeezes the small dead volume. The directional check in check_episode is the physical invariant.
 P_LOW_FACTOR, P_HIGH_FACTOR = 0.2, 3.0
 #: numerical tolerance, relative to the source pressure: RK4 steps across the square-root singularity of the flow
-#: law at equal pressures (a chamber resting at its source pressure) hover just past it. Measured: 0.17 Pa with
-#: Table 1, 1.05 Pa at the small-dead-volume corner of PARAM_RANGES (V0 = 0.8e-4 m^3, P_s = 4 bar).
+#: law at equal pressures (a chamber resting at its source pressure) could hover just past it (0.17 Pa with Table 1,
+#: 1.05 Pa at the small-dead-volume corner V0 = 0.8e-4 m^3, P_s = 4 bar, at the 15 substeps of the first release);
+#: the integrator now keeps each pressure within the bounds the exact solution obeys (docs/numerics.md).
 PRESSURE_NUMERICAL_TOL = 1.0e-5
 
 #: documented ranges of randomized parameters (docs/robustness.md)
