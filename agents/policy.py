@@ -22,7 +22,6 @@ import pickle
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
@@ -34,6 +33,7 @@ from pneutele_gym.policies import (
     SB3_VECNORM_FILE,
     WEIGHTS_FILE,
     LoadedPolicy,
+    TrustedSB3Policy,
     load_policy,
     read_config,
 )
@@ -72,8 +72,10 @@ def is_run(folder: Path) -> bool:
     return (folder / CONFIG_FILE).is_file() and ((folder / WEIGHTS_FILE).is_file() or (folder / MODEL_FILE).is_file())
 
 
-class LearnedPolicy:
-    """An SB3 model in memory behind the ``predict(obs, deterministic=True)`` interface of ``SMCPolicy``.
+class LearnedPolicy(TrustedSB3Policy):
+    """An SB3 model in memory (with its ``VecNormalize``) behind the interface of the loaded policies
+    (:class:`pneutele_gym.policies.TrustedSB3Policy`, whose ``predict`` it is: raw observations in, the frozen
+    statistics applied, the model's action out), e.g. for training's validation.
 
     Args:
         model: the SB3 model.
@@ -90,35 +92,13 @@ class LearnedPolicy:
         env_kwargs: dict[str, Any] | None = None,
         name: str = "learned",
     ) -> None:
-        self.model = model
-        self.normalizer = normalizer
-        self.env_kwargs = dict(env_kwargs or {})
-        self.name = name
+        super().__init__(model, normalizer, dict(env_kwargs or {}), type(model).__name__.lower(), name,
+                         Path("<in memory>"))
 
     @property
-    def action_mode(self) -> str:
-        return str(self.env_kwargs.get("action_mode", "residual"))
-
-    def eval_env_kwargs(self) -> dict[str, Any]:
-        """The options an evaluation environment needs to apply this policy's actions as in training."""
-        keep = ("action_mode", "residual_scale", "params", "gains", "substeps")
-        return {k: v for k, v in self.env_kwargs.items() if k in keep}
-
-    def normalize(self, observation: np.ndarray) -> np.ndarray:
-        obs = np.asarray(observation, dtype=np.float32)
-        if self.normalizer is None:
-            return obs
-        return np.asarray(self.normalizer.normalize_obs(obs), dtype=np.float32)
-
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """The model's action for a raw observation of shape (15,) or (n, 15)."""
-        return self.model.predict(self.normalize(observation), state, episode_start, deterministic)
+    def normalizer(self) -> VecNormalize | None:
+        """The frozen ``VecNormalize`` (None for raw observations)."""
+        return self.vecnormalize
 
     @staticmethod
     def load(path: str | Path, algo: str | None = None, name: str | None = None,
