@@ -115,11 +115,12 @@ def hyperparams_path(algo: str, directory: Path | None = None) -> Path:
 
 #: a number in exponent notation that YAML 1.1 leaves a string (its floats need a dot and a signed exponent:
 #: ``1e-4``, ``2e6``, ``1.5e7``)
-_FLOAT_WITHOUT_DOT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+")
+_EXPONENT_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+")
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """``name=value`` with the value read as YAML (``n_timesteps=2000``, ``policy_kwargs={net_arch: [8]}``)."""
+    """``name=value`` with the value read as YAML (``n_timesteps=2000``, ``policy_kwargs={net_arch: [8]}``), a number
+    in exponent notation (``1e-4``, ``1.5e7``) as a float."""
     if "=" not in text:
         raise ValueError(f"hyperparameter override must look like name=value, got {text!r}")
     name, value = text.split("=", 1)
@@ -127,7 +128,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not name:
         raise ValueError(f"hyperparameter override has no name: {text!r}")
     parsed = yaml.safe_load(value)
-    if isinstance(parsed, str) and _FLOAT_WITHOUT_DOT.fullmatch(parsed.strip()):
+    if isinstance(parsed, str) and _EXPONENT_FLOAT.fullmatch(parsed.strip()):
         # PyYAML reads 1e-4 and 1.5e7 as strings; a user means the number
         parsed = float(parsed)
     return name, parsed
