@@ -34,6 +34,7 @@ import argparse
 import contextlib
 import io
 import json
+import math
 import os
 import platform
 import subprocess
@@ -154,14 +155,57 @@ def step_breakdown(num_envs: int, seconds: float) -> dict[str, float]:
         "kernel_serial": lambda j: base._step_fns[vector_step_serial](*args),
     }
     best = dict.fromkeys(calls, float("inf"))
+    best_wall = dict.fromkeys(calls, float("inf"))
     for _ in range(5):  # interleaved rounds, so that a change of the machine's load hits all three alike
         for name, call in calls.items():
-            n, c0 = 0, time.process_time()
+            n, c0, w0 = 0, time.process_time(), time.perf_counter()
             while n < 3 or time.process_time() - c0 < seconds / 10:
                 call(n)
                 n += 1
             best[name] = min(best[name], (time.process_time() - c0) / n)
-    return {name + "_cpu_us": v * 1e6 for name, v in best.items()}
+            best_wall[name] = min(best_wall[name], (time.perf_counter() - w0) / n)
+    out = {name + "_cpu_us": v * 1e6 for name, v in best.items()}
+    out.update({name + "_wall_us": v * 1e6 for name, v in best_wall.items()})
+    return out
+
+
+def thread_scaling(seconds: float) -> dict[str, float]:
+    """How much two of numba's threads give over one on this machine for independent floating-point work (a
+    chain of square roots, exponentials and divisions per element, nothing shared): wall time in one thread over
+    wall time in all threads, best of 3 rounds each. Virtual CPUs that share a physical core, or a busy host,
+    give less than the number of threads; the vector env's kernel cannot scale better than this."""
+    from numba import get_num_threads, njit, prange, set_num_threads
+
+    @njit(parallel=True, cache=False)
+    def work(a, reps, out):  # pragma: no cover (compiled)
+        for i in prange(a.shape[0]):
+            x = a[i]
+            for _ in range(reps):
+                x = math.sqrt(x + 1.0) + math.exp(-x) / (x + 0.5)
+            out[i] = x
+
+    a = np.linspace(0.0, 1.0, 4096)
+    out = np.empty_like(a)
+    work(a, 1, out)
+    threads = get_num_threads()
+    reps = 10
+    while True:  # a size that takes at least 20 ms in all threads (launch costs negligible)
+        w0 = time.perf_counter()
+        work(a, reps, out)
+        if time.perf_counter() - w0 > 0.02 or reps > 10**6:
+            break
+        reps *= 4
+    best = {1: float("inf"), threads: float("inf")}
+    try:
+        for _ in range(3):
+            for nt in best:
+                set_num_threads(nt)
+                w0 = time.perf_counter()
+                work(a, reps, out)
+                best[nt] = min(best[nt], time.perf_counter() - w0)
+    finally:
+        set_num_threads(threads)
+    return {"threads": float(threads), "speedup": best[1] / best[threads]}
 
 
 def ppo_rates(steps: int, rollout: int) -> list[dict[str, Any]]:
@@ -289,8 +333,6 @@ def busy_fractions(before: list[int] | None, after: list[int] | None) -> dict[st
 def unit_costs() -> dict[str, float]:
     """Nanoseconds of throughput per scalar operation on this machine (8 independent chains, so that latency
     hides): division, square root, exp, sin and cos of one angle (what a harmonic costs), tanh."""
-    import math
-
     from numba import njit
 
     def chains(op: Callable[[float], float]) -> Callable[[int], float]:
@@ -435,6 +477,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     units = unit_costs()
     model = cost_model(256, units)
+    scaling = thread_scaling(args.seconds)
     ppo: list[dict[str, Any]] = []
     tangent: dict[str, Any] = {}
     if not args.no_training:  # last: torch is imported here
@@ -489,6 +532,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"vector step at N={VECTOR_SIZES[-1]}: {b['step_cpu_us']:,.0f} us of CPU per call, the compiled kernel alone "
           f"{b['kernel_cpu_us']:,.0f} us in {threads} threads, {b['kernel_serial_cpu_us']:,.0f} us in one; the Python "
           f"side (action checks, bounds, info dict) {side_txt}")
+    side_wall = b["step_wall_us"] - b["kernel_wall_us"]
+    print(f"  in wall time: step {b['step_wall_us']:,.0f} us, kernel {b['kernel_wall_us']:,.0f} us in {threads} "
+          f"threads, {b['kernel_serial_wall_us']:,.0f} us in one "
+          f"({b['kernel_serial_wall_us'] / b['kernel_wall_us']:.2f}x from {threads} threads), the rest of the step "
+          f"{side_wall:,.0f} us; independent arithmetic on this machine: {scaling['speedup']:.2f}x from "
+          f"{scaling['threads']:.0f} threads")
     for i, c in enumerate(cached):
         print(f"fresh process {i + 1}: import + first step {c['single_first_step_s']:.2f} s (single), "
               f"{c['vector_first_step_s']:.2f} s (+ vector env, N=16; {c['vector_first_step_cpu_s']:.2f} s CPU); "
@@ -513,6 +562,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result = {
         "machine": info, "rates": {k: asdict(v) for k, v in rates.items()}, "ratios": ratios, "smc": smc,
         "vector_reset": reset, "vector_step_breakdown": breakdown, "vector_reset_us_per_copy": reset_us,
+        "thread_scaling": scaling,
         "fresh_processes": cached, "ppo": ppo,
         "tangent_path": tangent, "seconds": args.seconds,
         "repeats": args.repeats, "machine_load_while_measuring": load, "unit_costs_ns": units, "cost_model": model,
