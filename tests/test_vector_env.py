@@ -19,6 +19,7 @@ from gymnasium.vector import AutoresetMode
 
 import pneutele_gym  # noqa: F401
 from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv, pcg64_seed_state
+from pneutele_gym.physics.state import X_P1, X_P2
 from pneutele_gym.scenarios import PRESETS, FunctionForce, FunctionOperator, Scenario, Spring
 
 SHORT = 0.03  # [s] 15 steps: several autoresets in a short test
@@ -225,6 +226,50 @@ def test_state_leaving_the_physical_range_names_the_copy():
     venv.buffers.x[1, 7] = 1.0e3  # master velocity [m/s] of copy 1: the master leaves every physical range
     with pytest.raises(FloatingPointError, match=r"copy 1: observation '\w+' = .* left its bound"):
         venv.step(np.zeros((2, 1), np.float32))
+
+
+@pytest.mark.parametrize(
+    ("buffer", "copy", "column", "value", "message"),
+    [
+        # a chamber far below vacuum: one period of flow does not bring it back above 0, the observation stays in
+        # its bounds, so only the guard catches it
+        ("x", 2, X_P2, -1.0e5, r"(?s)copy 2: a chamber pressure became <= 0 .* the integrator did not resolve"),
+        ("x", 1, X_P1, -1.0e5, r"copy 1: a chamber pressure became <= 0"),
+        # a previous command of 1e200 V: (du / 1 V)^2 overflows, the reward is -inf
+        ("ctl", 1, 2, 1.0e200, r"copy 1: .* the reward is not finite .*reward np.float64\(-inf\)"),
+    ],
+)
+def test_unphysical_state_names_the_copy(buffer, copy, column, value, message):
+    venv = make_vec(3, scenario="free-space", episode_seconds=SHORT)
+    venv.reset(seed=0)
+    getattr(venv.buffers, buffer)[copy, column] = value
+    with pytest.raises(FloatingPointError, match=message):
+        venv.step(np.zeros((3, 1), np.float32))
+
+
+def test_returned_arrays_belong_to_the_caller():
+    """Every array reset and step return is the caller's: later steps and resets leave it as it was, it shares no
+    memory with the env's buffers or with another returned array, and each ``_key`` mask is its own array."""
+    n = 3
+    venv = make_vec(n, scenario="mixed", episode_seconds=SHORT)
+    obs, info = venv.reset(seed=0)
+    kept = [obs, *info.values()]
+    for _ in range(2):
+        out = venv.step(np.full((n, 1), 0.5, np.float32))
+        kept += [*out[:4], *out[4].values()]
+    saved = [a.copy() for a in kept]
+    for _ in range(20):  # across an autoreset (an episode is 15 steps), then a masked reset
+        venv.step(np.full((n, 1), -0.5, np.float32))
+    venv.reset(options={"reset_mask": np.array([True, False, True])})
+    assert all(np.array_equal(a, b) for a, b in zip(kept, saved, strict=True))
+    internal = [*venv.buffers, *venv.drives]
+    for j, a in enumerate(kept):
+        assert a.flags.writeable
+        assert not any(np.shares_memory(a, b) for b in internal + kept[j + 1:] if b is not a)
+    masks = [v for k, v in info.items() if k.startswith("_")]
+    assert len(masks) == len(info) // 2
+    masks[0][1] = False
+    assert all(m[1] for m in masks[1:])
 
 
 def test_sb3_adapter_equals_dummy_vec_env_of_single_envs():

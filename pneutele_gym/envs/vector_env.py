@@ -8,6 +8,7 @@ N single environments seeded ``seed, seed + 1, ..., seed + N - 1`` (gymnasium's 
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
@@ -68,11 +69,20 @@ _MASK_NAMES = tuple("_" + name for name in INFO_NAMES)
 
 @compiled
 def step_one(i, active, actions, ks, bufs, drives, model, out):
-    """Step copy ``i`` of a batch if ``active[i]``: ``out.reward[i]``, ``out.inside[i]`` get its reward and bounds
-    check. The body of :func:`vector_step` and :func:`vector_step_serial`."""
+    """Step copy ``i`` of a batch from sample ``ks[i]`` to the next one if ``active[i]``: ``out.reward[i]`` gets its
+    reward, ``out.inside[i]`` its bounds check and ``out.physical[i]`` its guard against an unphysical state (both
+    chamber pressures above 0 and a finite reward); both flags are True for a copy that does not step. The body of
+    :func:`vector_step` and :func:`vector_step_serial`."""
     if active[i]:
-        out.reward[i], out.inside[i] = copy_step(actions[i], ks[i], buffers_row(bufs, i), drive_row(drives, i),
-                                                 model)
+        buf = buffers_row(bufs, i)
+        reward, inside = copy_step(actions[i], ks[i], buf, drive_row(drives, i), model)
+        ks[i] += 1
+        out.reward[i] = reward
+        out.inside[i] = inside
+        out.physical[i] = buf.x[X_P1] > 0.0 and buf.x[X_P2] > 0.0 and math.isfinite(reward)
+    else:
+        out.inside[i] = True
+        out.physical[i] = True
 
 
 @parallel_compiled
@@ -93,6 +103,19 @@ def vector_step_serial(active, actions, ks, bufs, drives, model, out):
     """:func:`vector_step` in the calling thread (for a few copies, where starting threads costs more)."""
     for i in range(actions.shape[0]):
         step_one(i, active, actions, ks, bufs, drives, model, out)
+
+
+@compiled
+def take_actions(arr, active, out):  # pragma: no cover (compiled)
+    """``out`` gets ``arr`` clipped to [-1, 1]; returns True if the action of every copy where ``active`` is true is
+    finite (``out`` then holds what the step applies)."""
+    finite = True
+    for i in range(arr.shape[0]):
+        a = arr[i]
+        if active[i] and not math.isfinite(a):
+            finite = False
+        out[i] = min(max(a, -1.0), 1.0)
+    return finite
 
 
 @compiled
@@ -195,6 +218,7 @@ class StepOutput(NamedTuple):
 
     reward: np.ndarray  #: (N,) float64
     inside: np.ndarray  #: (N,) bool: the copy's observation lies inside its bounds
+    physical: np.ndarray  #: (N,) bool: both chamber pressures of the copy are above 0 and its reward is finite
 
 
 class PneumaticTeleopVectorEnv(VectorEnv):
@@ -308,16 +332,22 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self.dt = env.dt
 
         self._ks = np.zeros(n, dtype=np.int64)
-        self._bufs = new_buffers(env.substeps, n)
+        # the info rows column-major, one row per key ((N_INFO, n)): each copy's info row is a strided view of it (a
+        # column), and the info dict's arrays are the rows of one contiguous copy of it
+        self._info_cols = np.zeros((N_INFO, n))
+        self._bufs = new_buffers(env.substeps, n)._replace(info=self._info_cols.T)
         # short names for the arrays of the buffers (the same arrays)
-        self._x, self._ctl, self._obs, self._info_rows = self._bufs.x, self._bufs.ctl, self._bufs.obs, self._bufs.info
+        self._x, self._ctl, self._obs = self._bufs.x, self._bufs.ctl, self._bufs.obs
         self._ext, self._dext = self._bufs.ext, self._bufs.dext
-        self._out = StepOutput(np.zeros(n), np.ones(n, dtype=np.bool_))
-        self._rew, self._inside = self._out
+        # the bounds check and the physical-state guard, one row each of one array (one test of both per step)
+        self._flags = np.ones((2, n), dtype=np.bool_)
+        self._out = StepOutput(np.zeros(n), self._flags[0], self._flags[1])
+        self._rew, self._inside, self._physical = self._out
         # each copy's plant (drawn per episode with plant_randomization), packed scenario and intended-position
         # profile, one per row, zero-padded (widened when needed, see _put_row)
         self._drives = Drive(np.tile(env.drive.par, (n, 1)), np.zeros((n, 64)), np.zeros((n, 3)))
         self._actions = np.zeros(n)
+        self._take_fn = compiled_entry(take_actions, self._actions, np.ones(n, dtype=np.bool_), self._actions)
         # the kernels compiled for the types of these records (which never change; a widened row keeps them)
         self._step_fns = {}
         for kern in (vector_step, vector_step_serial):
@@ -396,11 +426,10 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         resetting = self._autoreset  # copies whose episode ended: reset now instead of stepped
         any_reset = bool(resetting.any())
         active = ~resetting if any_reset else self._all_copies
-        if not np.isfinite(arr).all():
+        # documented: actions outside the Box are clipped (into self._actions, in one compiled pass with the check)
+        if not self._take_fn(arr if arr.flags.c_contiguous else np.ascontiguousarray(arr), active, self._actions):
             bad = np.flatnonzero(active & ~np.isfinite(arr))
-            if bad.size:
-                raise ValueError(f"actions must be finite; copies {bad[:10].tolist()} got {arr[bad[:10]].tolist()}")
-        np.clip(arr, -1.0, 1.0, out=self._actions)  # documented: actions outside the Box are clipped
+            raise ValueError(f"actions must be finite; copies {bad[:10].tolist()} got {arr[bad[:10]].tolist()}")
 
         for i in self._python_copies:
             if active[i]:
@@ -426,11 +455,11 @@ class PneumaticTeleopVectorEnv(VectorEnv):
             times.append((time.perf_counter() - t0) / n_active)
             if len(times) > _TIMED:
                 del times[0]
-        self._ks += active
-        if not self._inside.all():  # entries of copies that did not step stay True
-            self._raise_outside(active)
-        if not ((self._x[:, X_P1] > 0.0).all() and (self._x[:, X_P2] > 0.0).all() and np.isfinite(self._rew).all()):
-            self._raise_unphysical(active)
+        # the kernel advanced self._ks of the stepped copies; the flags of the copies that did not step are True
+        if not self._flags.all():
+            if not self._inside.all():
+                self._raise_outside(active)
+            self._raise_unphysical()
         truncated = self._ks >= self.max_steps
         if any_reset:
             truncated &= active
@@ -535,7 +564,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         _scatter_rows(table, idx, np.concatenate(packed), lengths)
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
-        cols = self._info_rows.T.copy()  # one row per key, of a fresh array: callers may keep what they get
+        cols = self._info_cols.copy()  # one row per key, of a fresh array: callers may keep what they get
         masks = np.empty((N_INFO, self.num_envs), dtype=np.bool_)
         masks[:] = True if mask is None else mask
         info: dict[str, Any] = dict(zip(INFO_NAMES, cols, strict=True))
@@ -543,9 +572,8 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         info.update(zip(_MASK_NAMES, masks, strict=True))
         return info
 
-    def _raise_unphysical(self, active: np.ndarray) -> None:
-        bad = active & ~((self._x[:, X_P1] > 0.0) & (self._x[:, X_P2] > 0.0) & np.isfinite(self._rew))
-        i = int(np.flatnonzero(bad)[0])
+    def _raise_unphysical(self) -> None:
+        i = int(np.flatnonzero(~self._physical)[0])
         raise FloatingPointError(
             f"copy {i}: a chamber pressure became <= 0 or the reward is not finite at t = {self._ks[i] * self.dt:.4f}"
             f" s (reward {self._rew[i]!r}, plant state {self._x[i]!r}): the integrator did not resolve these "
