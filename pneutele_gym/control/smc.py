@@ -51,7 +51,16 @@ from pneutele_gym.params import (
     P_m_m,
     P_w,
 )
-from pneutele_gym.physics.loads import S_FM_HELD, env_force_rate, operator_force_rate
+from pneutele_gym.physics.loads import (
+    S_FM_HELD,
+    S_OFF_A,
+    S_OFF_H,
+    S_OFF_R,
+    env_force_rate_at,
+    operator_force_rate_at,
+    profile_rate,
+    profile_value_rate,
+)
 from pneutele_gym.physics.plant import chamber_volumes, plant_rhs
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV
 from pneutele_gym.physics.valve import chamber_fluxes
@@ -72,15 +81,27 @@ _PX_FLOOR = 1.0
 
 @njit(cache=True, inline="always")
 def model_rates(t, x, dx, par, scen, dfh_extra, dfe_extra):
-    """(master jerk [m/s^3], dF_ext/dt [N/s]) from the model at the sample (ideal sensing), given ``dx``.
+    """(master jerk [m/s^3], dF_ext/dt [N/s]) from the model at the sample (ideal sensing), given ``dx``; the
+    profiles' rates at ``t`` by direct evaluation (:func:`model_rates_at`)."""
+    da_t = profile_rate(scen, int(scen[S_OFF_A]), t)
+    dh_t = profile_rate(scen, int(scen[S_OFF_H]), t)
+    r_t, dr_t = profile_value_rate(scen, int(scen[S_OFF_R]), t)
+    return model_rates_at(x, dx, par, scen, da_t, dh_t, r_t, dr_t, dfh_extra, dfe_extra)
+
+
+@njit(cache=True, inline="always")
+def model_rates_at(x, dx, par, scen, da_t, dh_t, r_t, dr_t, dfh_extra, dfe_extra):
+    """:func:`model_rates` from the profiles' values and rates at the sample: ``da_t`` = dA/dt, ``dh_t`` = dH/dt,
+    ``r_t`` = R(t), ``dr_t`` = dR/dt (the environment's kernel takes them from the period's last stage row,
+    :func:`pneutele_gym.physics.loads.stage_loads`).
 
     The master's jerk differentiates eq. 1: (dF_h/dt + dF_m/dt - b_m xdd_m - k_m xd_m) / m_m, with
     dF_m/dt = K_fs dF_ext/dt, or 0 while a communication channel holds the rendered force.
     """
     a_s = dx[X_VS]
     a_m = dx[X_VM]
-    dF_ext = env_force_rate(t, x[X_XS], x[X_VS], a_s, x[X_VM], a_m, scen) + dfe_extra
-    dF_h = operator_force_rate(t, x[X_VM], a_m, scen) + dfh_extra
+    dF_ext = env_force_rate_at(x[X_XS], x[X_VS], a_s, x[X_VM], a_m, dh_t, r_t, dr_t, scen) + dfe_extra
+    dF_h = operator_force_rate_at(x[X_VM], a_m, da_t, scen) + dfh_extra
     dF_m = par[P_K_fs] * dF_ext if scen[S_FM_HELD] == 0.0 else 0.0
     jerk_m = (dF_h + dF_m - par[P_b_m] * a_m - par[P_k_m] * x[X_VM]) / par[P_m_m]
     return jerk_m, dF_ext

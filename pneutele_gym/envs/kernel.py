@@ -20,13 +20,25 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates, smc_core
+from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
 from pneutele_gym.envs.observation import N_OBS
 from pneutele_gym.layout import CONFIG, INFO_NAMES, OBSERVATION, SIGNAL_NAMES, index
 from pneutele_gym.params import P_K_fs, P_u_max
-from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period
+from pneutele_gym.physics.integrator import (
+    EXT_A,
+    EXT_COLS,
+    EXT_DA,
+    EXT_DH,
+    EXT_DR,
+    EXT_FE,
+    EXT_FH,
+    EXT_H,
+    EXT_R,
+    WORK_ROWS,
+    rk4_period,
+)
 from pneutele_gym.physics.jit import compiled
-from pneutele_gym.physics.loads import env_force_at, profile_value, time_loads
+from pneutele_gym.physics.loads import env_force_at, profile_value, sample_loads
 from pneutele_gym.physics.plant import plant_rhs_at, rendered_force
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 
@@ -99,27 +111,32 @@ class Drive(NamedTuple):
 
 
 @compiled
-def fill_signals(t, buf, drive, model, direction):
-    """Evaluate the SMC and every reported signal at time ``t`` for the copy's plant state ``buf.x``.
+def fill_signals(buf, drive, model, direction):
+    """Evaluate the SMC and every reported signal at the present sample for the copy's plant state ``buf.x``.
 
     ``drive.par`` is the plant's parameter array, ``model.cpar`` the controller's model of it: the SMC senses the
     plant's state and its derivatives ideally (they come from the plant's right-hand side) and computes its command
     with the model ``cpar`` (the same values as ``par`` unless the environment was given ``controller_params``).
-    The integral of e is ``buf.ctl[0]``; user force samples at ``t`` are in the last row of ``buf.ext`` and their
-    rates in ``buf.dext``.
+    The integral of e is ``buf.ctl[0]``. The sample's inputs are in the last row of ``buf.ext``: user force samples
+    (columns ``EXT_FH``, ``EXT_FE``), the scenario's profiles and their rates (``EXT_A`` .. ``EXT_DR``: the period's
+    last stage, :func:`env_step`, or their direct evaluation, :func:`copy_refresh`); the user forces' rates are in
+    ``buf.dext``.
     """
     x = buf.x
     sig = buf.sig
     par = drive.par
     scen = drive.scen
-    last = buf.ext.shape[0] - 1
-    fh_x = buf.ext[last, 0]
-    fe_x = buf.ext[last, 1]
+    row = buf.ext[buf.ext.shape[0] - 1]
+    fh_x = row[EXT_FH]
+    fe_x = row[EXT_FE]
+    a_t = row[EXT_A]
+    h_t = row[EXT_H]
+    r_t = row[EXT_R]
     int_e = buf.ctl[0]
     dx = buf.work[0]
-    a_t, h_t, r_t = time_loads(t, scen)
     F_ext, F_h, _ = plant_rhs_at(x, 0.0, par, scen, a_t, h_t, r_t, fh_x, fe_x, True, dx)
-    jerk_m, dF_ext = model_rates(t, x, dx, par, scen, buf.dext[0], buf.dext[1])
+    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR], buf.dext[0],
+                                    buf.dext[1])
     u_raw, S = smc_core(x[X_XS] - x[X_XM], x[X_VS] - x[X_VM], dx[X_VS] - dx[X_VM], jerk_m, x[X_XS], x[X_VS],
                         dx[X_VS], x[X_P1], x[X_P2], dF_ext, int_e, x[X_XV], model.cpar, model.gains, direction)
     umax = par[P_u_max]
@@ -151,8 +168,9 @@ def env_step(t, u_applied, buf, drive, model, direction):
 
     ``ctl[0]`` is the integral of e (trapezoidal at the samples, as a digital controller computes it),
     ``ctl[1]`` the error at the previous sample. ``buf.ext`` (2 n_sub + 1, ``EXT_COLS``) holds user force samples
-    at the RK4 stage times in its first two columns, ``buf.dext`` their rates at t + dt. ``buf.work`` is scratch
-    of shape (``WORK_ROWS``, NX).
+    at the RK4 stage times in its first two columns, ``buf.dext`` their rates at t + dt; the integrator fills its
+    other columns with the scenario's profiles, and their rates at t + dt in the last row, which the signals read.
+    ``buf.work`` is scratch of shape (``WORK_ROWS``, NX).
     """
     dt = model.cfg[C_DT]
     x = buf.x
@@ -161,7 +179,7 @@ def env_step(t, u_applied, buf, drive, model, direction):
     e = x[X_XS] - x[X_XM]
     ctl[0] += 0.5 * dt * (ctl[1] + e)
     ctl[1] = e
-    fill_signals(t + dt, buf, drive, model, direction)
+    fill_signals(buf, drive, model, direction)
     buf.sig[_S_HITS] = hits
 
 
@@ -267,9 +285,11 @@ def copy_step(a, k, buf, drive, model):
 @compiled
 def copy_refresh(k, buf, drive, model):
     """Signals, SMC command, observation and info of one copy at sample ``k`` for its present state (after a
-    reset or a restored state); user force samples at that instant are in the last row of ``buf.ext``."""
+    reset or a restored state); user force samples at that instant are in the last row of ``buf.ext``, which
+    receives the scenario's profiles and rates at k dt by direct evaluation (no period ended there)."""
     t = k * model.cfg[C_DT]
-    fill_signals(t, buf, drive, model, DIRECTION_COMMAND)
+    sample_loads(t, drive.scen, buf.ext[buf.ext.shape[0] - 1], EXT_A, EXT_DA)
+    fill_signals(buf, drive, model, DIRECTION_COMMAND)
     buf.sig[_S_HITS] = 0.0  # no period was integrated
     buf.sig[_S_UPREV] = buf.ctl[2]
     fill_obs(buf.sig, model.obs_offset, model.obs_scale, buf.obs)

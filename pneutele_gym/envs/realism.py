@@ -28,13 +28,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
-from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates, smc_core
+from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
 from pneutele_gym.envs.channel import Channel, Link
 from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
 from pneutele_gym.params import P_K_fs, P_K_v, P_u_max
-from pneutele_gym.physics.loads import S_FM_VALUE
-from pneutele_gym.physics.plant import plant_rhs
+from pneutele_gym.physics.integrator import EXT_A, EXT_DA, EXT_DH, EXT_DR, EXT_FE, EXT_FH, EXT_H, EXT_R
+from pneutele_gym.physics.loads import S_FM_VALUE, sample_loads
+from pneutele_gym.physics.plant import plant_rhs_at
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS
 
 if TYPE_CHECKING:
@@ -47,15 +48,22 @@ _MASTER = slice(3, 7)  # x_m, v_m, a_m, j_m in the estimate vector
 @njit(cache=True)
 def true_signals(t, buf, drive, dx, out):
     """The exact sampled signals of a copy (:class:`~pneutele_gym.envs.kernel.CopyBuffers` ``buf``, its
-    :class:`~pneutele_gym.envs.kernel.Drive`) at time ``t`` in the estimator's layout (``EST_NAMES``): what ideal
-    sensors deliver. User force samples at ``t`` are in the last row of ``buf.ext`` (zeros for compiled
-    scenarios), their rates in ``buf.dext``."""
+    :class:`~pneutele_gym.envs.kernel.Drive`) at the sample time ``t`` in the estimator's layout (``EST_NAMES``):
+    what ideal sensors deliver. User force samples at ``t`` are in the last row of ``buf.ext`` (zeros for compiled
+    scenarios), their rates in ``buf.dext``. The scenario's profiles and rates at ``t`` are put into that row by
+    direct evaluation, as :func:`~pneutele_gym.envs.kernel.copy_refresh` does (the loop refreshes the env's signals
+    at every sample, so what the sensors see and what the env reports are the same values, whether the sample was
+    reached by a step or by a restored state), and read from it as
+    :func:`~pneutele_gym.envs.kernel.fill_signals` does."""
     x = buf.x
     par = drive.par
     scen = drive.scen
-    last = buf.ext.shape[0] - 1
-    F_ext, _, _ = plant_rhs(t, x, 0.0, par, scen, buf.ext[last, 0], buf.ext[last, 1], True, dx)
-    jerk_m, dF_ext = model_rates(t, x, dx, par, scen, buf.dext[0], buf.dext[1])
+    row = buf.ext[buf.ext.shape[0] - 1]
+    sample_loads(t, scen, row, EXT_A, EXT_DA)
+    r_t = row[EXT_R]
+    F_ext, _, _ = plant_rhs_at(x, 0.0, par, scen, row[EXT_A], row[EXT_H], r_t, row[EXT_FH], row[EXT_FE], True, dx)
+    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR], buf.dext[0],
+                                    buf.dext[1])
     out[0] = x[X_XS]
     out[1] = x[X_VS]
     out[2] = dx[X_VS]

@@ -31,9 +31,10 @@ RK4_RATE_LIMIT = 1.0
 #: The most substeps the environment chooses on its own; parameters that need more are refused (docs/model.md).
 MAX_SUBSTEPS = 500
 #: Columns of the stage-time table ``ext`` of :func:`rk4_period` (one row per RK4 stage time of the period): the
-#: caller's extra F_h and F_ext samples, then the scenario's profiles A(t), H(t), R(t) (filled by the integrator).
-EXT_FH, EXT_FE, EXT_A, EXT_H, EXT_R = 0, 1, 2, 3, 4
-EXT_COLS = 5
+#: caller's extra F_h and F_ext samples, then the scenario's profiles A(t), H(t), R(t) (filled by the integrator),
+#: then their time derivatives dA/dt, dH/dt, dR/dt, filled in the last row only (the next sample instant).
+EXT_FH, EXT_FE, EXT_A, EXT_H, EXT_R, EXT_DA, EXT_DH, EXT_DR = 0, 1, 2, 3, 4, 5, 6, 7
+EXT_COLS = 8
 #: Rows of the integrator's scratch ``work`` (NX columns): the four RK4 slopes, the stage state, three rows of
 #: time samples (columns as ``ext``) at the off-grid stage times of a split substep, the row of counts
 #: (:data:`ROW_COUNTS`) and the saved state (:data:`ROW_SAVED`).
@@ -231,7 +232,8 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
 
     ``ext`` has shape (2 n_sub + 1, :data:`EXT_COLS`): its rows are the RK4 stage times t0 + j h/2
     (j = 0 .. 2 n_sub); columns :data:`EXT_FH`, :data:`EXT_FE` hold the caller's extra (F_h, F_ext) samples,
-    columns :data:`EXT_A`, :data:`EXT_H`, :data:`EXT_R` are filled here with the scenario's profiles
+    columns :data:`EXT_A`, :data:`EXT_H`, :data:`EXT_R` are filled here with the scenario's profiles, and
+    :data:`EXT_DA`, :data:`EXT_DH`, :data:`EXT_DR` of the last row with their rates
     (:func:`pneutele_gym.physics.loads.stage_loads`: sin and cos once per harmonic and period, angle addition to
     the stage times). ``work`` is scratch of shape (:data:`WORK_ROWS`, NX).
 
@@ -257,7 +259,7 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     h = dt / n_sub
     half = 0.5 * h
     n_half = 2 * n_sub
-    stage_loads(t0, half, n_half, scen, ext, EXT_A)
+    stage_loads(t0, half, n_half, scen, ext, EXT_A, EXT_DA)
     x_v0 = x[X_XV]
     s_c = spool_crossing(x_v0, u_volts, par)
     t_c = t0 + s_c

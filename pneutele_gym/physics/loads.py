@@ -20,12 +20,18 @@ compute (users' own functions) enter the kernels as extra samples per RK4 stage 
 ``fe_extra``) and are added to F_h and F_ext.
 
 Inside a control period the integrator needs the profiles at the RK4 stage times t0 + j h/2 (j = 0 .. 2 n_sub):
-:func:`stage_profiles` evaluates each harmonic with ``math.sin``/``math.cos`` once at t0 (and once for the step
-angle w h/2) and advances it to the following stage times by the angle-addition formulas
-(sin(x + d) = sin x cos d + cos x sin d, cos(x + d) = cos x cos d - sin x sin d). Each advance adds at most a few
-units of rounding, so at the period's last stage the values differ from ``math.sin``/``math.cos`` by a bound that
-grows with the 2 n_sub advances of one period only: every period starts again from ``math.sin``/``math.cos``
-(tests/test_loads.py checks the bound at every stage over a one-hour horizon).
+:func:`stage_profile` evaluates each harmonic with ``math.sin``/``math.cos`` once at t0, takes the sine and cosine
+of the step angle d = w h/2 from their Taylor polynomials (:func:`step_sin_cos`, within 1.07 units of rounding of
+the exact values for |d| <= :data:`STEP_ANGLE_MAX`, ``math.sin``/``math.cos`` beyond) and advances the harmonic to
+the following stage times by the angle-addition formulas (sin(x + d) = sin x cos d + cos x sin d,
+cos(x + d) = cos x cos d - sin x sin d). Each advance adds at most a few units of rounding, so at the period's last
+stage the values differ from ``math.sin``/``math.cos`` by a bound that grows with the 2 n_sub advances of one
+period only: every period starts again from ``math.sin``/``math.cos`` (tests/test_loads.py derives the bound and
+checks it at every stage over a one-hour horizon). The last stage is the next sample instant: its row also
+receives the profiles' time derivatives from the same advanced pair, so the signals at the sample
+(:func:`pneutele_gym.envs.kernel.fill_signals`) need no sine or cosine of their own; after a reset or a restored
+state, :func:`sample_loads` fills that row by direct evaluation instead. The functions of time (:func:`time_loads`,
+:func:`profile_value_rate`, ...) evaluate ``math.sin``/``math.cos`` directly, for callers at arbitrary instants.
 """
 
 from __future__ import annotations
@@ -114,18 +120,60 @@ def profile_value_rate(scen, off: int, t: float):
     return val, rate
 
 
-@njit(cache=True, inline="always")
-def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col: int) -> None:
-    """``tab[j, col]`` = the profile at ``off`` at the stage time ``t0 + j half``, for j = 0 .. ``n_half``.
+#: Largest |step angle| d = w h/2 [rad] whose sine and cosine :func:`step_sin_cos` takes from its polynomials
+#: (``math.sin``/``math.cos`` above it). The scenarios' highest band (20 Hz) at a single substep per 2 ms gives
+#: 2 pi 20 Hz * 1 ms = 0.126; the default 4 substeps, 0.031.
+STEP_ANGLE_MAX = 0.2
+# The Taylor coefficients (-1)^k / (2k + 1)! and (-1)^k / (2k)!, each rounded to float64 once.
+_S3, _S5, _S7, _S9, _S11 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0
+_C2, _C4, _C6, _C8, _C10, _C12 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0, 1.0 / 479001600.0
 
-    Each harmonic is evaluated with sin/cos at ``t0`` and at the step angle ``w half``, then advanced stage by
-    stage by angle addition (see the module docstring). Steps switch at the stage times ``t0 + j half``.
+
+@njit(cache=True, inline="always")
+def step_sin_cos(d: float):
+    """(sin d, cos d) of a harmonic's step angle d = w h/2, from Taylor polynomials for |d| <= STEP_ANGLE_MAX.
+
+    sin d = d + d^3 Q(d^2) with Q(z) = -1/3! + z/5! - ... - z^4/11! and cos d = 1 + d^2 P(d^2) with
+    P(z) = -1/2! + z/4! - ... + z^5/12!, both by Horner's rule. Error bounds for |d| <= 0.2, u = 2^-53, to first
+    order in u (sin d >= 0.993 |d|, cos d >= 0.98 there):
+
+    * truncation: the series alternate with terms decreasing in magnitude, so the remainder is below the first
+      omitted term: |d|^13/13! <= 0.006 u |sin d| and d^14/14! <= 2e-5 u cos d;
+    * rounding of the sine: the computed Q is within u/6 (the coefficient 1/6) + u |Q| (its last addition) +
+      6u z/5! (the inner terms, z/5! <= 3.4e-4) <= 2.02 u |Q| of Q(d^2) (|Q| >= 0.166); d^3 as d * fl(d^2) is
+      within 2u and the product rounds once more, so y = d^3 Q is off by <= 5.02 u |y| <= 0.84 u |d|^3 <=
+      0.035 u |sin d|; the final addition d + y rounds by <= u |sin d|;
+    * rounding of the cosine: P's last addition (1/2 is exact) and the inner terms (z/4! <= 1.7e-3) give
+      1.02 u |P|, d^2 and the product 2u more: y = d^2 P is off by <= 3.02 u |y| <= 1.51 u d^2 <= 0.062 u cos d;
+      the final addition 1 + y rounds by <= u cos d.
+
+    So the computed sine is within 1.05 u |sin d| of sin d and the cosine within 1.07 u cos d of cos d: as close as
+    a correctly rounded function's u (tests/test_loads.py checks both against the exact series). Above the
+    threshold (or for a non-finite d) ``math.sin``/``math.cos``.
+    """
+    if abs(d) <= STEP_ANGLE_MAX:
+        z = d * d
+        s = d + (d * z) * (_S3 + z * (_S5 + z * (_S7 + z * (_S9 + z * _S11))))
+        c = 1.0 + z * (_C2 + z * (_C4 + z * (_C6 + z * (_C8 + z * (_C10 + z * _C12)))))
+        return s, c
+    return math.sin(d), math.cos(d)
+
+
+@njit(cache=True, inline="always")
+def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col: int, dcol: int) -> None:
+    """``tab[j, col]`` = the profile at ``off`` at the stage time ``t0 + j half``, for j = 0 .. ``n_half``, and
+    ``tab[n_half, dcol]`` its time derivative at the last stage time.
+
+    Each harmonic is evaluated with sin/cos at ``t0``, and with the step angle's sin/cos from
+    :func:`step_sin_cos`, then advanced stage by stage by angle addition (see the module docstring); the rate at
+    the last stage comes from the same advanced pair. Steps switch at the stage times ``t0 + j half``.
     """
     c0 = scen[off]
     nh = int(scen[off + 1])
     ns = int(scen[off + 2])
     for j in range(n_half + 1):
         tab[j, col] = c0
+    rate = 0.0
     p = off + 3
     for _ in range(nh):
         a = scen[p]
@@ -134,13 +182,14 @@ def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col:
         wt = w * t0
         s = math.sin(wt)
         c = math.cos(wt)
-        wd = w * half
-        sd = math.sin(wd)
-        cd = math.cos(wd)
-        for j in range(n_half + 1):
+        sd, cd = step_sin_cos(w * half)
+        for j in range(n_half):
             tab[j, col] += a * s + b * c
             s, c = s * cd + c * sd, c * cd - s * sd
+        tab[n_half, col] += a * s + b * c
+        rate += w * (a * c - b * s)
         p += 3
+    tab[n_half, dcol] = rate
     for _ in range(ns):
         ts = scen[p]
         d = scen[p + 1]
@@ -151,13 +200,24 @@ def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col:
 
 
 @njit(cache=True, inline="always")
-def stage_loads(t0: float, half: float, n_half: int, scen, tab, col0: int) -> None:
+def stage_loads(t0: float, half: float, n_half: int, scen, tab, col0: int, dcol0: int) -> None:
     """The three time profiles A, H, R (as :func:`time_loads`) at the stage times ``t0 + j half``,
-    j = 0 .. ``n_half``, into ``tab[j, col0]``, ``tab[j, col0 + 1]``, ``tab[j, col0 + 2]``
+    j = 0 .. ``n_half``, into ``tab[j, col0]``, ``tab[j, col0 + 1]``, ``tab[j, col0 + 2]``, and their time
+    derivatives at the last stage time into ``tab[n_half, dcol0]`` .. ``tab[n_half, dcol0 + 2]``
     (:func:`stage_profile`)."""
-    stage_profile(scen, int(scen[S_OFF_A]), t0, half, n_half, tab, col0)
-    stage_profile(scen, int(scen[S_OFF_H]), t0, half, n_half, tab, col0 + 1)
-    stage_profile(scen, int(scen[S_OFF_R]), t0, half, n_half, tab, col0 + 2)
+    stage_profile(scen, int(scen[S_OFF_A]), t0, half, n_half, tab, col0, dcol0)
+    stage_profile(scen, int(scen[S_OFF_H]), t0, half, n_half, tab, col0 + 1, dcol0 + 1)
+    stage_profile(scen, int(scen[S_OFF_R]), t0, half, n_half, tab, col0 + 2, dcol0 + 2)
+
+
+@njit(cache=True, inline="always")
+def sample_loads(t: float, scen, row, col0: int, dcol0: int) -> None:
+    """A, H, R at ``t`` into ``row[col0]`` .. ``row[col0 + 2]`` and their time derivatives into ``row[dcol0]`` ..
+    ``row[dcol0 + 2]``, by direct evaluation (:func:`profile_value_rate`): what :func:`stage_loads` leaves in its
+    last row, for an instant that no period ended at (a reset, a restored state)."""
+    row[col0], row[dcol0] = profile_value_rate(scen, int(scen[S_OFF_A]), t)
+    row[col0 + 1], row[dcol0 + 1] = profile_value_rate(scen, int(scen[S_OFF_H]), t)
+    row[col0 + 2], row[dcol0 + 2] = profile_value_rate(scen, int(scen[S_OFF_R]), t)
 
 
 @njit(cache=True, inline="always")
@@ -222,20 +282,21 @@ def env_force(t: float, x_s: float, v_s: float, scen, v_m: float = 0.0) -> float
 
 
 @njit(cache=True, inline="always")
-def env_force_rate(t: float, x_s: float, v_s: float, a_s: float, v_m: float, a_m: float, scen) -> float:
-    """dF_ext/dt along the motion [N/s], given the slave and master accelerations ``a_s``, ``a_m``."""
-    df = profile_rate(scen, int(scen[S_OFF_H]), t)
+def env_force_rate_at(x_s: float, v_s: float, a_s: float, v_m: float, a_m: float, dh_t: float, r_t: float,
+                      dr_t: float, scen) -> float:
+    """dF_ext/dt along the motion [N/s], given the slave and master accelerations ``a_s``, ``a_m`` and the profiles'
+    ``dh_t`` = dH/dt, ``r_t`` = R(t), ``dr_t`` = dR/dt at the instant."""
+    df = dh_t
     if _in_contact(x_s, scen):
         df -= scen[S_K_ENV] * v_s + scen[S_D_ENV] * a_s
-    r, dr = profile_value_rate(scen, int(scen[S_OFF_R]), t)
-    if r != 0.0 or dr != 0.0:
+    if r_t != 0.0 or dr_t != 0.0:
         vr = scen[S_V_REF]
         if scen[S_R_MASTER] != 0.0:
             v, a = v_m, a_m
         else:
             v, a = v_s, a_s
         th = math.tanh(v / vr)
-        df -= dr * th + r * (1.0 - th * th) * a / vr
+        df -= dr_t * th + r_t * (1.0 - th * th) * a / vr
     return df
 
 
@@ -252,6 +313,6 @@ def operator_force(t: float, x_m: float, v_m: float, scen) -> float:
 
 
 @njit(cache=True, inline="always")
-def operator_force_rate(t: float, v_m: float, a_m: float, scen) -> float:
-    """dF_h/dt [N/s], given the master acceleration ``a_m``."""
-    return profile_rate(scen, int(scen[S_OFF_A]), t) - scen[S_K_H] * v_m - scen[S_B_H] * a_m
+def operator_force_rate_at(v_m: float, a_m: float, da_t: float, scen) -> float:
+    """dF_h/dt [N/s], given the master acceleration ``a_m`` and the profile's rate ``da_t`` = dA/dt."""
+    return da_t - scen[S_K_H] * v_m - scen[S_B_H] * a_m
