@@ -190,10 +190,56 @@ class PneumaticParams:
         """sqrt(T) [sqrt(K)] of the choked flow law (derived once here rather than in every flow evaluation)."""
         return math.sqrt(self.T)
 
+    # The derived quantities below are products and reciprocals of fields that the right-hand side would otherwise
+    # recompute (or divide by) in every evaluation; the kernels read them from the packed array.
+
+    @property
+    def choked_gain(self) -> float:
+        """C gamma_bar / sqrt(T) [sqrt(kg K / J) / sqrt(K)]: the choked flux per unit upstream pressure (eq. 10)."""
+        return self.C * self.gamma_bar / self.sqrt_T
+
+    @property
+    def subsonic_gain(self) -> float:
+        """C gamma_bar / (sqrt(T) (1 - b)): the gain of the subsonic flux written without the pressure ratio
+        (:func:`pneutele_gym.physics.valve.orifice_flux`)."""
+        return self.choked_gain / (1.0 - self.b)
+
+    @property
+    def gamma_RT(self) -> float:
+        """gamma R T [J/kg] of eqs. 5, 6."""
+        return self.gamma * self.R * self.T
+
+    @property
+    def alpha_gamma_A(self) -> float:
+        """alpha gamma A [m^2] of eqs. 5, 6."""
+        return self.alpha * self.gamma * self.A
+
+    @property
+    def inv_M(self) -> float:
+        """1 / M [1/kg] (eq. 2)."""
+        return 1.0 / self.M
+
+    @property
+    def inv_m_m(self) -> float:
+        """1 / m_m [1/kg] (eq. 1)."""
+        return 1.0 / self.m_m
+
+    @property
+    def inv_tau(self) -> float:
+        """1 / tau [1/s] (eq. 11)."""
+        return 1.0 / self.tau
+
+    @property
+    def inv_v_sv(self) -> float:
+        """1 / v_sv [s/m] (the Stribeck curve, eq. 4)."""
+        return 1.0 / self.v_sv
+
     def as_array(self) -> np.ndarray:
         """Pack into the float64 array the compiled kernels read (layout: the ``P_*`` indices).
 
-        The fields, then the derived quantities ``gamma_bar`` and ``sqrt_T``.
+        The fields, then the derived quantities (:data:`DERIVED`: ``gamma_bar``, ``sqrt_T`` and the constants of
+        the right-hand side, ``choked_gain`` ... ``inv_v_sv``), computed here from the fields, so an array always
+        agrees with the object it packs.
         """
         out = np.empty(N_PARAMS, dtype=np.float64)
         for name, idx in _INDEX.items():
@@ -201,7 +247,10 @@ class PneumaticParams:
         return out
 
 
-_ORDER = [f.name for f in fields(PneumaticParams)] + ["gamma_bar", "sqrt_T"]
+#: The derived quantities packed after the fields (properties of :class:`PneumaticParams`), in array order.
+DERIVED = ("gamma_bar", "sqrt_T", "choked_gain", "subsonic_gain", "gamma_RT", "alpha_gamma_A", "inv_M", "inv_m_m",
+           "inv_tau", "inv_v_sv")
+_ORDER = [f.name for f in fields(PneumaticParams)] + list(DERIVED)
 _INDEX = {name: i for i, name in enumerate(_ORDER)}
 N_PARAMS = len(_ORDER)
 # Index constants the kernels use (one line per field keeps the mapping greppable).
@@ -234,6 +283,14 @@ P_n_sub = _INDEX["subsonic_exponent"]
 P_u_max = _INDEX["u_max"]
 P_gamma_bar = _INDEX["gamma_bar"]
 P_sqrt_T = _INDEX["sqrt_T"]
+P_choked_gain = _INDEX["choked_gain"]
+P_subsonic_gain = _INDEX["subsonic_gain"]
+P_gamma_RT = _INDEX["gamma_RT"]
+P_alpha_gamma_A = _INDEX["alpha_gamma_A"]
+P_inv_M = _INDEX["inv_M"]
+P_inv_m_m = _INDEX["inv_m_m"]
+P_inv_tau = _INDEX["inv_tau"]
+P_inv_v_sv = _INDEX["inv_v_sv"]
 
 
 @dataclass(frozen=True)

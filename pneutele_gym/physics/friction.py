@@ -6,13 +6,13 @@ import math
 
 from numba import njit
 
-from pneutele_gym.params import P_F_c, P_F_s, P_sigma_0, P_sigma_1, P_v_sv
+from pneutele_gym.params import P_F_c, P_F_s, P_inv_v_sv, P_sigma_0, P_sigma_1
 
 
 @njit(cache=True, inline="always")
 def stribeck(v: float, par) -> float:
     """g(v) = F_c + (F_s - F_c) exp(-(v / v_sv)^2) [N] (denominator of eq. 4)."""
-    q = v / par[P_v_sv]
+    q = v * par[P_inv_v_sv]
     return par[P_F_c] + (par[P_F_s] - par[P_F_c]) * math.exp(-q * q)
 
 

@@ -16,16 +16,14 @@ from pneutele_gym.params import (
     P_A,
     P_B,
     P_L,
-    P_M,
-    P_R,
-    P_T,
     P_V0,
-    P_alpha,
+    P_alpha_gamma_A,
     P_b_m,
-    P_gamma,
+    P_gamma_RT,
+    P_inv_M,
+    P_inv_m_m,
     P_K_fs,
     P_k_m,
-    P_m_m,
 )
 from pneutele_gym.physics.friction import lugre
 from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE, env_force_at, operator_force_at, time_loads
@@ -71,23 +69,24 @@ def plant_rhs_branch(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, s
     mdot1, mdot2 = mass_flows_branch(P1, P2, x_v, forward, par)
     F_ext = env_force_at(x_s, v_s, v_m, h_t, r_t, scen) + fe_extra
     F_f, dz = lugre(v_s, z, par)
-    a_s = (A * (P1 - P2) + F_ext - F_f - par[P_B] * v_s) / par[P_M]
+    a_s = (A * (P1 - P2) + F_ext - F_f - par[P_B] * v_s) * par[P_inv_M]
     if stops:
         L = par[P_L]
         if (x_s <= 0.0 and v_s <= 0.0 and a_s < 0.0) or (x_s >= L and v_s >= 0.0 and a_s > 0.0):
             a_s = 0.0
-    grt = par[P_gamma] * par[P_R] * par[P_T]
-    ag = par[P_alpha] * par[P_gamma] * A * v_s
+    grt = par[P_gamma_RT]
+    ag = par[P_alpha_gamma_A] * v_s
+    inv_v1v2 = 1.0 / (V1 * V2)  # one division for 1/V1 = V2/(V1 V2) and 1/V2 = V1/(V1 V2)
     dx[X_XS] = v_s
     dx[X_VS] = a_s
-    dx[X_P1] = (grt * mdot1 - ag * P1) / V1
-    dx[X_P2] = (-grt * mdot2 + ag * P2) / V2
+    dx[X_P1] = (grt * mdot1 - ag * P1) * (V2 * inv_v1v2)
+    dx[X_P2] = (-grt * mdot2 + ag * P2) * (V1 * inv_v1v2)
     dx[X_XV] = spool_rate(x_v, u_volts, par)
     dx[X_Z] = dz
     F_h = operator_force_at(x_m, v_m, a_t, scen) + fh_extra
     dx[X_XM] = v_m
     F_m = rendered_force(F_ext, par, scen)
-    dx[X_VM] = (F_h + F_m - par[P_b_m] * v_m - par[P_k_m] * x_m) / par[P_m_m]
+    dx[X_VM] = (F_h + F_m - par[P_b_m] * v_m - par[P_k_m] * x_m) * par[P_inv_m_m]
     return F_ext, F_h, F_f
 
 

@@ -6,6 +6,13 @@ Conventions (docs/model.md, docs/errata.md E1-E3):
   ``p_down``. With r = p_down/p_up: choked (sonic) for r <= b, ``C p_up gamma_bar / sqrt(T)``; subsonic for
   r > b, the same times ``sqrt(1 - ((r - b)/(1 - b))^n)``. The two branches meet at r = b (continuity),
   and the flux vanishes at r = 1. ``n`` is ``subsonic_exponent`` (2: Sanville's ellipse).
+  The code evaluates this law without forming the ratio (no division; the branch tests are r <= b as
+  p_down <= b p_up and r >= 1 as p_down >= p_up): for n = 2, with y = (r - b)/(1 - b),
+  p_up^2 (1 - y^2) = p_up^2 (1 - y)(1 + y) = (p_up - p_down)(p_up + p_down - 2 b p_up) / (1 - b)^2, so the
+  subsonic flux is ``C gamma_bar / (sqrt(T) (1 - b)) sqrt((p_up - p_down)(p_up + p_down - 2 b p_up))``, exactly
+  zero at equal pressures and free of the cancellation in 1 - y^2 near them. It differs from the ratio form by
+  rounding only; a branch test can decide differently from ``p_down / p_up <= b`` only when the two sides are
+  within rounding of each other, where both branches give the same flux to rounding (continuity at r = b).
 * The upstream pressure is always the higher one: ``signed_flux(p_a, p_b)`` reverses the flow when
   ``p_b > p_a`` (a chamber compressed above supply pressure by the piston pushes air back into the supply),
   which the paper's one-way law cannot express. This keeps the flux continuous, zero at equal pressures.
@@ -19,23 +26,39 @@ import math
 
 from numba import njit
 
-from pneutele_gym.params import P_C, P_b, P_gamma_bar, P_K_v, P_n_sub, P_P_a, P_P_s, P_sqrt_T, P_tau, P_w
+from pneutele_gym.params import (
+    P_b,
+    P_choked_gain,
+    P_inv_tau,
+    P_K_v,
+    P_n_sub,
+    P_P_a,
+    P_P_s,
+    P_subsonic_gain,
+    P_w,
+)
 
 
 @njit(cache=True, inline="always")
 def orifice_flux(p_up: float, p_down: float, par) -> float:
-    """Mass flux per unit area [kg/(s m^2)] through the orifice from ``p_up`` to ``p_down`` (p_up >= p_down)."""
+    """Mass flux per unit area [kg/(s m^2)] through the orifice from ``p_up`` to ``p_down`` (p_up >= p_down).
+
+    Eq. 10's law in the ratio-free form of the module docstring (choked for p_down <= b p_up, zero for
+    p_down >= p_up).
+    """
     b = par[P_b]
-    choked = par[P_C] * p_up * par[P_gamma_bar] / par[P_sqrt_T]
-    r = p_down / p_up
-    if r <= b:
-        return choked
-    y = (r - b) / (1.0 - b)
-    if y >= 1.0:
+    bp = b * p_up
+    if p_down <= bp:  # r <= b: choked
+        return par[P_choked_gain] * p_up
+    if p_down >= p_up:  # r >= 1 (y >= 1)
         return 0.0
     n = par[P_n_sub]
-    yn = y * y if n == 2.0 else y**n
-    return choked * math.sqrt(1.0 - yn)
+    if n == 2.0:  # Sanville's ellipse: p_up sqrt(1 - y^2) = sqrt((p_up - p_down)(p_up + p_down - 2 b p_up)) / (1 - b)
+        return par[P_subsonic_gain] * math.sqrt((p_up - p_down) * (p_up + p_down - 2.0 * bp))
+    y = (p_down - bp) / ((1.0 - b) * p_up)
+    if y >= 1.0:  # only by rounding, p_down just below p_up
+        return 0.0
+    return par[P_choked_gain] * p_up * math.sqrt(1.0 - y**n)
 
 
 @njit(cache=True, inline="always")
@@ -82,4 +105,4 @@ def mass_flows(P1: float, P2: float, x_v: float, par):
 @njit(cache=True, inline="always")
 def spool_rate(x_v: float, u_volts: float, par) -> float:
     """dx_v/dt of eq. 11 [m/s]; ``u_volts`` is the command relative to the 5 V neutral, in [-u_max, u_max]."""
-    return (-x_v + par[P_K_v] * u_volts) / par[P_tau]
+    return (-x_v + par[P_K_v] * u_volts) * par[P_inv_tau]
