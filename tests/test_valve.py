@@ -75,3 +75,31 @@ def test_reverse_flow_above_supply():
     # a chamber compressed above supply pushes air back into the supply line
     m1, _ = mass_flows(5.5e5, 2e5, 1e-3, PAR)
     assert m1 < 0
+
+
+def test_ratio_free_evaluation_matches_the_ratio_law():
+    # the code forms neither p_down / p_up nor 1 - y^2 (module docstring); the law of eq. 10 written with the ratio,
+    # evaluated here in Python, must agree to rounding wherever it is well conditioned (r not within 1e-3 of 1)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        p_up = float(rng.uniform(1e4, 2e6))
+        r = float(rng.uniform(0.0, 0.999))
+        p_down = r * p_up
+        rr = p_down / p_up
+        if rr <= P.b:
+            expected = P.C * p_up * P.gamma_bar / math.sqrt(P.T)
+        else:
+            y = (rr - P.b) / (1 - P.b)
+            expected = P.C * p_up * P.gamma_bar / math.sqrt(P.T) * math.sqrt(1 - y * y)
+        assert orifice_flux(p_up, p_down, PAR) == pytest.approx(expected, rel=1e-12)
+
+
+def test_flux_zero_only_at_equal_pressures():
+    # sqrt(1 - y^2) vanishes at r = 1 only: zero at equal pressures, positive just below, at any pressure level
+    for p in [1.1e4, 1e5, 3.3e5, 5e5, 1.7e6]:
+        assert orifice_flux(p, p, PAR) == 0.0
+        below = float(np.nextafter(p, 0.0))
+        # phi ~ choked sqrt(2 (1 - r) / (1 - b)) as r -> 1; 1 - r is one unit in the last place of p, relative
+        rel_gap = (p - below) / p
+        near = P.C * p * P.gamma_bar / math.sqrt(P.T) * math.sqrt(2 * rel_gap / (1 - P.b))
+        assert orifice_flux(p, below, PAR) == pytest.approx(near, rel=1e-6)
