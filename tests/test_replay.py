@@ -11,11 +11,13 @@ inequality the two differ by at most 2e-6 m (4e-6 of the 0.5 m stroke) and 20 Pa
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
 from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.presets import PRESETS
@@ -34,7 +36,12 @@ def recorded():
 @pytest.mark.parametrize("name", sorted(PRESETS))
 def test_previous_release_replayed_open_loop_within_both_integrators_error(recorded, name):
     key = name.replace("-", "_")
-    par, scen, x0, u, old = (recorded[f"{key}__{f}"] for f in ("par", "scen", "x0", "u", "states"))
+    packed, scen, x0, u, old = (recorded[f"{key}__{f}"] for f in ("par", "scen", "x0", "u", "states"))
+    # the recorded array is that release's layout: the fields, then gamma_bar and sqrt_T. This release derives more
+    # entries, so the plant is rebuilt from the fields and packed anew (its first entries equal the recorded ones)
+    names = [f.name for f in dataclasses.fields(PneumaticParams)]
+    par = PneumaticParams(**{n: float(v) for n, v in zip(names, packed, strict=False)}).as_array()
+    assert np.array_equal(par[:len(packed)], packed)
     new = simulate_commands(x0, u, par, scen, 0.002, DEFAULT_SUBSTEPS, True)[::5]
     assert new.shape == old.shape
     pos = np.max(np.abs(new[:, [X_XS, X_XM]] - old[:, [X_XS, X_XM]]))
