@@ -6,13 +6,15 @@ Conventions (docs/model.md, docs/errata.md E1-E3):
   ``p_down``. With r = p_down/p_up: choked (sonic) for r <= b, ``C p_up gamma_bar / sqrt(T)``; subsonic for
   r > b, the same times ``sqrt(1 - ((r - b)/(1 - b))^n)``. The two branches meet at r = b (continuity),
   and the flux vanishes at r = 1. ``n`` is ``subsonic_exponent`` (2: Sanville's ellipse).
-  The code evaluates this law without forming the ratio (no division; the branch tests are r <= b as
-  p_down <= b p_up and r >= 1 as p_down >= p_up): for n = 2, with y = (r - b)/(1 - b),
+  The code evaluates this law without forming the ratio (the branch tests are r <= b as p_down <= b p_up and
+  r >= 1 as p_down >= p_up) and, for n = 2, without a division: with y = (r - b)/(1 - b),
   p_up^2 (1 - y^2) = p_up^2 (1 - y)(1 + y) = (p_up - p_down)(p_up + p_down - 2 b p_up) / (1 - b)^2, so the
   subsonic flux is ``C gamma_bar / (sqrt(T) (1 - b)) sqrt((p_up - p_down)(p_up + p_down - 2 b p_up))``, exactly
   zero at equal pressures and free of the cancellation in 1 - y^2 near them. It differs from the ratio form by
   rounding only; a branch test can decide differently from ``p_down / p_up <= b`` only when the two sides are
-  within rounding of each other, where both branches give the same flux to rounding (continuity at r = b).
+  within rounding of each other, where both branches give the same flux to rounding (continuity at r = b). Within
+  a few units in the last place of equal pressures the ratio form rounded y to 1 (flux 0) or lost most digits of
+  1 - y^2; this form gives the law's small flux there (of order 1e-8 of the choked one).
 * The upstream pressure is always the higher one: ``signed_flux(p_a, p_b)`` reverses the flow when
   ``p_b > p_a`` (a chamber compressed above supply pressure by the piston pushes air back into the supply),
   which the paper's one-way law cannot express. This keeps the flux continuous, zero at equal pressures.
