@@ -92,7 +92,8 @@ def vector_step(active, actions, ks, bufs, drives, model, out):
     ``bufs`` (:class:`~pneutele_gym.envs.kernel.CopyBuffers`) and ``drives`` (:class:`~pneutele_gym.envs.kernel.
     Drive`) hold one row per copy (the single environment's arrays stacked; ``drives.par`` is each copy's plant),
     ``model`` is the copies' common :class:`~pneutele_gym.envs.kernel.StepModel`; ``out`` (:class:`StepOutput`)
-    receives the reward and the bounds check of each stepped copy.
+    receives the reward, the bounds check and the physical-state guard of each copy (:func:`step_one`), and
+    ``ks`` (each copy's sample) advances by one for the stepped copies.
     """
     for i in prange(actions.shape[0]):
         step_one(i, active, actions, ks, bufs, drives, model, out)
@@ -611,9 +612,10 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     @property
     def buffers(self) -> CopyBuffers:
         """The arrays the compiled step updates in place, one row per copy (:class:`~pneutele_gym.envs.kernel.
-        CopyBuffers` with a leading copy axis). Read them; a value written into ``buffers.x`` directly skips every
-        check and is caught only by the step's guard against an unphysical state (that is how the guard is
-        tested)."""
+        CopyBuffers` with a leading copy axis; ``info`` is the transpose of an array stored one row per key, so
+        ``buffers.info[i]``, copy i's info row, is a strided view). Read them; a value written into ``buffers.x``
+        directly skips every check and is caught only by the step's guard against an unphysical state (that is how
+        the guard is tested)."""
         return self._bufs
 
     @property
