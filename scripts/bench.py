@@ -378,13 +378,16 @@ def harmonics(packed: np.ndarray) -> tuple[int, int, int]:
 def cost_model(num_envs: int, units: dict[str, float]) -> dict[str, Any]:
     """Floating-point work of one env-step, counted from the code, at the machine's measured unit costs.
 
-    Per step: 4 n + 1 right-hand sides (n RK4 substeps, and one for the SMC and the signals), each with at least
-    11 divisions, one exp (a tanh and a division more where a resistive force acts) and about 90 additions and
-    multiplications (valve, friction, chambers, piston, master, loads and the RK4 update); the time profiles at
-    >= 2 n + 2 distinct instants (the stage times and the sample), one sin and cos and 5 flops per harmonic, and
-    their rates for the SMC; the SMC's own >= 12 divisions. Averaged over the copies of a vector env (default
-    ``mixed`` scenario). Square roots (subsonic flow only) and everything that is not arithmetic (loads, stores,
-    branches, calls) are not counted: the result is a floor.
+    Per step: 4 n + 1 right-hand sides (n RK4 substeps, and one for the SMC and the signals), each with 2 divisions
+    (1 / (V1 V2) and LuGre's bristle rate; a third in tanh's argument where a resistive force acts), one exp
+    (the Stribeck curve) and about 90 additions and multiplications (valve, friction, chambers, piston, master,
+    loads and the RK4 update); per harmonic of the time profiles one sin and cos at the period's start, its step
+    angle's polynomials (about 25 flops) and 2 n rotations to the stage times (about 10 flops each, values and the
+    sample's rates included); the intended position's harmonics at the sample (one sin and cos each, for the info
+    row); the SMC's own >= 12 divisions. Averaged over the copies of a vector env (default ``mixed`` scenario).
+    Not counted, so that the result is a floor: the RK4 steps of split substeps (4 right-hand sides each, with the
+    profiles at their off-grid times), square roots (subsonic flow only), the pressure projection's check, and
+    everything that is not arithmetic (loads, stores, branches, calls).
 
     Two floors: ``sum``, every operation one after another at its throughput; ``ports``, the divider running in
     parallel with everything else, so the larger of the divisions and of the rest (exp, sin, cos and tanh are
@@ -396,15 +399,15 @@ def cost_model(num_envs: int, units: dict[str, float]) -> dict[str, Any]:
     venv.reset(seed=0)
     base: Any = venv.unwrapped
     hs = np.array([harmonics(r.packed) for r in base.realizations])
+    xd_harmonics = np.array([0 if np.isnan(row[0]) else int(row[1]) for row in base.drives.xd])
     n = DEFAULT_SUBSTEPS
     n_rhs = 4 * n + 1
-    n_times = 2 * n + 2
     h_total = hs.sum(axis=1).mean()
     resistive = (hs[:, 2] > 0).mean()
-    sincos = n_times * h_total + hs[:, 0].mean() + hs[:, 1].mean() + 2 * hs[:, 2].mean()
+    sincos = h_total + xd_harmonics.mean()
     counts = {
-        "flop": n_rhs * 90 + 5 * sincos,
-        "div": n_rhs * (11 + resistive) + 12,
+        "flop": n_rhs * 90 + h_total * (25 + 10 * 2 * n) + 5 * sincos,
+        "div": n_rhs * (2 + resistive) + 12,
         "exp": float(n_rhs),
         "sincos": sincos,
         "tanh": n_rhs * resistive + 1,
