@@ -267,3 +267,56 @@ def test_split_rk4_converges_at_fourth_order_across_a_velocity_reversal():
                  abs(_period(scen, x0, u, n, False)[X_VS] - ref[X_VS])) for n in counts]
     assert _orders([err_u[1], err_u[3]], [4, 16])[0] < 3.0, (err_u, err)
     assert err_u[2] > 5.0 * err[2] and err_u[3] > 5.0 * err[3], (err_u, err)
+
+
+def test_split_rk4_converges_at_fourth_order_across_a_reversal_inside_a_substep_split_at_the_spool_crossing():
+    # the reversal case above (the piston reverses 0.865 ms into the period) with a command whose spool crosses zero
+    # at 0.87 ms: for every count below the crossing and the reversal fall into the same substep, which is split at
+    # the crossing; its first piece is integrated again, split at the reversal
+    scen, x0, _ = _smooth_case()
+    x0[X_VS] = -0.05
+    s_c = 0.87e-3
+    u = x0[X_XV] / (P.K_v * (1.0 - math.exp(s_c / P.tau)))
+    assert abs(spool_crossing(x0[X_XV], u, PAR) - s_c) < 1e-15
+    fine = x0.copy()
+    t_rev = math.inf
+    for k in range(2000):  # the reversal's instant, from a fine solution
+        v0 = fine[X_VS]
+        rk4_period(k * DT / 2000, fine, u, PAR, scen, DT / 2000, 2, np.zeros((5, EXT_COLS)), False,
+                   np.zeros((WORK_ROWS, NX)))
+        if v0 < 0.0 <= fine[X_VS]:
+            t_rev = (k + v0 / (v0 - fine[X_VS])) * DT / 2000
+            break
+    counts = [2, 4, 8, 16]
+    assert all(int(t_rev // (DT / n)) == int(s_c // (DT / n)) for n in counts) and t_rev < s_c
+    ref = _period(scen, x0, u, 3000)
+    err = [max(abs(_period(scen, x0, u, n)[X_XS] - ref[X_XS]) * 1e4, abs(_period(scen, x0, u, n)[X_VS] - ref[X_VS]))
+           for n in counts]
+    assert min(_orders(err, counts)) > 3.5, (err, _orders(err, counts))
+    err_u = [max(abs(_period(scen, x0, u, n, False)[X_XS] - ref[X_XS]) * 1e4,
+                 abs(_period(scen, x0, u, n, False)[X_VS] - ref[X_VS])) for n in counts]
+    assert err_u[2] > 5.0 * err[2] and err_u[3] > 5.0 * err[3], (err_u, err)
+
+
+def test_the_reversal_is_located_by_the_quadratic_through_the_start_value_slope_and_end_value():
+    # exact for a velocity quadratic in time; for v(th) = v0 + a th + c th^2 + d th^3 the quadratic through v(0),
+    # v'(0) and v(1) misses the root by about |d| th (1 - th) th / |v'(th)|, the linear interpolation by the whole
+    # curvature's c-term as well
+    from pneutele_gym.physics.integrator import _reversal_fraction
+
+    for v0, a, c in ((-0.05, 0.02, 0.06), (0.04, -0.01, -0.06), (-0.01, -0.02, 0.08)):
+        v1 = v0 + a + c
+        disc = a * a - 4.0 * c * v0
+        roots = [r for r in ((-a + math.sqrt(disc)) / (2 * c), (-a - math.sqrt(disc)) / (2 * c)) if 0.0 < r < 1.0]
+        assert len(roots) == 1
+        assert abs(_reversal_fraction(v0, a, v1) - roots[0]) < 1e-14
+    v0, a, c, d = -0.05, 0.03, 0.03, 0.01  # a cubic: the root's slope is about 0.09
+    v1 = v0 + a + c + d
+    th = 0.5
+    for _ in range(60):  # the cubic's root by Newton
+        th -= (v0 + a * th + c * th**2 + d * th**3) / (a + 2 * c * th + 3 * d * th**2)
+    quad = _reversal_fraction(v0, a, v1)
+    lin = v0 / (v0 - v1)
+    slope = a + 2 * c * th + 3 * d * th**2
+    assert abs(quad - th) < 1.2 * abs(d) * th * (1 - th) * th / slope
+    assert abs(lin - th) > 5.0 * abs(quad - th)

@@ -38,7 +38,9 @@ EXT_COLS = 5
 #: time samples (columns as ``ext``) at the off-grid stage times of a split substep, the row of counts
 #: (:data:`ROW_COUNTS`) and the saved state (:data:`ROW_SAVED`).
 WORK_ROWS = 10
-ROW_COUNTS = 8  #: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds
+#: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds and column 1 every
+#: RK4 step taken (4 right-hand sides each; a substep redone at a velocity reversal counts its first attempt too)
+ROW_COUNTS = 8
 ROW_SAVED = 9  #: row of ``work`` holding the state at a substep's start, to redo it split at a velocity reversal
 assert NX >= EXT_COLS  # a scratch row holds one row of time samples
 
@@ -122,6 +124,7 @@ def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward
     k4 = work[3]
     for q in range(NX):
         x[q] += hp / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+    work[ROW_COUNTS, 1] += 1.0
 
 
 @njit(cache=True, inline="always")
@@ -137,6 +140,44 @@ def _off_grid_row(t0, h, ts, left, scen, ext, j, row) -> None:
     for c in (EXT_FH, EXT_FE):
         row[c] = l0 * ext[j, c] + l1 * ext[j + 1, c] + l2 * ext[j + 2, c]
     row[EXT_A], row[EXT_H], row[EXT_R] = time_loads_side(ts, scen, left)
+
+
+@njit(cache=True, inline="always")
+def _reversal_fraction(v0, a0h, v1) -> float:
+    """Where in (0, 1) the velocity, going from ``v0`` to ``v1`` (opposite signs) over a piece with the slope
+    ``a0h`` (its acceleration at the start times the piece's length) at its start, is zero: the root of the
+    quadratic v0 + a0h th + (v1 - v0 - a0h) th^2 in (0, 1), or of the linear interpolation if the quadratic has
+    none there (rounding)."""
+    lin = v0 / (v0 - v1)
+    q = v1 - v0 - a0h
+    disc = a0h * a0h - 4.0 * q * v0
+    if q == 0.0 or disc < 0.0:
+        return lin
+    den = -a0h - math.copysign(math.sqrt(disc), a0h)  # the roots are 2 v0 / den and den / (2 q)
+    if den != 0.0:
+        r = 2.0 * v0 / den
+        if 0.0 < r < 1.0:
+            return r
+    r = den / (2.0 * q)
+    return r if 0.0 < r < 1.0 else lin
+
+
+@njit(cache=True, inline="always")
+def _piece_between(x, lo, h, a, b, end_on_grid, u_volts, par, scen, ext, j, stops, forward, work) -> None:
+    """One RK4 step from ``a`` to ``b`` inside the substep [lo, lo + h] whose stage rows are ``ext[j .. j + 2]``:
+    its start samples from ``ext[j]`` if it starts at ``lo``, else from ``work[5]``; its middle samples into
+    ``work[6]``; its end samples from ``ext[j + 2]`` if ``end_on_grid``, else (from the left of a step at ``b``)
+    into ``work[7]``."""
+    _off_grid_row(lo, h, 0.5 * (a + b), False, scen, ext, j, work[6])
+    if end_on_grid:
+        end_rows, end_i = ext, j + 2
+    else:
+        _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
+        end_rows, end_i = work, 7
+    if a == lo:
+        _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
+    else:
+        _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
 
 
 @njit(cache=True, inline="always")
@@ -266,6 +307,7 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     t_end = t0 + n_half * half
     has_steps = next_step_time(scen, t0, t_end) < math.inf
     hits = 0
+    saved = work[ROW_SAVED]
     for i in range(n_sub):
         j = 2 * i
         lo = t0 + j * half
@@ -276,7 +318,6 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
         if brk == math.inf and step == math.inf:  # a smooth substep: the stage rows of the table
             forward = fwd0 if t_c >= hi - cut else not fwd0
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
-            saved = work[ROW_SAVED]
             for q in range(NX):
                 saved[q] = x[q]
             _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
@@ -288,13 +329,16 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
                     hits += 1
                 continue
             # the piston's velocity changed sign: LuGre's |v| has a kink there. Redo the substep in two pieces,
-            # split where the velocity's linear interpolation between the substep's ends is zero
-            t_rev = lo + h * vs0 / (vs0 - vs1)
+            # split where the velocity's quadratic through its start value and slope and its end value is zero
+            t_rev = lo + h * _reversal_fraction(vs0, h * work[0, X_VS], vs1)
             for q in range(NX):
                 x[q] = saved[q]
-        # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end
+        # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end. A piece between
+        # two known breaks (the spool's crossing, a profile step, the substep's ends) over which the velocity
+        # changes sign is integrated again, split at the reversal as above (once per such piece)
         a = lo
         hit = False
+        may_split = t_rev == math.inf
         while True:
             b = min(t_c if a + cut < t_c < hi - cut else math.inf, next_step_time(scen, a, hi),
                     t_rev if a + cut < t_rev < hi - cut else math.inf)
@@ -302,17 +346,20 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
             if b >= hi - cut:
                 b = hi
             forward = _spool_forward(x_v0, u_volts, par, 0.5 * (a + b) - t0)
-            _off_grid_row(lo, h, 0.5 * (a + b), False, scen, ext, j, work[6])
-            if b == hi and not on_step:
-                end_rows, end_i = ext, j + 2
-            else:
-                _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
-                end_rows, end_i = work, 7
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
-            if a == lo:
-                _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
-            else:
-                _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
+            if may_split:
+                for q in range(NX):
+                    saved[q] = x[q]
+            _piece_between(x, lo, h, a, b, b == hi and not on_step, u_volts, par, scen, ext, j, stops, forward, work)
+            if may_split and vs0 * x[X_VS] < 0.0:
+                t_rev = a + (b - a) * _reversal_fraction(vs0, (b - a) * work[0, X_VS], x[X_VS])
+                if a + cut < t_rev < b - cut:
+                    for q in range(NX):
+                        x[q] = saved[q]
+                    b = t_rev
+                    on_step = False
+                    _piece_between(x, lo, h, a, b, False, u_volts, par, scen, ext, j, stops, forward, work)
+            may_split = b != t_rev  # the piece after a reversal runs to the next known break unsplit
             if limit_pressures(x, xs0, vs0, p10, p20, b - a, forward, par):
                 work[ROW_COUNTS, 0] += 1.0
             if stops and project_stops(x, par):
