@@ -8,7 +8,8 @@ from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 
 @pytest.fixture(scope="module")
 def rows():
-    # human-force has the largest error at the default (4) in the full 10 s study on seed 0; 2 s keeps the test fast
+    # human-force has the largest error at the default (3) in the full 10 s study on seeds 0-3 (seed 0); 2 s keeps the
+    # test fast
     coarse, default = convergence_rows("human-force", seconds=2.0, counts=(2, DEFAULT_SUBSTEPS))
     return coarse, default
 
@@ -20,6 +21,6 @@ def test_default_substeps_within_1um_and_10Pa_of_100x_finer_reference(rows):
 
 
 def test_coarse_substeps_are_measurably_worse(rows):
-    # the comparison can fail: 2 substeps per period miss the position tolerance
+    # the comparison can fail: 2 substeps per period (one fewer than the default) miss the position tolerance
     coarse, default = rows
     assert coarse.max_position_error > 1e-6 > default.max_position_error

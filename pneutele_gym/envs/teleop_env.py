@@ -218,8 +218,8 @@ class PneumaticTeleopEnv(gym.Env):
       pressure and temperature; the plant of each episode is drawn from ``params`` with them, from the seeded
       ``np_random`` after the scenario's draws (``plant_params`` is the episode's plant). The SMC keeps
       ``controller_params``. Default None: the plant is ``params`` in every episode.
-    * ``substeps``: RK4 substeps per 2 ms. ``None`` (default): 4 (``DEFAULT_SUBSTEPS``, docs/numerics.md), or
-      more when the parameters and the scenario make the equations stiffer than 4 substeps resolve
+    * ``substeps``: RK4 substeps per 2 ms. ``None`` (default): 3 (``DEFAULT_SUBSTEPS``, docs/numerics.md), or
+      more when the parameters and the scenario make the equations stiffer than 3 substeps resolve
       (``pneutele_gym.physics.integrator.required_substeps``; up to 500, beyond which the parameters are refused
       with a message naming them). An explicit value below the required count is refused.
     * ``render_mode``: ``None``, ``"rgb_array"`` (``render()`` returns an (H, W, 3) uint8 frame) or ``"human"``

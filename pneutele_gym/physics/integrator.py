@@ -23,7 +23,7 @@ from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_s
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS, X_XV
 
-DEFAULT_SUBSTEPS = 4  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
+DEFAULT_SUBSTEPS = 3  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
 #: the negative real axis and about 2.8 on the imaginary one; at 1 it damps a decaying mode by 0.375 per substep
 #: instead of exp(-1) = 0.368 and turns an oscillation by 1 rad with an amplitude error of 0.1 %.
@@ -285,15 +285,18 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     * the steps of the scenario's time profiles (a step operator's jumps): the piece that ends on a step sees the
       profile's limit from the left at its end, the next one the value after the step.
 
-    A third is found after the fact: where the piston's velocity changes sign over a substep that has neither
-    (LuGre's |v| puts a kink into eqs. 2 and 4 there), the substep is integrated again from its start in two
-    pieces, split where the linear interpolation of xdot_s between the substep's ends is zero.
+    A third is found after the fact: where the piston's velocity changes sign over an RK4 piece (a whole substep,
+    or a piece of one split as above; LuGre's |v| puts a kink into eqs. 2 and 4 there), the piece is integrated
+    again from its start in two pieces, split where the quadratic through the velocity's start value, its start
+    slope (the first stage's acceleration) and its end value is zero (:func:`_reversal_fraction`). The piece from
+    a reversal to the next break is not split again.
 
     After every piece the chamber pressures are kept within the bounds the exact solution obeys
     (:func:`limit_pressures`; the pieces where one was moved are counted in ``work[ROW_COUNTS, 0]``, which this
     function adds to and never resets), then the end stops are projected. Nothing else is split: contact onset,
-    LuGre's |v| inside a substep already split, and the flux's square root at equal pressures stay inside the
-    substeps.
+    a second reversal after a reversal inside one piece, and the flux's square root at equal pressures stay inside
+    the substeps. Every RK4 step taken (with the first attempt of a piece redone at a reversal) is counted in
+    ``work[ROW_COUNTS, 1]``.
     """
     h = dt / n_sub
     half = 0.5 * h
