@@ -23,7 +23,7 @@ from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_s
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS, X_XV
 
-DEFAULT_SUBSTEPS = 4  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
+DEFAULT_SUBSTEPS = 3  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on
 #: the negative real axis and about 2.8 on the imaginary one; at 1 it damps a decaying mode by 0.375 per substep
 #: instead of exp(-1) = 0.368 and turns an oscillation by 1 rad with an amplitude error of 0.1 %.
@@ -39,7 +39,9 @@ EXT_COLS = 8
 #: time samples (columns as ``ext``) at the off-grid stage times of a split substep, the row of counts
 #: (:data:`ROW_COUNTS`) and the saved state (:data:`ROW_SAVED`).
 WORK_ROWS = 10
-ROW_COUNTS = 8  #: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds
+#: row of ``work`` whose column 0 counts the RK4 pieces whose pressures were put on their bounds and column 1 every
+#: RK4 step taken (4 right-hand sides each; a substep redone at a velocity reversal counts its first attempt too)
+ROW_COUNTS = 8
 ROW_SAVED = 9  #: row of ``work`` holding the state at a substep's start, to redo it split at a velocity reversal
 assert NX >= EXT_COLS  # a scratch row holds one row of time samples
 
@@ -123,6 +125,7 @@ def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward
     k4 = work[3]
     for q in range(NX):
         x[q] += hp / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+    work[ROW_COUNTS, 1] += 1.0
 
 
 @njit(cache=True, inline="always")
@@ -138,6 +141,44 @@ def _off_grid_row(t0, h, ts, left, scen, ext, j, row) -> None:
     for c in (EXT_FH, EXT_FE):
         row[c] = l0 * ext[j, c] + l1 * ext[j + 1, c] + l2 * ext[j + 2, c]
     row[EXT_A], row[EXT_H], row[EXT_R] = time_loads_side(ts, scen, left)
+
+
+@njit(cache=True, inline="always")
+def _reversal_fraction(v0, a0h, v1) -> float:
+    """Where in (0, 1) the velocity, going from ``v0`` to ``v1`` (opposite signs) over a piece with the slope
+    ``a0h`` (its acceleration at the start times the piece's length) at its start, is zero: the root of the
+    quadratic v0 + a0h th + (v1 - v0 - a0h) th^2 in (0, 1), or of the linear interpolation if the quadratic has
+    none there (rounding)."""
+    lin = v0 / (v0 - v1)
+    q = v1 - v0 - a0h
+    disc = a0h * a0h - 4.0 * q * v0
+    if q == 0.0 or disc < 0.0:
+        return lin
+    den = -a0h - math.copysign(math.sqrt(disc), a0h)  # the roots are 2 v0 / den and den / (2 q)
+    if den != 0.0:
+        r = 2.0 * v0 / den
+        if 0.0 < r < 1.0:
+            return r
+    r = den / (2.0 * q)
+    return r if 0.0 < r < 1.0 else lin
+
+
+@njit(cache=True, inline="always")
+def _piece_between(x, lo, h, a, b, end_on_grid, u_volts, par, scen, ext, j, stops, forward, work) -> None:
+    """One RK4 step from ``a`` to ``b`` inside the substep [lo, lo + h] whose stage rows are ``ext[j .. j + 2]``:
+    its start samples from ``ext[j]`` if it starts at ``lo``, else from ``work[5]``; its middle samples into
+    ``work[6]``; its end samples from ``ext[j + 2]`` if ``end_on_grid``, else (from the left of a step at ``b``)
+    into ``work[7]``."""
+    _off_grid_row(lo, h, 0.5 * (a + b), False, scen, ext, j, work[6])
+    if end_on_grid:
+        end_rows, end_i = ext, j + 2
+    else:
+        _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
+        end_rows, end_i = work, 7
+    if a == lo:
+        _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
+    else:
+        _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
 
 
 @njit(cache=True, inline="always")
@@ -246,15 +287,18 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     * the steps of the scenario's time profiles (a step operator's jumps): the piece that ends on a step sees the
       profile's limit from the left at its end, the next one the value after the step.
 
-    A third is found after the fact: where the piston's velocity changes sign over a substep that has neither
-    (LuGre's |v| puts a kink into eqs. 2 and 4 there), the substep is integrated again from its start in two
-    pieces, split where the linear interpolation of xdot_s between the substep's ends is zero.
+    A third is found after the fact: where the piston's velocity changes sign over an RK4 piece (a whole substep,
+    or a piece of one split as above; LuGre's |v| puts a kink into eqs. 2 and 4 there), the piece is integrated
+    again from its start in two pieces, split where the quadratic through the velocity's start value, its start
+    slope (the first stage's acceleration) and its end value is zero (:func:`_reversal_fraction`). The piece from
+    a reversal to the next break is not split again.
 
     After every piece the chamber pressures are kept within the bounds the exact solution obeys
     (:func:`limit_pressures`; the pieces where one was moved are counted in ``work[ROW_COUNTS, 0]``, which this
     function adds to and never resets), then the end stops are projected. Nothing else is split: contact onset,
-    LuGre's |v| inside a substep already split, and the flux's square root at equal pressures stay inside the
-    substeps.
+    a second reversal after a reversal inside one piece, and the flux's square root at equal pressures stay inside
+    the substeps. Every RK4 step taken (with the first attempt of a piece redone at a reversal) is counted in
+    ``work[ROW_COUNTS, 1]``.
     """
     h = dt / n_sub
     half = 0.5 * h
@@ -268,6 +312,7 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     t_end = t0 + n_half * half
     has_steps = next_step_time(scen, t0, t_end) < math.inf
     hits = 0
+    saved = work[ROW_SAVED]
     for i in range(n_sub):
         j = 2 * i
         lo = t0 + j * half
@@ -278,7 +323,6 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
         if brk == math.inf and step == math.inf:  # a smooth substep: the stage rows of the table
             forward = fwd0 if t_c >= hi - cut else not fwd0
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
-            saved = work[ROW_SAVED]
             for q in range(NX):
                 saved[q] = x[q]
             _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
@@ -290,13 +334,16 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
                     hits += 1
                 continue
             # the piston's velocity changed sign: LuGre's |v| has a kink there. Redo the substep in two pieces,
-            # split where the velocity's linear interpolation between the substep's ends is zero
-            t_rev = lo + h * vs0 / (vs0 - vs1)
+            # split where the velocity's quadratic through its start value and slope and its end value is zero
+            t_rev = lo + h * _reversal_fraction(vs0, h * work[0, X_VS], vs1)
             for q in range(NX):
                 x[q] = saved[q]
-        # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end
+        # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end. A piece between
+        # two known breaks (the spool's crossing, a profile step, the substep's ends) over which the velocity
+        # changes sign is integrated again, split at the reversal as above (once per such piece)
         a = lo
         hit = False
+        may_split = t_rev == math.inf
         while True:
             b = min(t_c if a + cut < t_c < hi - cut else math.inf, next_step_time(scen, a, hi),
                     t_rev if a + cut < t_rev < hi - cut else math.inf)
@@ -304,17 +351,20 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
             if b >= hi - cut:
                 b = hi
             forward = _spool_forward(x_v0, u_volts, par, 0.5 * (a + b) - t0)
-            _off_grid_row(lo, h, 0.5 * (a + b), False, scen, ext, j, work[6])
-            if b == hi and not on_step:
-                end_rows, end_i = ext, j + 2
-            else:
-                _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
-                end_rows, end_i = work, 7
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
-            if a == lo:
-                _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
-            else:
-                _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
+            if may_split:
+                for q in range(NX):
+                    saved[q] = x[q]
+            _piece_between(x, lo, h, a, b, b == hi and not on_step, u_volts, par, scen, ext, j, stops, forward, work)
+            if may_split and vs0 * x[X_VS] < 0.0:
+                t_rev = a + (b - a) * _reversal_fraction(vs0, (b - a) * work[0, X_VS], x[X_VS])
+                if a + cut < t_rev < b - cut:
+                    for q in range(NX):
+                        x[q] = saved[q]
+                    b = t_rev
+                    on_step = False
+                    _piece_between(x, lo, h, a, b, False, u_volts, par, scen, ext, j, stops, forward, work)
+            may_split = b != t_rev  # the piece after a reversal runs to the next known break unsplit
             if limit_pressures(x, xs0, vs0, p10, p20, b - a, forward, par):
                 work[ROW_COUNTS, 0] += 1.0
             if stops and project_stops(x, par):
