@@ -146,6 +146,18 @@ def test_real_env_residual_policy(make_env, paper_env):
     assert res.exponents.size == env.unwrapped.get_state().size
 
 
+def test_result_records_the_integrators_substeps(make_env):
+    """A long-horizon verdict of a chattering loop depends on the integrator's resolution (docs/stability.md), so
+    the result says which one it was computed with, in its settings and its summary."""
+    pytest.importorskip("gymnasium")
+    from pneutele_gym.control import SMCPolicy
+
+    env = make_env(scenario="paper-step", action_mode="direct", episode_seconds=1.0, substeps=7)
+    res = closed_loop_spectrum(env, SMCPolicy.for_env(env), t_final=0.2, n_records=10)
+    assert res.settings["substeps"] == 7
+    assert "substeps=7" in res.summary()
+
+
 def test_cli_closed_loop_writes_table_plot_and_json(tmp_path, capsys, paper_env):
     import json
 

@@ -500,6 +500,8 @@ def closed_loop_spectrum(
         "qr_interval": qre,
         "backend": "compiled" if use_compiled else "environment",
         "env_steps": driver.env_steps,
+        # the integrator's resolution: a long-horizon verdict can depend on it (docs/stability.md)
+        "substeps": getattr(base, "substeps", None),
         "scenario": getattr(getattr(base, "scenario", None), "name", None),
         "policy": type(policy).__name__,
         "max_seconds": max_seconds,

@@ -389,7 +389,7 @@ class LyapunovResult:
                      f"{self.n_looks} look(s); {self.decision_reason})")
         lines.append(f"stopped: {self.stop_reason} after a horizon of {self.horizon:.6g}"
                      + (" s" if self.units == "1/s" else (" steps" if self.units == "1/step" else "")))
-        keys = ("dt", "t_final", "t_transient", "qr_interval", "n_steps", "jacobian", "backend")
+        keys = ("dt", "substeps", "t_final", "t_transient", "qr_interval", "n_steps", "jacobian", "backend")
         shown = ", ".join(f"{k}={self.settings[k]}" for k in keys if k in self.settings)
         lines.append(f"settings: {shown}; wall time {self.wall_time:.2f} s")
         return "\n".join(lines)
