@@ -320,3 +320,16 @@ def test_the_reversal_is_located_by_the_quadratic_through_the_start_value_slope_
     slope = a + 2 * c * th + 3 * d * th**2
     assert abs(quad - th) < 1.2 * abs(d) * th * (1 - th) * th / slope
     assert abs(lin - th) > 5.0 * abs(quad - th)
+
+
+def test_simulate_commands_refuses_a_parameter_array_of_another_layout():
+    """An array packed by an older release (fewer derived entries) would be read past its end: it is refused."""
+    from pneutele_gym.physics.integrator import simulate_commands
+
+    params = PneumaticParams()
+    par = params.as_array()
+    real = PRESETS["paper-step"].realize(np.random.default_rng(0), params, 0.1)
+    u = np.zeros(2)
+    assert np.isfinite(simulate_commands(real.initial_state, u, par, real.packed, 2e-3, 3, True)).all()
+    with pytest.raises(ValueError, match="present layout"):
+        simulate_commands(real.initial_state, u, par[:29], real.packed, 2e-3, 3, True)

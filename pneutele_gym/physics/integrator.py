@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pneutele_gym.params import P_A, P_L, P_V0, P_alpha, P_gamma, P_K_v, P_P_a, P_P_s, P_tau
+from pneutele_gym.params import N_PARAMS, P_A, P_L, P_V0, P_alpha, P_gamma, P_K_v, P_P_a, P_P_s, P_tau
 from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_side
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
@@ -387,8 +387,12 @@ def simulate_commands(x0, u_seq, par, scen, dt, n_sub, stops):
     """Open-loop run under a recorded command sequence (volts about neutral): states at every sample.
 
     Used by the convergence study and the tests: the command is held fixed so that the comparison of
-    step sizes is not blurred by a closed loop that chatters. Returns an array (len(u_seq) + 1, NX).
+    step sizes is not blurred by a closed loop that chatters. Returns an array (len(u_seq) + 1, NX). ``par`` must
+    be a parameter array of the present layout (``PneumaticParams.as_array()``): an array of another length (one
+    packed by an older release) is refused rather than read past its end.
     """
+    if par.shape[0] != N_PARAMS:
+        raise ValueError("par must be PneumaticParams.as_array() of the present layout (N_PARAMS entries)")
     n = u_seq.shape[0]
     out = np.empty((n + 1, NX))
     x = x0.copy()
