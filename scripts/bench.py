@@ -173,7 +173,8 @@ def thread_scaling(seconds: float) -> dict[str, float]:
     """How much two of numba's threads give over one on this machine for independent floating-point work (a
     chain of square roots, exponentials and divisions per element, nothing shared): wall time in one thread over
     wall time in all threads, best of 3 rounds each. Virtual CPUs that share a physical core, or a busy host,
-    give less than the number of threads; the vector env's kernel cannot scale better than this."""
+    give less than the number of threads. Code that keeps the cores' execution units busier (the vector env's
+    kernel) can scale less than this latency-bound chain: the kernel's own scaling is printed beside it."""
     from numba import get_num_threads, njit, prange, set_num_threads
 
     @njit(parallel=True, cache=False)
