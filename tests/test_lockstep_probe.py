@@ -15,6 +15,9 @@ from pneutele_gym.params import P_A, P_L, P_V0, P_alpha_gamma_A, P_b, P_b_m, P_i
 from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE, S_ONE_SIDED, S_X_C
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 
+# compiling the probe's variants takes a minute or more on a fresh machine: outside the default run (make test runs it)
+pytestmark = pytest.mark.heavy
+
 _PATH = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "lockstep_probe.py"
 
 
