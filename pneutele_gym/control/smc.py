@@ -51,6 +51,7 @@ from pneutele_gym.params import (
     P_m_m,
     P_w,
 )
+from pneutele_gym.physics.elementary import tanh
 from pneutele_gym.physics.loads import (
     S_FM_HELD,
     S_OFF_A,
@@ -127,11 +128,12 @@ def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, directi
 
 @njit(cache=True, inline="always")
 def switching(S, gains):
-    """The smooth replacement of sign(S): tanh(a S) (eq. 21, ``phi = 0``) or the boundary layer sat(S / phi)."""
+    """The smooth replacement of sign(S): tanh(a S) (eq. 21, ``phi = 0``; the inlined
+    :func:`pneutele_gym.physics.elementary.tanh`, within 3.01 ulp) or the boundary layer sat(S / phi)."""
     phi = gains[G_PHI]
     if phi > 0.0:
         return min(max(S / phi, -1.0), 1.0)
-    return math.tanh(gains[G_A] * S)
+    return tanh(gains[G_A] * S)
 
 
 @njit(cache=True, inline="always")

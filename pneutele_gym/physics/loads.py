@@ -40,6 +40,8 @@ import math
 
 from numba import njit
 
+from pneutele_gym.physics.elementary import tanh
+
 S_K_H = 0  #: operator grip stiffness k_h [N/m]
 S_B_H = 1  #: operator grip damping b_h [N s/m]
 S_K_ENV = 2  #: spring stiffness K [N/m]
@@ -268,7 +270,7 @@ def env_force_at(x_s: float, v_s: float, v_m: float, h_t: float, r_t: float, sce
         f -= scen[S_K_ENV] * (x_s - scen[S_X_C]) + scen[S_D_ENV] * v_s
     if r_t != 0.0:
         v = v_m if scen[S_R_MASTER] != 0.0 else v_s
-        f -= r_t * math.tanh(v / scen[S_V_REF])
+        f -= r_t * tanh(v / scen[S_V_REF])
     return f
 
 
@@ -295,7 +297,7 @@ def env_force_rate_at(x_s: float, v_s: float, a_s: float, v_m: float, a_m: float
             v, a = v_m, a_m
         else:
             v, a = v_s, a_s
-        th = math.tanh(v / vr)
+        th = tanh(v / vr)
         df -= dr_t * th + r_t * (1.0 - th * th) * a / vr
     return df
 
