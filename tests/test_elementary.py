@@ -26,6 +26,14 @@ def _exp_all(xs):
 
 
 @njit(cache=True)
+def _exp_nonpositive_all(xs):
+    out = np.empty_like(xs)
+    for i in range(xs.size):
+        out[i] = el.exp_nonpositive(xs[i])
+    return out
+
+
+@njit(cache=True)
 def _tanh_all(xs):
     out = np.empty_like(xs)
     for i in range(xs.size):
@@ -88,7 +96,8 @@ def test_constants_and_table():
             exact = Decimal(2) ** (Decimal(j) / 128)  # decimal's power, not the exp the table was built with
             assert abs(Decimal(hi) + Decimal(lo) - exact) < Decimal(2) ** -105
             assert 1.0 <= hi < 2.0 and abs(lo) <= U
-        assert el_l / 2 * (1 + Decimal(2) ** -40) < Decimal("0.0027077")
+        assert el_l / 2 + el_l * Decimal(2) ** -34 < Decimal("0.0027077")
+        assert 2 * U * 709 * 128 / float(ln2) < 2.0**-34
     e_min = math.expm1(0.16)  # tanh's exp path: (1 + 1/e) (e^rho - 1) < 0.0184
     assert (1 + 1 / e_min) * math.expm1(0.0027077) < 0.0184
 
@@ -121,6 +130,15 @@ def test_exp_outside_the_fast_path():
         assert y == math.exp(x) if x < 709.78 else y == math.inf
     assert math.isnan(_exp_all(np.array([np.nan]))[0])
     assert not np.any(np.isnan(_exp_all(-np.logspace(-10, 300, 500))))
+
+
+def test_exp_nonpositive_is_exp():
+    """Bit for bit exp up to 709, on the fast path, in the subnormal range, at -inf and NaN."""
+    rng = np.random.default_rng(5)
+    xs = np.concatenate([-(rng.uniform(0.0, 40.0, 5000) ** 2), rng.uniform(-760.0, 709.0, 5000),
+                         np.array([0.0, -0.0, 709.0, -708.0, -745.14, -745.15, -np.inf, np.nan])])
+    a, b = _exp_nonpositive_all(xs), _exp_all(xs)
+    assert np.array_equal(a.view(np.int64), b.view(np.int64))
 
 
 def test_tanh_bound():

@@ -8,7 +8,8 @@ instead; they are faithful to the last bits, with the error bounds derived in th
 ``tests/test_elementary.py`` against a high-precision reference (``decimal``).
 
 Both use the same reduction. With N = 128 and L = ln 2 / N, an argument x is written x = k L + r with k the
-integer nearest x / L, so |r| <= L / 2 (1 + 2^-40) < 0.0027077 =: rho, and with k = N m + j (0 <= j < N)
+integer nearest fl(x N / ln 2), so |r| <= L / 2 + 2^-34 L < 0.0027077 =: rho (for |x| <= 709), and with
+k = N m + j (0 <= j < N)
 
     exp(x) = 2^m 2^(j/N) exp(r).
 
@@ -59,7 +60,7 @@ _INV_720 = 1.0 / 720.0
 #: exp's fast path covers [EXP_LO, EXP_HI]: there exp(x) is a normal double and 2^m (m >= -1022) too
 EXP_LO = -708.0
 EXP_HI = 709.0
-#: below this exp(x) < 2^-1075 / (1 + 2^-40), which rounds to 0 (-1075 ln 2 = -745.1332...)
+#: below this exp(x) < 2^-1075, which rounds to 0 (-1075 ln 2 = -745.1332...)
 EXP_ZERO = -745.14
 #: for |x| at or above this, tanh(x) rounds to +-1 (1 - tanh x < 2 exp(-2|x|) < 2^-54 beyond 55 ln 2 / 2 = 19.0615...)
 TANH_ONE = 19.1
@@ -88,14 +89,31 @@ def _f64_from_bits_typer(typingctx, bits):
 _f64_from_bits: Any = intrinsic(_f64_from_bits_typer)  # called from compiled code as _f64_from_bits(bits)
 
 
+def _quotient_typer(typingctx, num, den):
+    """num / den as the bare IEEE 754 division, without the check for a zero ``den`` (and the ZeroDivisionError
+    path) that numba adds to ``/``; only for a ``den`` that cannot be zero."""
+    if not (isinstance(num, types.Float) and isinstance(den, types.Float)):
+        return None
+    sig = types.float64(types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fdiv(args[0], args[1])
+
+    return sig, codegen
+
+
+_quotient: Any = intrinsic(_quotient_typer)  # _quotient(num, den)
+
+
 @njit(cache=True, inline="always")
 def _reduce(x: float):
     """(2^m, T_hi(j), T_lo(j), r) with x = (N m + j) L + r, |r| <= rho, for |x| <= 709.
 
-    k = N m + j is fl(x / L) rounded to the nearest integer (|x / L - k| <= 1/2 + 2^-40). k C1 is exact (|k| < 2^18,
-    C1 has 35 bits); x - k C1 is exact: Sterbenz's lemma for |k| >= 2 (x / (k C1) is within [1/2, 2]), and for
-    |k| = 1 with |x| < C1 / 2 both are multiples of ulp(x) = 2^-61 with a difference below 2^-8 = 2^53 ulp(x).
-    The computed r is then within u |r| + 2^-78 of the exact x - k L (u = 2^-53, the unit roundoff).
+    k = N m + j is fl(x INV_L) rounded to the nearest integer (|x / L - k| <= 1/2 + 2^-34, as 2 u |x| / L < 2^-34).
+    k C1 is exact (|k| < 2^18, C1 has 35 bits); x - k C1 is exact: Sterbenz's lemma for |k| >= 2 (x / (k C1) is
+    within [1/2, 2]), and for |k| = 1 with |x| < C1 / 2 both are multiples of ulp(x) = 2^-61 with a difference
+    below 2^-8 = 2^53 ulp(x). The computed r is then within u |r| + 2^-78 of the exact x - k L (u = 2^-53, the
+    unit roundoff).
     """
     kf = (x * INV_L + _SHIFT) - _SHIFT
     k = int(kf)
@@ -107,14 +125,22 @@ def _reduce(x: float):
 
 
 @njit(cache=True, inline="always")
+def _exp_fast(x: float) -> float:
+    """:func:`exp`'s value on [-708, 709] (see there)."""
+    scale, t_hi, t_lo, r = _reduce(x)
+    q = r + r * r * (_INV_2 + r * (_INV_6 + r * (_INV_24 + r * _INV_120)))
+    return (t_hi + (t_lo + t_hi * q)) * scale
+
+
+@njit(cache=True, inline="always")
 def exp(x: float) -> float:
     """e^x, within 0.54 units in the last place (ulp) of the exact value on [-708, 709]; below -745.14 it returns
     0.0 (e^x rounds to zero there); elsewhere (the subnormal range, overflow, infinities, NaN) math.exp.
 
-    On [-708, 709]: exp(x) = 2^m (T_hi + b) with b = T_lo + T_hi q, q = r + r^2 (1/2 + r (1/6 + r (1/24 + r / 120)))
-    (Horner's rule). Every rounding has a relative error of at most u. The errors of the sum y~ = T_hi + b before
-    its rounding, against the exact y* = 2^(j/N) e^r* (r* = x - k L exactly), in units of u, with T_hi < 2 and
-    |q| <= e^rho - 1 < 0.002712:
+    On [-708, 709] (``_exp_fast``): exp(x) = 2^m (T_hi + b) with b = T_lo + T_hi q,
+    q = r + r^2 (1/2 + r (1/6 + r (1/24 + r / 120))) (Horner's rule). Every rounding has a relative error of at
+    most u. The errors of the sum y~ = T_hi + b before its rounding, against the exact y* = 2^(j/N) e^r*
+    (r* = x - k L exactly), in units of u, with T_hi < 2 and |q| <= e^rho - 1 < 0.002712:
 
     * the reduction (see ``_reduce``): 2 e^rho (rho + 2^-25) < 0.0055;
     * the Taylor remainder: 2 rho^6 / 6! e^rho / u < 0.0099;
@@ -130,9 +156,19 @@ def exp(x: float) -> float:
     result is a normal double) is exact.
     """
     if EXP_LO <= x <= EXP_HI:
-        scale, t_hi, t_lo, r = _reduce(x)
-        q = r + r * r * (_INV_2 + r * (_INV_6 + r * (_INV_24 + r * _INV_120)))
-        return (t_hi + (t_lo + t_hi * q)) * scale
+        return _exp_fast(x)
+    if x < EXP_ZERO:
+        return 0.0
+    return math.exp(x)
+
+
+@njit(cache=True, inline="always")
+def exp_nonpositive(x: float) -> float:
+    """:func:`exp` for an argument known not to exceed 709 (made for x <= 0, such as the Stribeck curve's
+    -(v / v_sv)^2), bit for bit, with one comparison less: the fast path's upper limit is not checked, so above 709
+    the result is wrong."""
+    if x >= EXP_LO:
+        return _exp_fast(x)
     if x < EXP_ZERO:
         return 0.0
     return math.exp(x)
@@ -171,7 +207,7 @@ def tanh(x: float) -> float:
         scale, t_hi, t_lo, r = _reduce(a + a)
         q = r + r * r * (_INV_2 + r * (_INV_6 + r * (_INV_24 + r * (_INV_120 + r * _INV_720))))
         e = (scale * t_hi - 1.0) + scale * (t_lo + t_hi * q)
-        t = e / (e + 2.0)
+        t = _quotient(e, e + 2.0)  # e + 2 >= 2
     elif a >= TANH_ONE:
         t = 1.0
     else:

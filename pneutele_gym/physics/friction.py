@@ -7,15 +7,15 @@ import math
 from numba import njit
 
 from pneutele_gym.params import P_F_c, P_F_s, P_inv_v_sv, P_sigma_0, P_sigma_1
-from pneutele_gym.physics.elementary import exp
+from pneutele_gym.physics.elementary import exp_nonpositive
 
 
 @njit(cache=True, inline="always")
 def stribeck(v: float, par) -> float:
     """g(v) = F_c + (F_s - F_c) exp(-(v / v_sv)^2) [N] (denominator of eq. 4), with the inlined
-    :func:`pneutele_gym.physics.elementary.exp` (within 0.54 ulp; 0 once the exponent is below -745.14)."""
+    :func:`pneutele_gym.physics.elementary.exp_nonpositive` (within 0.54 ulp; 0 once the exponent is below -745.14)."""
     q = v * par[P_inv_v_sv]
-    return par[P_F_c] + (par[P_F_s] - par[P_F_c]) * exp(-q * q)
+    return par[P_F_c] + (par[P_F_s] - par[P_F_c]) * exp_nonpositive(-q * q)
 
 
 @njit(cache=True, inline="always")
