@@ -1,15 +1,16 @@
 """The scenario's time profiles at the RK4 stage times: angle addition within a period against math.sin/cos.
 
-Rounding analysis of :func:`pneutele_gym.physics.loads.stage_profile` (u = 2^-53, unit roundoff; to first order in
-u). A harmonic's (sin, cos) pair starts every period from math.sin/cos at t0 (each within 1 ulp: error norm
-<= sqrt(2) u) and is advanced by the rotation with the step angle's cos d and sin d (d = w h/2) from
-:func:`~pneutele_gym.physics.loads.step_sin_cos`, each within 1.07 u of the exact value relative to it (proved
-there, checked below against the exact series). One advance rounds two products and a sum per component
-(<= 2u (|s cos d| + |c sin d|) <= 2u by Cauchy-Schwarz, a norm <= 2 sqrt(2) u) and rotates by coefficients off by
-a norm <= 1.07 u <= 2u; it carries the previous error along with a gain <= 1 + 2u. So after j advances the pair is
-within (sqrt(2) + 5 j) u of the exact rotation of the angle w t0 + j d. That angle differs from the one
-math.sin/cos is given at the stage time, fl(w fl(t0 + j h/2)), by the rounding of the products and sums:
-<= 4 u w tau_j, which moves the pair by as much. The reference (math.sin/cos at that angle) is within 2u more.
+Rounding analysis of :func:`pneutele_gym.physics.loads.stage_profile` (u = 2^-53, unit roundoff; to first order in u). A
+harmonic's (sin, cos) pair starts every period from :func:`~pneutele_gym.physics.trig.sin_cos` at t0 (an error norm <=
+1.28 u <= sqrt(2) u, derived there and checked by tests/test_trig.py) and is advanced by the rotation with the step
+angle's cos d and sin d (d = w h/2) from :func:`~pneutele_gym.physics.loads.step_sin_cos`, each within 1.07 u of the
+exact value relative to it (proved there, checked below against the exact series). One advance rounds two products and a
+sum per component (<= 2u (|s cos d| + |c sin d|) <= 2u by Cauchy-Schwarz, a norm <= 2 sqrt(2) u) and rotates by
+coefficients off by a norm <= 1.07 u <= 2u; it carries the previous error along with a gain <= 1 + 2u. So after j
+advances the pair is within (sqrt(2) + 5 j) u of the exact rotation of the angle w t0 + j d. That angle differs from the
+one math.sin/cos is given at the stage time, fl(w fl(t0 + j h/2)), by the rounding of the products and sums: <= 4 u w
+tau_j, which moves the pair by as much. The reference (math.sin/cos at that angle, each within 1 ulp <= u of the exact
+value; or a direct evaluation by sin_cos, within 1.28 u) is within 2u more.
 
 A profile's value sums c0 and K terms a s + b c: each term's products and sum round by <= 2u (|a| + |b|), on
 either side, and each of the K additions by u times the partial sum, <= u (|c0| + sum_k (|a_k| + |b_k|)). Hence at
@@ -192,7 +193,7 @@ def _scenario(profiles):
 
 def test_the_last_stage_row_is_the_direct_evaluation_at_the_sample_within_the_bound():
     # the sample after a period (the env's signals) reads the table's last row: values and rates agree with the
-    # direct evaluation (math.sin/cos, sample_loads as after a reset) at t0 + dt within the bounds above
+    # direct evaluation (sin_cos, sample_loads as after a reset) at t0 + dt within the bounds above
     profs = [_profile([[30.0, -12.0, 2 * math.pi * 0.25]], c0=5.0),
              _profile([[-4.0, 9.0, 2 * math.pi * 13.3], [2.5, 0.0, 2 * math.pi * 1.7]]),
              _profile([[0.0, 20.0, 2 * math.pi * 19.9], [6.0, 1.0, 2 * math.pi * 0.6], [1.0, 1.0, 2 * math.pi * 7.0]],

@@ -20,18 +20,21 @@ compute (users' own functions) enter the kernels as extra samples per RK4 stage 
 ``fe_extra``) and are added to F_h and F_ext.
 
 Inside a control period the integrator needs the profiles at the RK4 stage times t0 + j h/2 (j = 0 .. 2 n_sub):
-:func:`stage_profile` evaluates each harmonic with ``math.sin``/``math.cos`` once at t0, takes the sine and cosine
-of the step angle d = w h/2 from their Taylor polynomials (:func:`step_sin_cos`, within 1.07 units of rounding of
-the exact values for |d| <= :data:`STEP_ANGLE_MAX`, ``math.sin``/``math.cos`` beyond) and advances the harmonic to
-the following stage times by the angle-addition formulas (sin(x + d) = sin x cos d + cos x sin d,
+:func:`stage_profile` evaluates each harmonic's sine and cosine once at t0 with
+:func:`~pneutele_gym.physics.trig.sin_cos` (one argument reduction for both, each within 1.05 ulp, an error norm
+of the pair within 1.28 units of rounding, up to 1.6e6 rad; ``math.sin``/``math.cos`` beyond), takes the sine and
+cosine of the step angle d = w h/2 from their Taylor polynomials (:func:`step_sin_cos`, within 1.07 units of
+rounding of the exact values for |d| <= :data:`STEP_ANGLE_MAX`, ``math.sin``/``math.cos`` beyond) and advances the
+harmonic to the following stage times by the angle-addition formulas (sin(x + d) = sin x cos d + cos x sin d,
 cos(x + d) = cos x cos d - sin x sin d). Each advance adds at most a few units of rounding, so at the period's last
-stage the values differ from ``math.sin``/``math.cos`` by a bound that grows with the 2 n_sub advances of one
-period only: every period starts again from ``math.sin``/``math.cos`` (tests/test_loads.py derives the bound and
-checks it at every stage over a one-hour horizon). The last stage is the next sample instant: its row also
-receives the profiles' time derivatives from the same advanced pair, so the signals at the sample
-(:func:`pneutele_gym.envs.kernel.fill_signals`) need no sine or cosine of their own; after a reset or a restored
-state, :func:`sample_loads` fills that row by direct evaluation instead. The functions of time (:func:`time_loads`,
-:func:`profile_value_rate`, ...) evaluate ``math.sin``/``math.cos`` directly, for callers at arbitrary instants.
+stage the values differ from the exact ones by a bound that grows with the 2 n_sub advances of one period only:
+every period starts again from :func:`~pneutele_gym.physics.trig.sin_cos` at its t0 (tests/test_loads.py derives
+the bound and checks it against ``math.sin``/``math.cos`` at every stage over a one-hour horizon). The last stage
+is the next sample instant: its row also receives the profiles' time derivatives from the same advanced pair, so
+the signals at the sample (:func:`pneutele_gym.envs.kernel.fill_signals`) need no sine or cosine of their own;
+after a reset or a restored state, :func:`sample_loads` fills that row by direct evaluation instead. The functions
+of time (:func:`time_loads`, :func:`profile_value_rate`, ...) evaluate
+:func:`~pneutele_gym.physics.trig.sin_cos` directly, for callers at arbitrary instants.
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ from __future__ import annotations
 import math
 
 from numba import njit
+
+from pneutele_gym.physics.trig import sin_cos
 
 S_K_H = 0  #: operator grip stiffness k_h [N/m]
 S_B_H = 1  #: operator grip damping b_h [N s/m]
@@ -71,8 +76,8 @@ def profile_value_side(scen, off: int, t: float, left: bool) -> float:
     ns = int(scen[off + 2])
     p = off + 3
     for _ in range(nh):
-        wt = scen[p + 2] * t
-        val += scen[p] * math.sin(wt) + scen[p + 1] * math.cos(wt)
+        sn, cs = sin_cos(scen[p + 2] * t)
+        val += scen[p] * sn + scen[p + 1] * cs
         p += 3
     for _ in range(ns):
         if t > scen[p] or (t == scen[p] and not left):
@@ -99,7 +104,8 @@ def next_step_time(scen, after: float, upto: float) -> float:
 
 @njit(cache=True, inline="always")
 def profile_value_rate(scen, off: int, t: float):
-    """(value, time derivative) of the profile at ``off`` at ``t``, from one sin and one cos per harmonic."""
+    """(value, time derivative) of the profile at ``off`` at ``t``, from one :func:`~pneutele_gym.physics.trig.sin_cos`
+    per harmonic."""
     val = scen[off]
     rate = 0.0
     nh = int(scen[off + 1])
@@ -107,9 +113,7 @@ def profile_value_rate(scen, off: int, t: float):
     p = off + 3
     for _ in range(nh):
         w = scen[p + 2]
-        wt = w * t
-        s = math.sin(wt)
-        c = math.cos(wt)
+        s, c = sin_cos(w * t)
         val += scen[p] * s + scen[p + 1] * c
         rate += w * (scen[p] * c - scen[p + 1] * s)
         p += 3
@@ -164,9 +168,10 @@ def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col:
     """``tab[j, col]`` = the profile at ``off`` at the stage time ``t0 + j half``, for j = 0 .. ``n_half``, and
     ``tab[n_half, dcol]`` its time derivative at the last stage time.
 
-    Each harmonic is evaluated with sin/cos at ``t0``, and with the step angle's sin/cos from
-    :func:`step_sin_cos`, then advanced stage by stage by angle addition (see the module docstring); the rate at
-    the last stage comes from the same advanced pair. Steps switch at the stage times ``t0 + j half``.
+    Each harmonic is evaluated with :func:`~pneutele_gym.physics.trig.sin_cos` at ``t0``, and with the step
+    angle's sin/cos from :func:`step_sin_cos`, then advanced stage by stage by angle addition (see the module
+    docstring); the rate at the last stage comes from the same advanced pair. Steps switch at the stage times
+    ``t0 + j half``.
     """
     c0 = scen[off]
     nh = int(scen[off + 1])
@@ -179,9 +184,7 @@ def stage_profile(scen, off: int, t0: float, half: float, n_half: int, tab, col:
         a = scen[p]
         b = scen[p + 1]
         w = scen[p + 2]
-        wt = w * t0
-        s = math.sin(wt)
-        c = math.cos(wt)
+        s, c = sin_cos(w * t0)
         sd, cd = step_sin_cos(w * half)
         for j in range(n_half):
             tab[j, col] += a * s + b * c
@@ -228,8 +231,8 @@ def profile_rate(scen, off: int, t: float) -> float:
     val = 0.0
     for _ in range(nh):
         w = scen[p + 2]
-        wt = w * t
-        val += w * (scen[p] * math.cos(wt) - scen[p + 1] * math.sin(wt))
+        s, c = sin_cos(w * t)
+        val += w * (scen[p] * c - scen[p + 1] * s)
         p += 3
     return val
 
