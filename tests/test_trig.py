@@ -113,13 +113,13 @@ def test_the_constants_are_the_documented_pieces_of_pi_over_2():
         num = Fraction(v).numerator
         return (num // (num & -num)).bit_length()
 
-    p1, p2, p3, p4, p1t = (Fraction(v) for v in (trig._P1, trig._P2, trig._P3, trig._P4, trig._P1T))
-    assert max(significant_bits(v) for v in (trig._P1, trig._P2, trig._P3)) <= 33
+    p1, p2, p3, p4, p1t = (Fraction(v) for v in (trig.PIO2_1, trig.PIO2_2, trig.PIO2_3, trig.PIO2_4, trig.PIO2_1T))
+    assert max(significant_bits(v) for v in (trig.PIO2_1, trig.PIO2_2, trig.PIO2_3)) <= 33
     assert abs(PIO2_EXACT - (p1 + p2 + p3 + p4)) < Fraction(2) ** -159
     assert math.log2(float(abs(PIO2_EXACT - (p1 + p1t)))) < -87.8
-    assert trig._INV_PIO2 == float(1 / PIO2_EXACT)
+    assert trig.INV_PIO2 == float(1 / PIO2_EXACT)
     # every k of an argument below the limit: |fl(x fl(2/pi))| <= LIMIT * 2/pi * (1 + 2u) rounds to <= K_MAX < 2^20
-    assert round(SIN_COS_LIMIT * trig._INV_PIO2 * (1 + 2 * U)) <= K_MAX < 2**20
+    assert round(SIN_COS_LIMIT * trig.INV_PIO2 * (1 + 2 * U)) <= K_MAX < 2**20
     assert K_MAX * float(p1t) * (1 + U) < 2.0**-13.9
     assert math.log2(U * K_MAX * float(p1t) + K_MAX * float(abs(PIO2_EXACT - (p1 + p1t)))) < -66.3
 
@@ -204,8 +204,8 @@ def test_the_kernels_truncation_errors_are_the_documented_ones():
         qc[0] -= 1
         qc[1] += Decimal("0.5")
         for i in range(6):
-            qs[i + 1] -= Decimal(getattr(trig, f"_S{i + 1}"))
-            qc[i + 2] -= Decimal(getattr(trig, f"_C{i + 1}"))
+            qs[i + 1] -= Decimal(trig.SIN_COEFFS[i])
+            qc[i + 2] -= Decimal(trig.COS_COEFFS[i])
         margin = Decimal(10) ** -40  # the remainder and the 60-digit evaluation
         assert _sup_on_grid(qs, z_max, 2**14) + margin <= Decimal(2.0**-57.9)
         assert _sup_on_grid(qc, z_max, 2**14) + margin <= Decimal(2.0**-59.7)

@@ -20,21 +20,22 @@ SIN_COS_LIMIT = 1.6e6
 #: Reduced arguments |r_hi| below this go through the longer reduction (``k != 0`` only).
 _SHORT_MIN = 2.0**-5
 
-# pi/2 = _P1 + _P2 + _P3 + _P4 + (< 2^-159): _P1, _P2, _P3 its successive 33-bit pieces (exact in at most 33
-# significant bits each), _P4 the rest rounded to float64; _P1T = pi/2 - _P1 rounded to float64 (off by
-# < 2^-87.8). _INV_PIO2 = 2/pi rounded. The published fdlibm constants (e_rem_pio2.c's pio2_1, pio2_2, pio2_3,
-# pio2_3t and pio2_1t); tests/test_trig.py recomputes them from pi.
-_P1 = float.fromhex("0x1.921fb54400000p+0")
-_P2 = float.fromhex("0x1.0b4611a600000p-34")
-_P3 = float.fromhex("0x1.3198a2e000000p-69")
-_P4 = float.fromhex("0x1.b839a252049c1p-104")
-_P1T = float.fromhex("0x1.0b4611a626331p-34")
-_INV_PIO2 = float.fromhex("0x1.45f306dc9c883p-1")
+# pi/2 = PIO2_1 + PIO2_2 + PIO2_3 + PIO2_4 + (< 2^-159) (P1 .. P4 in sin_cos's docstring): its successive 33-bit
+# pieces (at most 33 significant bits each) and the rest rounded to float64; PIO2_1T (P1T) = pi/2 - PIO2_1 rounded
+# to float64 (off by < 2^-87.8); INV_PIO2 = 2/pi rounded. These are fdlibm's constants (e_rem_pio2.c's pio2_1,
+# pio2_2, pio2_3, pio2_3t, pio2_1t and invpio2); tests/test_trig.py recomputes them from pi.
+PIO2_1 = float.fromhex("0x1.921fb54400000p+0")
+PIO2_2 = float.fromhex("0x1.0b4611a600000p-34")
+PIO2_3 = float.fromhex("0x1.3198a2e000000p-69")
+PIO2_4 = float.fromhex("0x1.b839a252049c1p-104")
+PIO2_1T = float.fromhex("0x1.0b4611a626331p-34")
+INV_PIO2 = float.fromhex("0x1.45f306dc9c883p-1")
 #: 1.5 * 2^52: x + _ROUND - _ROUND rounds x to the nearest integer (ties to even) for |x| < 2^51.
 _ROUND = 6755399441055744.0
 
-# fdlibm's minimax coefficients (k_sin.c, k_cos.c): on |t| <= pi/4,
-# |sin t / t - (1 + S1 t^2 + ... + S6 t^12)| <= 2^-58 and |cos t - (1 - t^2/2 + C1 t^4 + ... + C6 t^14)| <= 2^-58.
+# fdlibm's minimax coefficients (k_sin.c, k_cos.c, published as within about 2^-58 on |t| <= pi/4): on
+# |t| <= 0.7854, |sin t / t - (1 + S1 t^2 + ... + S6 t^12)| <= 2^-57.9 and
+# |cos t - (1 - t^2/2 + C1 t^4 + ... + C6 t^14)| <= 2^-59.7 (tests/test_trig.py bounds both).
 _S1 = -1.66666666666666324348e-01
 _S2 = 8.33333333332248946124e-03
 _S3 = -1.98412698298579493134e-04
@@ -47,6 +48,9 @@ _C3 = 2.48015872894767294178e-05
 _C4 = -2.75573143513906633035e-07
 _C5 = 2.08757232129817482790e-09
 _C6 = -1.13596475577881948265e-11
+#: (S1, ..., S6) and (C1, ..., C6) of the kernels, for tests.
+SIN_COEFFS = (_S1, _S2, _S3, _S4, _S5, _S6)
+COS_COEFFS = (_C1, _C2, _C3, _C4, _C5, _C6)
 
 
 @njit(cache=True, inline="always")
@@ -121,15 +125,15 @@ def sin_cos(x: float):
     """
     if not abs(x) <= SIN_COS_LIMIT:
         return math.sin(x), math.cos(x)
-    fk = (x * _INV_PIO2 + _ROUND) - _ROUND
-    a = x - fk * _P1
-    w = fk * _P1T
+    fk = (x * INV_PIO2 + _ROUND) - _ROUND
+    a = x - fk * PIO2_1
+    w = fk * PIO2_1T
     t = a - w
     lo = (a - t) - w
     if abs(t) < _SHORT_MIN and fk != 0.0:
-        h, e = _two_diff(a, fk * _P2)
-        h2, e2 = _two_diff(h, fk * _P3)
-        l2 = (e + e2) - fk * _P4
+        h, e = _two_diff(a, fk * PIO2_2)
+        h2, e2 = _two_diff(h, fk * PIO2_3)
+        l2 = (e + e2) - fk * PIO2_4
         t = h2 + l2
         lo = (h2 - t) + l2
     z = t * t
