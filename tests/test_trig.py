@@ -211,6 +211,17 @@ def test_the_kernels_truncation_errors_are_the_documented_ones():
         assert _sup_on_grid(qc, z_max, 2**14) + margin <= Decimal(2.0**-59.7)
 
 
+def test_the_vector_horner_rounds_as_the_scalar_one():
+    # the kernels' two Horner chains share one vector register: lane by lane the same roundings as Python's floats
+    s1, s2, s3, s4, s5, s6 = trig.SIN_COEFFS
+    c1, c2, c3, c4, c5, c6 = trig.COS_COEFFS
+    rng = np.random.default_rng(5)
+    for z in np.concatenate([rng.uniform(0.0, 0.6169, 3000), [0.0, 0.6169, 2.0**-60, 1e-300]]).tolist():
+        ps = s2 + z * (s3 + z * (s4 + z * (s5 + z * s6)))
+        pc = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
+        assert trig.horner_pair(z) == (ps, pc)
+
+
 def test_random_arguments_up_to_the_limit():
     rng = np.random.default_rng(0)
     xs = np.concatenate([rng.uniform(-SIN_COS_LIMIT, SIN_COS_LIMIT, 3000), rng.uniform(-20.0, 20.0, 2000),

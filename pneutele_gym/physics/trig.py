@@ -9,8 +9,13 @@ tests/test_trig.py against values computed in exact rational arithmetic.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import cast
 
+from llvmlite import ir
 from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
 
 #: Largest |x| that :func:`sin_cos` reduces itself (``math.sin``/``math.cos`` beyond it, and for NaN and inf):
 #: below it the quadrant count k = round(x 2/pi) has |k| <= 1,018,593 < 2^20, so that k times any of the
@@ -53,6 +58,38 @@ SIN_COEFFS = (_S1, _S2, _S3, _S4, _S5, _S6)
 COS_COEFFS = (_C1, _C2, _C3, _C4, _C5, _C6)
 
 
+def _horner_pair_typing(typingctx, z):
+    """(S2 + z (S3 + z (S4 + z (S5 + z S6))), C1 + z (C2 + z (C3 + z (C4 + z (C5 + z C6))))) by Horner's rule,
+    the two chains in the two lanes of one vector register (numba does not pair them itself): five vector
+    multiply-adds instead of nine scalar ones. Each lane rounds exactly as the scalar expression does (the sine's
+    lane starts from 0 z + S6 = S6 exactly); tests/test_trig.py checks the results bit for bit against it."""
+    sig = types.UniTuple(types.float64, 2)(types.float64)
+
+    def codegen(context, builder, signature, args):
+        vec = ir.VectorType(ir.DoubleType(), 2)
+        i32 = ir.IntType(32)
+        zv = builder.insert_element(ir.Constant(vec, ir.Undefined), args[0], ir.Constant(i32, 0))
+        zv = builder.shuffle_vector(zv, ir.Constant(vec, ir.Undefined), ir.Constant(ir.VectorType(i32, 2), [0, 0]))
+        acc = ir.Constant(vec, [0.0, _C6])
+        for cs, cc in ((_S6, _C5), (_S5, _C4), (_S4, _C3), (_S3, _C2), (_S2, _C1)):
+            acc = builder.fadd(builder.fmul(acc, zv), ir.Constant(vec, [cs, cc]))
+        ps = builder.extract_element(acc, ir.Constant(i32, 0))
+        pc = builder.extract_element(acc, ir.Constant(i32, 1))
+        return context.make_tuple(builder, signature.return_type, [ps, pc])
+
+    return sig, codegen
+
+
+# (the cast tells type checkers how compiled code calls it)
+_horner_pair = cast(Callable[[float], tuple[float, float]], intrinsic(_horner_pair_typing))
+
+
+@njit(cache=True)
+def horner_pair(z: float):
+    """The kernels' two polynomials at z as :func:`sin_cos` evaluates them (for tests)."""
+    return _horner_pair(z)
+
+
 @njit(cache=True, inline="always")
 def _two_diff(a: float, b: float):
     """(s, e) with s = fl(a - b) and s + e = a - b exactly (Knuth's two-sum, any magnitudes)."""
@@ -90,7 +127,8 @@ def sin_cos(x: float):
 
     In either path |delta| <= 2^-61.3 |r| = 0.0032 u |r| and |delta| <= 2^-66.3 = 0.0001 u.
 
-    **Kernels** (the structure of fdlibm's k_sin.c and k_cos.c), with z = fl(t^2), |t| <= 0.7854, z <= 0.6169. The
+    **Kernels** (the structure of fdlibm's k_sin.c and k_cos.c; the two Horner chains side by side in one vector
+    register, rounding as the scalar expressions), with z = fl(t^2), |t| <= 0.7854, z <= 0.6169. The
     polynomials' truncation errors on that range, |sin t / t - (1 + S1 t^2 + t^4 P_s(t^2))| <= 2^-57.9 and
     |cos t - (1 - t^2/2 + t^4 P_c(t^2))| <= 2^-59.7, are checked by tests/test_trig.py.
 
@@ -138,9 +176,9 @@ def sin_cos(x: float):
         lo = (h2 - t) + l2
     z = t * t
     v = z * t
-    ps = _S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))
+    ps, pcore = _horner_pair(z)
     s = t - ((z * (0.5 * lo - v * ps) - lo) - v * _S1)
-    pc = z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    pc = z * pcore
     hz = 0.5 * z
     wc = 1.0 - hz
     c = wc + (((1.0 - wc) - hz) + (z * pc - t * lo))
