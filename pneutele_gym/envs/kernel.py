@@ -10,8 +10,13 @@ reward, info) and the signal refresh after a reset, for one copy of the environm
 updates in place; :class:`Drive`, its episode's plant and scenario; :class:`StepModel`, what all copies share.
 The single environment calls them directly; the vector environment calls them for every copy inside one
 parallel loop (:func:`pneutele_gym.envs.vector_env.vector_step`, on batches of the same records), and so does
-the stability package's compiled path, so all run the same compiled code.
-The kernels are compiled by :func:`pneutele_gym.physics.jit.compiled` (no reference counting, see there).
+the stability package's compiled path, so all run the same code. :func:`copy_step` and the parts of it are
+inlined into the kernels that call them (``compiled(inline=True)``: passing the records from one compiled function
+to the next cost more than the small parts' work), so each of those kernels holds its own compiled copy of the same
+operations, which give the same numbers to the bit (tests compare the single env with the vector env).
+The kernels are compiled by :func:`pneutele_gym.physics.jit.compiled` (no reference counting, see there). numba
+does not notice an edit of this module in the cached kernels of other modules that inline it: delete the caches
+after one (docs/performance.md, the caveat on numba's cache).
 """
 
 from __future__ import annotations
@@ -54,10 +59,14 @@ _S_EDOT, _S_UPREV = SIG["e_dot"], SIG["u_prev"]
 OBS_SOURCE = np.array([SIG[f[1]] for f in OBSERVATION], dtype=np.int64)
 
 N_INFO = len(INFO_NAMES)
-#: Signals copied unchanged into the info row: (info index, signal index).
+#: Signals copied unchanged into the info row: info entry ``_INFO_DST[j]`` gets signal ``_INFO_SRC[j]``. (Arrays, which
+#: numba compiles as constants: its loop in :func:`fill_info` unrolls into direct copies, where a loop over a tuple
+#: of pairs jumped through a table at every entry.)
 _INFO_FROM_SIG = tuple(
     (INFO_NAMES.index(n), SIG[n]) for n in INFO_NAMES if n in SIG and not n.startswith("u_") and n != "stop_hits"
 )
+_INFO_DST = np.array([d for d, _ in _INFO_FROM_SIG], dtype=np.int64)
+_INFO_SRC = np.array([s for _, s in _INFO_FROM_SIG], dtype=np.int64)
 _I_T, _I_USMC, _I_URAW, _I_UAPP, _I_XD, _I_HITS = (INFO_NAMES.index(n) for n in
                                                      ("t", "u_smc", "u_smc_raw", "u_applied", "x_d", "stop_hits"))
 
@@ -110,7 +119,7 @@ class Drive(NamedTuple):
     xd: np.ndarray  #: the operator's intended position as a packed profile (``[nan, 0, 0]`` for none)
 
 
-@compiled
+@compiled(inline=True)
 def fill_signals(buf, drive, model, direction):
     """Evaluate the SMC and every reported signal at the present sample for the copy's plant state ``buf.x``.
 
@@ -162,7 +171,7 @@ def fill_signals(buf, drive, model, direction):
     sig[_S_EDOT] = x[X_VS] - x[X_VM]
 
 
-@compiled
+@compiled(inline=True)
 def env_step(t, u_applied, buf, drive, model, direction):
     """Hold ``u_applied`` [V about neutral] for one period from ``t``, then refresh ``buf.ctl`` and ``buf.sig``.
 
@@ -183,7 +192,7 @@ def env_step(t, u_applied, buf, drive, model, direction):
     buf.sig[_S_HITS] = hits
 
 
-@compiled
+@compiled(inline=True)
 def fill_obs(sig, offset, scale, obs):
     """The observation (float32) from the signals: entry j is ``(sig[OBS_SOURCE[j]] - offset[j]) / scale[j]``, in
     the order of :data:`pneutele_gym.layout.OBSERVATION`."""
@@ -203,7 +212,7 @@ def step_config(dt: float, action_mode: str, residual_scale: float, weights: dic
     return cfg
 
 
-@compiled
+@compiled(inline=True)
 def applied_command(a, sig, par, cfg):
     """The valve command [V about neutral] that action ``a`` (finite, in [-1, 1]) applies over the next period.
 
@@ -217,7 +226,7 @@ def applied_command(a, sig, par, cfg):
     return min(max(u_ref + cfg[C_RSCALE] * umax * a, -umax), umax)
 
 
-@compiled
+@compiled(inline=True)
 def step_reward(sig, du, par, cfg):
     """r = -(w_track (e / 1 mm)^2 + w_chatter (du / 1 V)^2 + w_transp (e_F / 1 N)^2) (see the env docstring)."""
     e = sig[_S_E] / cfg[C_S_TRACK]
@@ -230,7 +239,7 @@ def step_reward(sig, du, par, cfg):
     return -r
 
 
-@compiled
+@compiled(inline=True)
 def fill_info(t, sig, u_applied, par, xd, info):
     """The info row at time ``t``: signals, commands in 0-10 V and the operator's intended position.
 
@@ -238,8 +247,8 @@ def fill_info(t, sig, u_applied, par, xd, info):
     when the operator has none: x_d is then the master position (every info value stays finite).
     """
     umax = par[P_u_max]
-    for pair in _INFO_FROM_SIG:
-        info[pair[0]] = sig[pair[1]]
+    for j in range(_INFO_DST.shape[0]):
+        info[_INFO_DST[j]] = sig[_INFO_SRC[j]]
     info[_I_T] = t
     info[_I_USMC] = umax + sig[_S_USMC]
     info[_I_URAW] = umax + sig[_S_URAW]
@@ -249,7 +258,7 @@ def fill_info(t, sig, u_applied, par, xd, info):
     info[_I_HITS] = sig[_S_HITS]
 
 
-@compiled
+@compiled(inline=True)
 def obs_inside(obs, low, high) -> bool:
     """True if every entry of ``obs`` lies in [low, high] (False for NaN)."""
     for j in range(obs.shape[0]):
@@ -258,7 +267,7 @@ def obs_inside(obs, low, high) -> bool:
     return True
 
 
-@compiled
+@compiled(inline=True)
 def copy_step(a, k, buf, drive, model):
     """One step of one environment copy from sample ``k``: returns (reward, observation inside its bounds).
 

@@ -67,7 +67,7 @@ _I_HITS = INFO_NAMES.index("stop_hits")
 _MASK_NAMES = tuple("_" + name for name in INFO_NAMES)
 
 
-@compiled
+@compiled(inline=True)
 def step_one(i, active, actions, ks, bufs, drives, model, out):
     """Step copy ``i`` of a batch from sample ``ks[i]`` to the next one if ``active[i]``: ``out.reward[i]`` gets its
     reward, ``out.inside[i]`` its bounds check and ``out.physical[i]`` its guard against an unphysical state (both

@@ -5,13 +5,14 @@ into the few kernels that run a whole control period, a step or a batch of steps
 nothing, so they are compiled without numba's reference counting (its private ``_nrt=False`` option): with it,
 every array handed to an inlined helper costs an atomic increment and decrement of the array's reference
 count, which was most of the cost of a right-hand side and would make the threads of the vector kernel
-contend for the same counters. The numbers are the same either way; only the bookkeeping goes.
+contend for the same counters. The numbers are the same either way; only the bookkeeping goes. The parts of one
+environment step are inlined too (``compiled(inline=True)``), into the kernels that step copies.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, overload
 
 from numba import njit
 
@@ -20,9 +21,30 @@ F = TypeVar("F", bound=Callable[..., Any])
 _NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
 
 
-def compiled(fn: F) -> F:
-    """Compile ``fn`` (cached, no reference counting); ``fn`` must not allocate arrays."""
-    return njit(cache=True, **_NO_REFCOUNT)(fn)
+@overload
+def compiled(fn: F, *, inline: bool = False) -> F: ...
+
+
+@overload
+def compiled(fn: None = None, *, inline: bool = False) -> Callable[[F], F]: ...
+
+
+def compiled(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+    """Compile ``fn`` (cached, no reference counting); ``fn`` must not allocate arrays.
+
+    ``@compiled(inline=True)``: also inline ``fn`` into every compiled function that calls it (numba's
+    ``inline="always"``, at the level of numba's IR), for the parts of one step that run once per copy and step.
+    A call between compiled functions that are not inlined passes every array of its records by value (seven
+    machine words per array, on the stack), which cost more than the work of the small ones. Called from Python,
+    such a function is compiled as any other. Numba does not notice an edit of an inlined function in the cached
+    code of its callers: delete the caches after one.
+    """
+    options = dict(_NO_REFCOUNT, inline="always") if inline else _NO_REFCOUNT
+
+    def wrap(f: F) -> F:
+        return njit(cache=True, **options)(f)
+
+    return wrap if fn is None else wrap(fn)
 
 
 def parallel_compiled(fn: F) -> F:
