@@ -19,6 +19,7 @@ from gymnasium.vector import AutoresetMode
 
 import pneutele_gym  # noqa: F401
 from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv, pcg64_seed_state
+from pneutele_gym.params import P_K_fs
 from pneutele_gym.physics.state import X_P1, X_P2
 from pneutele_gym.scenarios import PRESETS, FunctionForce, FunctionOperator, Scenario, Spring
 
@@ -245,6 +246,22 @@ def test_unphysical_state_names_the_copy(buffer, copy, column, value, message):
     getattr(venv.buffers, buffer)[copy, column] = value
     with pytest.raises(FloatingPointError, match=message):
         venv.step(np.zeros((3, 1), np.float32))
+
+
+@pytest.mark.parametrize("threads", [False, True])
+def test_division_by_zero_in_the_step_reaches_the_guard(threads):
+    """The kernels are compiled with numba's numpy error model: a division by zero gives inf or NaN (no exception
+    from compiled code), which the guard reports. A force-feedback gain of 0 in copy 1's plant (a value the
+    parameters' checks refuse) makes the transparency term 0 / 0 in free space: F_m = K_fs F_ext = 0 and
+    e_F = F_m / K_fs - F_env_master."""
+    n = PARALLEL_MIN_COPIES + 1  # enough copies for the threads
+    venv = make_vec(n, scenario="free-space", episode_seconds=SHORT, reward_weights={"transparency": 0.5},
+                    threads=threads)
+    assert venv.uses_threads == threads
+    venv.reset(seed=0)
+    venv.drives.par[1, P_K_fs] = 0.0
+    with pytest.raises(FloatingPointError, match=r"copy 1: .* the reward is not finite .*reward np.float64\(nan\)"):
+        venv.step(np.zeros((n, 1), np.float32))
 
 
 def test_returned_arrays_belong_to_the_caller():

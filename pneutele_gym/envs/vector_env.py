@@ -85,6 +85,23 @@ def step_one(i, active, actions, ks, bufs, drives, model, out):
         out.physical[i] = True
 
 
+#: Copies per call of :func:`step_block` in the parallel kernel (its threads share the blocks).
+STEP_BLOCK = 8
+
+
+@compiled
+def step_block(b, active, actions, ks, bufs, drives, model, out):
+    """:func:`step_one` for the copies ``b STEP_BLOCK`` up to ``(b + 1) STEP_BLOCK`` (or the last copy).
+
+    The parallel kernel's loop runs over blocks and calls this, which is not inlined: inlined into the body of a
+    ``numba.prange`` loop, the step was miscompiled (a copy's reward came out 0.0), and a call that is not inlined
+    passes every array of the records by value, so one call per block of copies costs less than one per copy.
+    """
+    lo = b * STEP_BLOCK
+    for i in range(lo, min(lo + STEP_BLOCK, actions.shape[0])):
+        step_one(i, active, actions, ks, bufs, drives, model, out)
+
+
 @parallel_compiled
 def vector_step(active, actions, ks, bufs, drives, model, out):
     """:func:`pneutele_gym.envs.kernel.copy_step` for every copy where ``active`` is true, in parallel threads.
@@ -95,8 +112,8 @@ def vector_step(active, actions, ks, bufs, drives, model, out):
     receives the reward, the bounds check and the physical-state guard of each copy (:func:`step_one`), and
     ``ks`` (each copy's sample) advances by one for the stepped copies.
     """
-    for i in prange(actions.shape[0]):
-        step_one(i, active, actions, ks, bufs, drives, model, out)
+    for b in prange((actions.shape[0] + STEP_BLOCK - 1) // STEP_BLOCK):
+        step_block(b, active, actions, ks, bufs, drives, model, out)
 
 
 @compiled

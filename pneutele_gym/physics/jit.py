@@ -7,6 +7,11 @@ every array handed to an inlined helper costs an atomic increment and decrement 
 count, which was most of the cost of a right-hand side and would make the threads of the vector kernel
 contend for the same counters. The numbers are the same either way; only the bookkeeping goes. The parts of one
 environment step are inlined too (``compiled(inline=True)``), into the kernels that step copies.
+
+They also use numba's ``numpy`` error model: a float division by zero gives inf or NaN, as in numpy, instead of
+raising ZeroDivisionError, so no division checks its divisor first (1.6 % of a step's instructions). No kernel relies
+on the exception; a non-finite value from one reaches the environments' guard against an unphysical state (a chamber
+pressure at or below 0, or a reward that is not finite), which raises ``FloatingPointError`` naming the copy.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from numba import njit
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-_NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+_NO_REFCOUNT: dict[str, Any] = {"_nrt": False, "error_model": "numpy"}
 
 
 @overload
