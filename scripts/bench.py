@@ -333,8 +333,12 @@ def busy_fractions(before: list[int] | None, after: list[int] | None) -> dict[st
 
 def unit_costs() -> dict[str, float]:
     """Nanoseconds of throughput per scalar operation on this machine (8 independent chains, so that latency
-    hides): division, square root, exp, sin and cos of one angle (what a harmonic costs), tanh."""
+    hides): division, square root, and the kernels' own exp, sin and cos of one angle (what a harmonic costs) and
+    tanh (``physics/elementary.py``, ``physics/trig.py``)."""
     from numba import njit
+
+    from pneutele_gym.physics.elementary import exp, tanh
+    from pneutele_gym.physics.trig import sin_cos
 
     def chains(op: Callable[[float], float]) -> Callable[[int], float]:
         @njit
@@ -351,9 +355,10 @@ def unit_costs() -> dict[str, float]:
         "flop": njit(lambda a: a * 0.999 + 0.001),  # one multiplication and one addition: halved below
         "div": njit(lambda a: 1.0 / (a + 1.0)),  # the add keeps the chain from settling; counted as free
         "sqrt": njit(lambda a: math.sqrt(a + 1.0)),
-        "exp": njit(lambda a: math.exp(-a)),
-        "sincos": njit(lambda a: math.sin(a + 1.0) + math.cos(a + 1.0)),
-        "tanh": njit(lambda a: math.tanh(a + 1.0)),
+        "exp": njit(lambda a: exp(-a)),
+        # angles of the size the profiles see (w t of tens to hundreds of radians), not the chain's values near 1
+        "sincos": njit(lambda a: sum(sin_cos(40.0 * a + 100.0))),
+        "tanh": njit(lambda a: tanh(a + 1.0)),
     }
     out = {}
     for name, op in ops.items():
