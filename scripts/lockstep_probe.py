@@ -9,7 +9,8 @@ measures the cost per copy and right-hand side three ways, on identical inputs t
 (b) ``lockstep B``: the same right-hand side re-implemented over a block of B copies in structure-of-arrays
     layout (every quantity a length-B row of one workspace, the lane loop innermost, branch-free selects for the
     orifice law's choked/subsonic/zero branches, the end stops and the contact), written for LLVM's loop vectorizer;
-    exp and tanh stay one libm call per lane (numba has no SVML here, see below), everything else is vector code;
+    exp and tanh stay scalar, one per lane (the package's inlined ``physics/elementary.py`` functions, as in (a);
+    numba has no SVML here, see below), everything else is vector code;
     checked bit for bit against (a) on every input;
 (c) ``interleaved K``: K = 2 or 4 copies per loop iteration, the package's scalar code (more independent work for
     the out-of-order core).
@@ -85,6 +86,8 @@ from pneutele_gym.params import (
     P_subsonic_gain,
     P_w,
 )
+from pneutele_gym.physics.elementary import exp_nonpositive
+from pneutele_gym.physics.elementary import tanh as elementary_tanh
 from pneutele_gym.physics.integrator import EXT_A, EXT_FE, EXT_FH, EXT_H, EXT_R, ROW_COUNTS
 from pneutele_gym.physics.loads import (
     S_B_H,
@@ -379,11 +382,11 @@ def make_lockstep(B: int, simd: bool):
                     w[W_EARG * B + k] = -q * q
                     v = w[(W_X + X_VM) * B + k] if p[Q_RMAS * B + k] != 0.0 else v_s
                     w[W_TARG * B + k] = v / p[Q_VREF * B + k]
-                # 2: exp and tanh, one libm call per lane (no vector libm without SVML)
+                # 2: exp and tanh per lane, the package's own (physics/elementary.py), as the scalar code calls them
                 for k in range(nb):
-                    w[W_EXP * B + k] = math.exp(w[W_EARG * B + k])
+                    w[W_EXP * B + k] = exp_nonpositive(w[W_EARG * B + k])
                     if w[W_RT * B + k] != 0.0:
-                        w[W_TANH * B + k] = math.tanh(w[W_TARG * B + k])
+                        w[W_TANH * B + k] = elementary_tanh(w[W_TARG * B + k])
                 # 3: the rest (vector code)
                 for k in range(nb):
                     x_s = w[(W_X + X_XS) * B + k]
