@@ -2,6 +2,7 @@
 pressures, what cannot be resolved is refused up front, reset checks what step checks, random profiles reach their
 stated peak exactly, and two Python threads may step native vector envs at once."""
 
+import os
 import subprocess
 import sys
 
@@ -156,6 +157,8 @@ def test_two_threads_stepping_vector_envs_do_not_abort():
         "[t.start() for t in ts]; [t.join() for t in ts]\n"
         "print('done')\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    # under numba's workqueue layer, which aborts on two parallel regions at once: the module's lock must prevent it
+    env = dict(os.environ, NUMBA_THREADING_LAYER="workqueue")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "done"

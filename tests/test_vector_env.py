@@ -7,7 +7,6 @@ comparison is exact (``np.array_equal``), which is well within "floating-point t
 
 from __future__ import annotations
 
-import ast
 import os
 import subprocess
 import sys
@@ -344,18 +343,35 @@ def test_vector_actions_follow_the_single_env_rules():
     env.step([0, 1])  # integers are real numbers
 
 
-@pytest.mark.parametrize("torch_first", [False, True])
-def test_threading_layer_preference_follows_torch(torch_first):
-    """Without torch loaded, OpenMP comes before numba's workqueue layer (its fixed shares left one thread idle for
-    15-40 % of a 4096-copy step); with torch imported first (training), workqueue comes first (OpenMP's threads
-    would spin in torch's runtime); a layer the user names is left alone."""
-    code = ("import sys\n" + ("import torch\n" if torch_first else "")
-            + "import pneutele_gym.envs.vector_env\nfrom numba import config\nprint(config.THREADING_LAYER_PRIORITY)\n")
+def test_user_parallel_code_in_two_threads_survives_torch_and_the_vector_env():
+    """After ``import torch`` and ``import pneutele_gym.envs.vector_env``, two user threads each running their own
+    ``@njit(parallel=True)`` function must not abort the interpreter. The module used to set numba's threading
+    layer priority at import (workqueue first once torch was loaded), and workqueue aborts on concurrent parallel
+    regions ("Concurrent access", exit 134); importing it must leave numba's own priority as it was."""
+    code = (
+        "import threading\n"
+        "import numpy as np\n"
+        "from numba import config, njit, prange, threading_layer\n"
+        "default = list(config.THREADING_LAYER_PRIORITY)\n"
+        "import torch\n"
+        "import pneutele_gym.envs.vector_env\n"
+        "assert list(config.THREADING_LAYER_PRIORITY) == default, config.THREADING_LAYER_PRIORITY\n"
+        "@njit(parallel=True)\n"
+        "def total(a):\n"
+        "    s = 0.0\n"
+        "    for i in prange(a.shape[0]):\n"
+        "        s += a[i] * a[i]\n"
+        "    return s\n"
+        "a = np.ones(100_000)\n"
+        "total(a)\n"
+        "def run():\n"
+        "    for _ in range(2000):\n"
+        "        assert total(a) == 100_000.0\n"
+        "ts = [threading.Thread(target=run) for _ in range(2)]\n"
+        "[t.start() for t in ts]; [t.join() for t in ts]\n"
+        "print('done', threading_layer())\n"
+    )
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING_LAYER")}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
-    order = ast.literal_eval(out.strip())
-    first, second = ("workqueue", "omp") if torch_first else ("omp", "workqueue")
-    assert order.index("tbb") == 0 and order.index(first) < order.index(second)
-    env["NUMBA_THREADING_LAYER"] = "workqueue"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
-    assert ast.literal_eval(out.strip()) == ["tbb", "omp", "workqueue"]  # numba's own default, untouched
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[0] == "done"

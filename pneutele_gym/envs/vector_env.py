@@ -9,8 +9,6 @@ N single environments seeded ``seed, seed + 1, ..., seed + N - 1`` (gymnasium's 
 from __future__ import annotations
 
 import math
-import os
-import sys
 import threading
 import time
 from typing import Any, NamedTuple
@@ -19,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
-from numba import config, prange
+from numba import prange
 
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
@@ -48,20 +46,15 @@ _TIMED = 8
 _PROBE_EVERY = 128
 THREAD_MODES = ("auto", True, False)
 
-# numba's default threading layer here is OpenMP (tbb is not installed). OpenMP threads busy-wait between
-# parallel regions, and torch, imported first by stable-baselines3, loads its own OpenMP runtime that numba then
-# shares: on a machine whose cores are busy, one parallel step then cost 0.1 to 6 ms of spinning. numba's own
-# workqueue layer sleeps instead (tens of microseconds per step), but it hands each thread one fixed share and a
-# thread woken late leaves the other waiting: at N = 4096 under random actions its threads were busy 1.2-1.85 of
-# 2 (CPU time / wall time), OpenMP's 1.98-2.0 (about 1.3x the env-steps per wall second). Unless the user chose
-# a layer: with torch already imported (training), prefer tbb (if installed), then workqueue; without it, tbb,
-# then OpenMP. The layer is fixed at numba's first parallel launch in the process.
-if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
-    _LAYERS = ["tbb", "workqueue", "omp"] if "torch" in sys.modules else ["tbb", "omp", "workqueue"]
-    setattr(config, "THREADING_LAYER_PRIORITY", _LAYERS)  # noqa: B010 (not in the stubs)
-#: numba's workqueue threading layer aborts the process when two Python threads enter a parallel region at once
-#: ("Concurrent access"); every parallel launch of this module holds this lock, so two threads stepping vector
-#: envs take turns in the parallel kernel instead (each launch already uses every core).
+# The threading layer is numba's default choice (tbb if installed, else OpenMP, else workqueue) or the user's
+# (``NUMBA_THREADING_LAYER``): this package never sets it. numba fixes the layer for the whole process at its first
+# parallel launch, so a library that chose one would choose it for its user's own parallel code too (a choice of
+# workqueue once torch was imported made two user threads running their own ``parallel=True`` functions abort the
+# interpreter). What the layers cost here is in docs/performance.md ("The vector env's threads").
+#: numba's workqueue threading layer (the user's choice, or numba's when neither tbb nor OpenMP loads) aborts the
+#: process when two Python threads enter a parallel region at once ("Concurrent access"); every parallel launch of
+#: this module holds this lock, so two threads stepping vector envs take turns in the parallel kernel instead (each
+#: launch already uses every core).
 _PARALLEL_LOCK = threading.Lock()
 _I_HITS = INFO_NAMES.index("stop_hits")
 _MASK_NAMES = tuple("_" + name for name in INFO_NAMES)
@@ -299,12 +292,10 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     machine's load (on a machine whose cores are busy with other work, the threads wait for a core and the calling
     thread alone is faster). Both run the same compiled step per copy, so the results do not depend on the choice.
     ``threads=True`` always uses the threads from eight copies on, ``threads=False`` never. Fewer than eight copies
-    always run in the calling thread. Importing this module makes numba prefer its ``tbb`` threading layer if
-    installed, else ``workqueue``, over OpenMP, whose busy waiting is costly on a shared machine
-    (docs/performance.md), unless ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` is set. The
-    workqueue layer does not allow two Python threads in a parallel region at the same moment, so the parallel step
-    holds a module lock: vector envs stepped from several Python threads take turns in the kernel (safe, never
-    concurrent).
+    always run in the calling thread. The module leaves numba's threading layer alone (numba's default, or
+    ``NUMBA_THREADING_LAYER``; docs/performance.md compares them here). The workqueue layer does not allow two
+    Python threads in a parallel region at the same moment, so the parallel step holds a module lock: vector envs
+    stepped from several Python threads take turns in the kernel (safe, never concurrent).
 
     ## Arguments
 

@@ -16,10 +16,16 @@ pressure at or below 0, or a reward that is not finite), which raises ``Floating
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, TypeVar, overload
 
 from numba import njit
+from numba.core import event as _event
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -71,3 +77,114 @@ def compiled_entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     if types not in dispatcher.overloads:
         dispatcher.compile(types)
     return dispatcher.overloads[types].entry_point
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Compile accounting and the one-line notice.
+#
+# numba reports every compilation (not a load from its cache) as a "numba:compile" event; a compilation that
+# needs another function compiled nests that one's event inside its own. A listener installed when this module
+# is imported keeps the seconds spent in outermost compilations (compile_seconds) and, when one of them has run
+# for NOTICE_AFTER seconds, prints one line on stderr saying what compiles and that it happens once.
+
+#: Seconds an outermost compilation runs before the notice is printed (environment variable
+#: ``PNEUTELE_COMPILE_NOTICE_AFTER``; a negative value turns the notice off).
+NOTICE_AFTER = float(os.environ.get("PNEUTELE_COMPILE_NOTICE_AFTER", "3"))
+
+
+class _CompileClock(_event.Listener):
+    """The listener behind :func:`compile_seconds`, :func:`compile_count` and the compile notice."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.depth = threading.local()
+        self.done = 0.0  # seconds of finished outermost compilations
+        self.started: float | None = None  # start of the running outermost compilation
+        self.count = 0  # compilations (every level)
+        self.noticed: set[str] = set()
+        self.timer: threading.Timer | None = None
+        self.what: list[str] = []  # labels of the enclosing :func:`compile_notice` blocks
+
+    def on_start(self, event: Any) -> None:
+        d = getattr(self.depth, "n", 0)
+        self.depth.n = d + 1
+        with self.lock:
+            self.count += 1
+            if d == 0:
+                self.started = time.perf_counter()
+                if NOTICE_AFTER >= 0:
+                    name = _qualname(event.data.get("dispatcher"))
+                    self.timer = threading.Timer(NOTICE_AFTER, self._notice, (name,))
+                    self.timer.daemon = True
+                    self.timer.start()
+
+    def on_end(self, event: Any) -> None:
+        d = getattr(self.depth, "n", 1) - 1
+        self.depth.n = d
+        if d == 0:
+            with self.lock:
+                if self.started is not None:
+                    self.done += time.perf_counter() - self.started
+                self.started = None
+                if self.timer is not None:
+                    self.timer.cancel()
+                    self.timer = None
+
+    def _notice(self, name: str) -> None:
+        with self.lock:
+            what = self.what[-1] if self.what else name
+            if what in self.noticed or self.started is None:
+                return
+            self.noticed.add(what)
+        print(f"pneutele-gym: compiling {what} (numba, once: later runs load it from the cache) ...",
+              file=sys.stderr, flush=True)
+
+    def seconds(self) -> float:
+        with self.lock:
+            running = 0.0 if self.started is None else time.perf_counter() - self.started
+            return self.done + running
+
+
+def _qualname(dispatcher: Any) -> str:
+    fn = getattr(dispatcher, "py_func", None)
+    if fn is None:
+        return "compiled code"
+    return f"{fn.__module__}.{fn.__qualname__}"
+
+
+_CLOCK = _CompileClock()
+_event.register("numba:compile", _CLOCK)
+
+
+def compile_seconds() -> float:
+    """Wall seconds this process has spent compiling with numba so far (outermost compilations only, so nested
+    ones are not counted twice; loads from numba's cache are not compilations and are not counted).
+
+    A wall-clock budget that should not count compilation subtracts the difference of two calls::
+
+        c0, t0 = compile_seconds(), time.perf_counter()
+        ...
+        elapsed = time.perf_counter() - t0 - (compile_seconds() - c0)
+    """
+    return _CLOCK.seconds()
+
+
+def compile_count() -> int:
+    """How many functions numba has compiled in this process so far (one per function and signature; nested
+    compilations counted each; loads from the cache not counted). Zero in a process whose cache was warm."""
+    with _CLOCK.lock:
+        return _CLOCK.count
+
+
+@contextmanager
+def compile_notice(what: str) -> Iterator[None]:
+    """Within the block, the compile notice (printed once on stderr when a compilation runs for more than
+    :data:`NOTICE_AFTER` seconds) names ``what`` (e.g. ``"the environment's step"``) instead of the function, and
+    is printed at most once per ``what`` in the process."""
+    with _CLOCK.lock:
+        _CLOCK.what.append(what)
+    try:
+        yield
+    finally:
+        with _CLOCK.lock:
+            _CLOCK.what.pop()
