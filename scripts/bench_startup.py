@@ -10,7 +10,8 @@ A step's "cold" run gets a new empty ``NUMBA_CACHE_DIR`` (a temporary folder). S
 measure "after the single env is warm" (the vector env, the SB3 adapter, the spectrum, the benchmark episode)
 first run their prerequisite step in that folder, untimed, unless ``--from-scratch``. The "warm" run is a second new
 process on the cache the cold run left. Each figure is the new process's wall time (interpreter start included)
-and its peak resident set size (``ru_maxrss``). The compile table lists every function numba compiled in the cold
+with its CPU seconds (user + system: less sensitive to other load than the wall time), and its peak resident
+set size (``ru_maxrss``). The compile table lists every function numba compiled in the cold
 runs (its ``numba:compile`` events), how many times (one per signature), and the seconds inclusive of the
 functions it compiled inside itself. Timings on a shared machine are noisy: the script prints the load average.
 """
@@ -50,6 +51,7 @@ EPILOGUE = r"""
 t_end = time.perf_counter()
 print("BENCH_STARTUP " + json.dumps({
     "seconds": t_end - t_start,
+    "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
     "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     "compiles": _compiles,
 }))
@@ -133,18 +135,21 @@ def main(argv: list[str] | None = None) -> int:
         results[name] = {"cold": cold, "warm": warm, "after": None if args.from_scratch else pre}
         for fn, sec, _sig, _depth in cold["compiles"]:
             compiles.setdefault(fn, []).append(sec)
-        w = f"{warm['wall']:7.2f} s {warm['peak_mb']:6.0f} MB {len(warm['compiles']):3d}" if warm else "-"
+        w = (f"{warm['wall']:7.2f} s ({warm['cpu']:.2f} CPU) {warm['peak_mb']:6.0f} MB {len(warm['compiles']):3d}"
+             if warm else "-")
         after = f" (after {pre})" if pre and not args.from_scratch else ""
-        print(f"{name:10s} cold {cold['wall']:7.2f} s {cold['peak_mb']:6.0f} MB "
+        print(f"{name:10s} cold {cold['wall']:7.2f} s ({cold['cpu']:.1f} CPU) {cold['peak_mb']:6.0f} MB "
               f"{len(cold['compiles']):3d} compiles | warm {w}{after}   load {os.getloadavg()[0]:.2f}", flush=True)
 
-    print("\n| step | cold: s | cold: peak MB | cold: compiles | warm: s | warm: peak MB | warm: compiles |")
+    print("\n| step | cold: s (CPU s) | cold: peak MB | cold: compiles | warm: s (CPU s) | warm: peak MB | "
+          "warm: compiles |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, r in results.items():
         c, w = r["cold"], r["warm"]
         label = name + (f" (after {r['after']})" if r["after"] else "")
-        wcells = f"{w['wall']:.2f} | {w['peak_mb']:.0f} | {len(w['compiles'])}" if w else "- | - | -"
-        print(f"| {label} | {c['wall']:.1f} | {c['peak_mb']:.0f} | {len(c['compiles'])} | {wcells} |")
+        wcells = (f"{w['wall']:.2f} ({w['cpu']:.2f}) | {w['peak_mb']:.0f} | {len(w['compiles'])}"
+                  if w else "- | - | -")
+        print(f"| {label} | {c['wall']:.1f} ({c['cpu']:.1f}) | {c['peak_mb']:.0f} | {len(c['compiles'])} | {wcells} |")
 
     print("\nnumba compiles in the cold runs (summed over the steps; seconds include nested compiles):")
     print(f"{'function':70s} {'times':>5s} {'seconds':>8s}")

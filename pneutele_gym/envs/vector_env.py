@@ -111,9 +111,10 @@ def vector_step(active, actions, ks, bufs, drives, model, out):
 
 @compiled
 def vector_step_serial(active, actions, ks, bufs, drives, model, out):
-    """:func:`vector_step` in the calling thread (for a few copies, where starting threads costs more)."""
-    for i in range(actions.shape[0]):
-        step_one(i, active, actions, ks, bufs, drives, model, out)
+    """:func:`vector_step` in the calling thread (for a few copies, where starting threads costs more): the same
+    :func:`step_block` calls, so the step is compiled once for both."""
+    for b in range((actions.shape[0] + STEP_BLOCK - 1) // STEP_BLOCK):
+        step_block(b, active, actions, ks, bufs, drives, model, out)
 
 
 @compiled

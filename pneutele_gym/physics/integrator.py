@@ -100,7 +100,7 @@ def spool_crossing(x_v0: float, u_volts: float, par) -> float:
     return math.inf
 
 
-@njit(cache=True, inline="always")
+@compiled  # not inlined: its body (four right-hand sides) would be compiled again at each of its five call sites
 def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward, work):
     """One classical RK4 step of length ``hp`` on ``x`` (in place) with the valve's branch ``forward`` held, the
     time samples (F_h, F_ext extras, A, H, R in columns 0-4) at its start, middle and end in rows ``s0[i0]``,

@@ -1,12 +1,19 @@
-"""How the compute kernels are compiled: :func:`compiled` and :func:`parallel_compiled`.
+"""How the compute kernels are compiled (:func:`compiled`, :func:`parallel_compiled`), and what compiling costs
+(:func:`compile_seconds`, :func:`compile_count`, :func:`compile_notice`).
 
-The physics helpers (right-hand side, valve, friction, loads) are ``@njit(inline="always")`` functions, inlined
-into the few kernels that run a whole control period, a step or a batch of steps. Those kernels allocate
-nothing, so they are compiled without numba's reference counting (its private ``_nrt=False`` option): with it,
-every array handed to an inlined helper costs an atomic increment and decrement of the array's reference
-count, which was most of the cost of a right-hand side and would make the threads of the vector kernel
-contend for the same counters. The numbers are the same either way; only the bookkeeping goes. The parts of one
-environment step are inlined too (``compiled(inline=True)``), into the kernels that step copies.
+The physics helpers (right-hand side, valve, friction, loads) are small ``@njit(inline="always")`` functions,
+inlined into the few compiled functions that evaluate a right-hand side, integrate a piece of a period, or run a
+step or a batch of steps. Those allocate nothing, so they are compiled without numba's reference counting (its
+private ``_nrt=False`` option): with it, every array handed to a helper costs an atomic increment and decrement of
+the array's reference count, which was most of the cost of a right-hand side and would make the threads of the
+vector kernel contend for the same counters. The numbers are the same either way; only the bookkeeping goes. The
+small parts of one environment step are inlined too (``compiled(inline=True)``), into the kernels that step
+copies; the large ones (an RK4 piece, the signals at a sample, the period) are compiled once and called, because an
+inlined function is compiled again inside each of its callers (docs/performance.md, "Start-up").
+
+A function compiled by :func:`compiled` is compiled once per signature of plain argument types, whoever calls it:
+numba compiles a separate copy for every literal value a compiled caller passes (``f(x, True)``, ``g(a, 6)``),
+which :func:`compiled` turns off.
 
 They also use numba's ``numpy`` error model: a float division by zero gives inf or NaN, as in numpy, instead of
 raising ZeroDivisionError, so no division checks its divisor first (1.6 % of a step's instructions). No kernel relies
@@ -24,8 +31,9 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar, overload
 
-from numba import njit
+from numba import njit, types
 from numba.core import event as _event
+from numba.core.registry import CPUDispatcher
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -43,24 +51,47 @@ def compiled(fn: None = None, *, inline: bool = False) -> Callable[[F], F]: ...
 def compiled(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
     """Compile ``fn`` (cached, no reference counting); ``fn`` must not allocate arrays.
 
-    ``@compiled(inline=True)``: also inline ``fn`` into every compiled function that calls it (numba's
-    ``inline="always"``, at the level of numba's IR), for the parts of one step that run once per copy and step.
-    A call between compiled functions that are not inlined passes every array of its records by value (seven
-    machine words per array, on the stack), which cost more than the work of the small ones. Called from Python,
-    such a function is compiled as any other. Numba does not notice an edit of an inlined function in the cached
-    code of its callers: delete the caches after one.
-    """
-    options = dict(_NO_REFCOUNT, inline="always") if inline else _NO_REFCOUNT
+    Called from another compiled function, ``fn`` is compiled for the plain types of the arguments, never for
+    their literal values (a constant ``True``, ``3`` or ``"x"`` at the call site is passed as a bool, an int, a
+    string): numba would otherwise compile one specialisation per literal value, each a full copy of the
+    function, besides the one for the plain type that Python callers get (:class:`_PlainTypes`).
 
+    ``@compiled(inline=True)``: instead inline ``fn`` into every compiled function that calls it (numba's
+    ``inline="always"``, at the level of numba's IR), for the small parts of one step that run once per copy and
+    step. A call between compiled functions that are not inlined passes every array of its records by value (seven
+    machine words per array, on the stack), which cost more than the work of the small ones; an inlined function
+    is compiled again inside every caller, so large functions are not inlined (docs/performance.md, "Start-up").
+    Called from Python, such a function is compiled as any other. Numba does not notice an edit of an inlined
+    function in the cached code of its callers: delete the caches after one.
+    """
     def wrap(f: F) -> F:
-        return njit(cache=True, **options)(f)
+        if inline:
+            return njit(cache=True, inline="always", **_NO_REFCOUNT)(f)
+        return _plain_dispatcher(f, dict(_NO_REFCOUNT))
 
     return wrap if fn is None else wrap(fn)
 
 
 def parallel_compiled(fn: F) -> F:
     """Like :func:`compiled`, with ``numba.prange`` loops run in parallel threads."""
-    return njit(cache=True, parallel=True, **_NO_REFCOUNT)(fn)
+    return _plain_dispatcher(fn, dict(_NO_REFCOUNT, parallel=True))
+
+
+class _PlainTypes(CPUDispatcher):
+    """A numba CPU dispatcher that types a call from compiled code with the arguments' plain types
+    (``types.unliteral``), so that one compiled specialisation serves every caller of a signature."""
+
+    def get_call_template(self, args: Any, kws: Any) -> Any:
+        args = tuple(types.unliteral(a) for a in args)
+        kws = {k: types.unliteral(v) for k, v in kws.items()}
+        return super().get_call_template(args, kws)
+
+
+def _plain_dispatcher(f: F, options: dict[str, Any]) -> F:
+    """``njit(cache=True, **options)(f)`` as a :class:`_PlainTypes` dispatcher."""
+    disp = _PlainTypes(py_func=f, locals={}, targetoptions=dict(options, nopython=True))
+    disp.enable_caching()
+    return disp  # type: ignore[return-value]
 
 
 def compiled_entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
