@@ -111,7 +111,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", nargs="+", choices=list(STEPS), default=None, help="steps to run (default: all)")
     ap.add_argument("--from-scratch", action="store_true",
                     help="cold runs start from an empty cache even for steps with a prerequisite")
+    ap.add_argument("--one-cache", action="store_true",
+                    help="run the steps in the order given in one cache folder: a step's cold run comes after the "
+                         "runs of the steps before it (no prerequisite runs; quicker than a folder per step)")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm runs")
+    ap.add_argument("--signatures", action="store_true",
+                    help="also list the signatures of every function compiled more than once in one process")
     ap.add_argument("--top", type=int, default=25, help="functions listed in the compile table")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds allowed per process")
     ap.add_argument("--json", type=Path, default=None, help="also write every figure to this JSON file")
@@ -125,19 +130,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python {sys.version.split()[0]}, load average at start {os.getloadavg()}", flush=True)
     results: dict[str, dict] = {}
     compiles: dict[str, list[float]] = {}
-    for name in steps:
+    shared = tempfile.TemporaryDirectory(prefix="numba-cache-") if args.one_cache else None
+    for i, name in enumerate(steps):
         code, pre = STEPS[name]
-        with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
-            if pre is not None and not args.from_scratch:
-                run_step(STEPS[pre][0], cache, args.timeout)
-            cold = run_step(code, cache, args.timeout)
-            warm = None if args.no_warm else run_step(code, cache, args.timeout)
-        results[name] = {"cold": cold, "warm": warm, "after": None if args.from_scratch else pre}
+        if shared is not None:
+            pre = steps[i - 1] if i else None  # what ran in the cache before this step
+            cold = run_step(code, shared.name, args.timeout)
+            warm = None if args.no_warm else run_step(code, shared.name, args.timeout)
+        else:
+            with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+                if pre is not None and not args.from_scratch:
+                    run_step(STEPS[pre][0], cache, args.timeout)
+                cold = run_step(code, cache, args.timeout)
+                warm = None if args.no_warm else run_step(code, cache, args.timeout)
+        results[name] = {"cold": cold, "warm": warm, "after": pre if args.one_cache or not args.from_scratch else None}
         for fn, sec, _sig, _depth in cold["compiles"]:
             compiles.setdefault(fn, []).append(sec)
         w = (f"{warm['wall']:7.2f} s ({warm['cpu']:.2f} CPU) {warm['peak_mb']:6.0f} MB {len(warm['compiles']):3d}"
              if warm else "-")
-        after = f" (after {pre})" if pre and not args.from_scratch else ""
+        after = f" (after {pre})" if pre and (args.one_cache or not args.from_scratch) else ""
         print(f"{name:10s} cold {cold['wall']:7.2f} s ({cold['cpu']:.1f} CPU) {cold['peak_mb']:6.0f} MB "
               f"{len(cold['compiles']):3d} compiles | warm {w}{after}   load {os.getloadavg()[0]:.2f}", flush=True)
 
@@ -155,7 +166,20 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'function':70s} {'times':>5s} {'seconds':>8s}")
     for fn, secs in sorted(compiles.items(), key=lambda kv: -sum(kv[1]))[:args.top]:
         print(f"{fn:70s} {len(secs):5d} {sum(secs):8.1f}")
+    if args.signatures:
+        print("\nfunctions compiled more than once in one process, with their signatures:")
+        for name, r in results.items():
+            sigs: dict[str, list[str]] = {}
+            for fn, _sec, sig, _depth in r["cold"]["compiles"]:
+                sigs.setdefault(fn, []).append(sig)
+            for fn, lst in sigs.items():
+                if len(lst) > 1 and fn.startswith("pneutele_gym"):
+                    print(f"  [{name}] {fn}:")
+                    for sig in lst:
+                        print(f"      {sig}")
     print(f"load average at end {os.getloadavg()}")
+    if shared is not None:
+        shared.cleanup()
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=1))
