@@ -14,9 +14,8 @@ the stability package's compiled path, so all run the same code. The small parts
 :func:`copy_step` itself, are inlined into the kernels that call them (``compiled(inline=True)``: passing the
 records from one compiled function to the next cost more than the small parts' work), so each of those kernels
 holds its own compiled copy of these few operations, which give the same numbers to the bit (tests compare the
-single env with the vector env). The large parts are called, not inlined, and compiled once for every kernel:
-:func:`fill_signals` (the right-hand side and the SMC at the sample) and the integrator's
-:func:`~pneutele_gym.physics.integrator.rk4_period`.
+single env with the vector env). The integrator's period,
+:func:`~pneutele_gym.physics.integrator.rk4_period`, is called, not inlined, and compiled once for every kernel.
 The kernels are compiled by :func:`pneutele_gym.physics.jit.compiled` (no reference counting, see there). numba
 does not notice an edit of this module in the cached kernels of other modules that inline it: delete the caches
 after one (docs/performance.md, the caveat on numba's cache).
@@ -122,7 +121,7 @@ class Drive(NamedTuple):
     xd: np.ndarray  #: the operator's intended position as a packed profile (``[nan, 0, 0]`` for none)
 
 
-@compiled  # not inlined: one call per step, its body (right-hand side, SMC) compiled once for every kernel
+@compiled(inline=True)  # a call instead cost 8 % of a step (docs/performance.md, "Start-up")
 def fill_signals(buf, drive, model, direction):
     """Evaluate the SMC and every reported signal at the present sample for the copy's plant state ``buf.x``.
 

@@ -106,7 +106,8 @@ def vector_step(active, actions, ks, bufs, drives, model, out):
     ``ks`` (each copy's sample) advances by one for the stepped copies.
     """
     for b in prange((actions.shape[0] + STEP_BLOCK - 1) // STEP_BLOCK):
-        step_block(b, active, actions, ks, bufs, drives, model, out)
+        # prange's index is unsigned: as int64, step_block has the serial kernel's signature (compiled once)
+        step_block(np.int64(b), active, actions, ks, bufs, drives, model, out)
 
 
 @compiled

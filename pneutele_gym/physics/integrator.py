@@ -100,7 +100,7 @@ def spool_crossing(x_v0: float, u_volts: float, par) -> float:
     return math.inf
 
 
-@compiled  # not inlined: its body (four right-hand sides) would be compiled again at each of its five call sites
+@njit(cache=True, inline="always")
 def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward, work):
     """One classical RK4 step of length ``hp`` on ``x`` (in place) with the valve's branch ``forward`` held, the
     time samples (F_h, F_ext extras, A, H, R in columns 0-4) at its start, middle and end in rows ``s0[i0]``,
@@ -126,6 +126,14 @@ def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward
     for q in range(NX):
         x[q] += hp / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
     work[ROW_COUNTS, 1] += 1.0
+
+
+#: :func:`_rk4_piece` compiled once and called, for the pieces of a split substep (four call sites inside
+#: :func:`_piece_between`, which is inlined twice): inlined there, its four right-hand sides were compiled four more
+#: times. The smooth substep, which runs almost always, inlines :func:`_rk4_piece` itself (a call cost 5 % of a step).
+@compiled
+def _rk4_piece_called(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward, work):
+    _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward, work)
 
 
 @njit(cache=True, inline="always")
@@ -176,9 +184,9 @@ def _piece_between(x, lo, h, a, b, end_on_grid, u_volts, par, scen, ext, j, stop
         _off_grid_row(lo, h, b, True, scen, ext, j, work[7])
         end_rows, end_i = work, 7
     if a == lo:
-        _rk4_piece(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
+        _rk4_piece_called(x, b - a, u_volts, par, scen, ext, j, work, 6, end_rows, end_i, stops, forward, work)
     else:
-        _rk4_piece(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
+        _rk4_piece_called(x, b - a, u_volts, par, scen, work, 5, work, 6, end_rows, end_i, stops, forward, work)
 
 
 @njit(cache=True, inline="always")
