@@ -56,3 +56,28 @@ def test_compile_accounting_counts_a_new_compilation():
     n1, s1 = compile_count(), compile_seconds()
     assert f(np.float64(2.0)) == 5.0  # compiled already: nothing new
     assert (compile_count(), compile_seconds()) == (n1, s1)
+
+
+def test_a_long_compilation_prints_one_line_on_stderr():
+    """With the notice's delay at 0 s, two compilations in one process print the notice once, naming a function."""
+    code = (
+        "import numpy as np\n"
+        "from numba import njit\n"
+        "import pneutele_gym.physics.jit\n"
+        "@njit\n"
+        "def f(a):\n"
+        "    s = 0.0\n"
+        "    for i in range(a.shape[0]):\n"
+        "        s += np.sin(a[i]) * np.cos(a[i])\n"
+        "    return s\n"
+        "@njit\n"
+        "def g(a):\n"
+        "    return f(a) + np.tanh(a).sum()\n"
+        "print(f(np.ones(3)) + g(np.ones(3)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                         env=dict(os.environ, PNEUTELE_COMPILE_NOTICE_AFTER="0"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("pneutele-gym: compiling")]
+    assert len(lines) == 1, out.stderr
+    assert "__main__." in lines[0] and "once" in lines[0]

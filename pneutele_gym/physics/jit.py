@@ -163,11 +163,12 @@ class _CompileClock(_event.Listener):
 
     def _notice(self, name: str) -> None:
         with self.lock:
-            what = self.what[-1] if self.what else name
-            if what in self.noticed or self.started is None:
+            key = self.what[-1] if self.what else ""  # one line per label, one for all unlabelled compilations
+            if key in self.noticed or self.started is None:
                 return
-            self.noticed.add(what)
-        print(f"pneutele-gym: compiling {what} (numba, once: later runs load it from the cache) ...",
+            self.noticed.add(key)
+        what = key or f"numba kernels, starting with {name}"
+        print(f"pneutele-gym: compiling {what} (once: later runs load them from numba's cache) ...",
               file=sys.stderr, flush=True)
 
     def seconds(self) -> float:
@@ -209,9 +210,9 @@ def compile_count() -> int:
 
 @contextmanager
 def compile_notice(what: str) -> Iterator[None]:
-    """Within the block, the compile notice (printed once on stderr when a compilation runs for more than
-    :data:`NOTICE_AFTER` seconds) names ``what`` (e.g. ``"the environment's step"``) instead of the function, and
-    is printed at most once per ``what`` in the process."""
+    """Within the block, the compile notice (printed on stderr when a compilation runs for more than
+    :data:`NOTICE_AFTER` seconds: once per process for compilations outside such blocks) names ``what`` (e.g.
+    ``"the stability evaluator's kernels"``) instead of the function, and is printed at most once per ``what``."""
     with _CLOCK.lock:
         _CLOCK.what.append(what)
     try:
