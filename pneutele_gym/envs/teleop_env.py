@@ -86,6 +86,15 @@ def sample_python_forces(
         dext[col] = rate
 
 
+def spring_launch_speed(p: PneumaticParams, stiffness: float, compression: float) -> float:
+    """The largest piston speed [m/s] a spring of ``stiffness`` compressed by ``compression`` at the start can
+    give, with the pneumatic force's own (energy: M v^2 / 2 <= K d^2 / 2 + what the cylinder adds, whose speed
+    is :func:`~pneutele_gym.physics.integrator.stiffness_rates`' min(f / B, sqrt(2 f L / M)), f = A (P_s - P_a))."""
+    f_max = p.A * (p.P_s - p.P_a)
+    v_pneumatic = min(f_max / p.B, math.sqrt(2.0 * f_max * p.L / p.M))
+    return math.sqrt(stiffness * compression**2 / p.M + v_pneumatic**2)
+
+
 def check_action_array(action: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     """``action`` as a float64 array of exactly ``shape``, from an array or (nested) list of real numbers.
 
@@ -202,7 +211,8 @@ class PneumaticTeleopEnv(gym.Env):
       ``free-space``, ``mixed``) or a ``pneutele_gym.scenarios.Scenario``.
     * ``operator``: overrides the scenario's operator: a name (``constant-force``, ``periodic``,
       ``random-motion``, ``steps``) or a ``pneutele_gym.scenarios.Operator``.
-    * ``episode_seconds``: episode length [s] in (0, 1e5] (a multiple of 2 ms is used: round(T / 2 ms) steps).
+    * ``episode_seconds``: episode length [s] in [0.002, 1e5] (a multiple of 2 ms is used: round(T / 2 ms) steps;
+      less than one 2 ms step is refused).
     * ``action_mode``: ``"direct"`` or ``"residual"``; ``residual_scale``: fraction in (0, 2] of the 5 V half
       range that a residual action of 1 adds.
     * ``reward_weights``: dict with any of ``tracking``, ``chattering``, ``transparency``, each in [0, 1e6].
@@ -278,6 +288,11 @@ class PneumaticTeleopEnv(gym.Env):
         self.operator_override = None if operator is None else make_operator(operator)
         check_positive("episode_seconds", episode_seconds)
         self.episode_seconds = check_in_range("episode_seconds", episode_seconds, 0.0, EPISODE_SECONDS_MAX, "s")
+        if self.episode_seconds < CONTROL_PERIOD:
+            # an episode is a whole number of 2 ms steps, and the scenario's random motions are drawn for the
+            # episode's span: a shorter one would run a step its motion was never drawn for
+            raise ValueError(f"episode_seconds must be at least one control period ({CONTROL_PERIOD} s): an episode "
+                             f"is a whole number of steps; got {self.episode_seconds!r}")
         self.max_steps = max(1, int(round(self.episode_seconds / CONTROL_PERIOD)))
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
@@ -321,6 +336,7 @@ class PneumaticTeleopEnv(gym.Env):
             own = self.operator_override.start_position()
             if own is not None and not 0.0 <= own <= self.params.L:
                 raise ValueError(f"operator start position {own!r} m is outside the stroke [0, {self.params.L}] m")
+            self.operator_override.check_params(self.params)
         self.substeps = self._choose_substeps(substeps)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             supported = self.metadata["render_modes"]
@@ -332,7 +348,9 @@ class PneumaticTeleopEnv(gym.Env):
 
         self._nominal_par = self.params.as_array()
         offset, scale = obs_offset_scale(self.controller_params)
-        low, high = obs_bounds()
+        low, high = self._observation_bounds(0.0)
+        #: what set_state admits: the Box widened by its margin on x_s and u_prev (finite-difference perturbations)
+        self._state_low, self._state_high = self._observation_bounds(SET_STATE_MARGIN)
         self.observation_space = spaces.Box(low, high, (N_OBS,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._model = StepModel(
@@ -363,6 +381,23 @@ class PneumaticTeleopEnv(gym.Env):
         #: state: set in each episode's packed scenario (``physics.loads.S_FM_HELD``) when the episode is drawn.
         self.rendered_force_held = self._realism is not None
 
+    def _observation_bounds(self, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """The observation Box's bounds: the physical ranges of the plant under the controller's scaling
+        (:func:`~pneutele_gym.envs.observation.obs_bounds`), for ``params`` and, under ``plant_randomization``,
+        for every plant the spreads can draw. Each entry's range depends on at most one randomized field (the
+        pressures on P_s, the spool on K_v), so the largest bound over the plants with one spread at either end
+        is the largest over all draws."""
+        plants = [self.params]
+        spreads = self.plant_randomization
+        if spreads is not None:
+            for name, group in RANDOMIZED_FIELDS.items():
+                s = float(getattr(spreads, name))
+                if s > 0.0:
+                    plants += [self.params.replace(**{f: getattr(self.params, f) * (1.0 + sign * s) for f in group})
+                               for sign in (-1.0, 1.0)]
+        high = np.max([obs_bounds(p, self.controller_params, margin)[1] for p in plants], axis=0)
+        return -high, high
+
     def _choose_substeps(self, substeps: int | None) -> int:
         """``substeps``, or the default (``DEFAULT_SUBSTEPS``) raised to what the stiffness of the parameters and the
         scenario needs."""
@@ -390,7 +425,21 @@ class PneumaticTeleopEnv(gym.Env):
         Every rate is monotone in each parameter, so its largest value over the box of draws lies at the corner
         where each spread's factor (1 - s or 1 + s) is the one that raises it, whatever the other factors are.
         """
-        nominal = stiffness_rates(self.params, **loads)
+        own = None if self.operator_override is None else self.operator_override.start_position()
+        K, d, what = self.scenario.spring_preload(own)
+
+        def rates_of(p: PneumaticParams) -> dict[str, tuple[float, str]]:
+            out = stiffness_rates(p, **loads)
+            if K > 0.0 and d > 0.0:
+                # a spring compressed at the start holds K d^2 / 2, which can launch the piston far faster than
+                # the pneumatic force alone (the bristles' rate sigma_0 v / F_c grows with that speed)
+                v = spring_launch_speed(p, K, d)
+                out["spring preload"] = (p.sigma_0 * v / p.F_c,
+                                         f"{what}, compressed {d:.4g} m at the start ({K * d:.4g} N; it can launch "
+                                         f"the piston at {v:.4g} m/s), with sigma_0, F_c, M")
+            return out
+
+        nominal = rates_of(self.params)
         spreads = self.plant_randomization
         if spreads is None or spreads.is_zero:
             return nominal
@@ -401,14 +450,14 @@ class PneumaticTeleopEnv(gym.Env):
             return p.replace(**{f: getattr(p, f) * factor for f in fields})
 
         # For each group, the two one-sided rate dictionaries (from the nominal plant).
-        sides = [(stiffness_rates(scaled(self.params, f, 1.0 - s), **loads),
-                  stiffness_rates(scaled(self.params, f, 1.0 + s), **loads)) for f, s in groups]
+        sides = [(rates_of(scaled(self.params, f, 1.0 - s)), rates_of(scaled(self.params, f, 1.0 + s)))
+                 for f, s in groups]
         worst = {}
         for key in nominal:
             corner = self.params
             for (fields, s), (low, high) in zip(groups, sides, strict=True):
                 corner = scaled(corner, fields, 1.0 + s if high[key][0] > low[key][0] else 1.0 - s)
-            worst[key] = stiffness_rates(corner, **loads)[key]
+            worst[key] = rates_of(corner)[key]
         return worst
 
     # ------------------------------------------------------------------ gymnasium API
@@ -536,10 +585,13 @@ class PneumaticTeleopEnv(gym.Env):
             raise ValueError(f"action must be finite, got {a!r}")
         return min(max(a, -1.0), 1.0)  # documented: actions outside the Box are clipped
 
-    def _check_physical(self) -> None:
-        """What step checks after every period, for the state a reset or a restored state gives."""
-        if not obs_inside_bounds(self._obs, self._model.obs_low, self._model.obs_high):
-            self._raise_outside()
+    def _check_physical(self, low: np.ndarray | None = None, high: np.ndarray | None = None) -> None:
+        """What step checks after every period, for the state a reset or a restored state gives (``low``,
+        ``high``: the bounds, default the Box's)."""
+        low = self._model.obs_low if low is None else low
+        high = self._model.obs_high if high is None else high
+        if not obs_inside_bounds(self._obs, low, high):
+            self._raise_outside(low, high)
         bad = [k for k, v in zip(INFO_NAMES, self._info_row.tolist(), strict=True) if not math.isfinite(v)]
         if bad:
             raise FloatingPointError(f"the signals {bad} are not finite at t = {self._k * self.dt:.4f} s (plant "
@@ -551,17 +603,31 @@ class PneumaticTeleopEnv(gym.Env):
         raise FloatingPointError(
             f"a chamber pressure became <= 0 at t = {self._k * self.dt:.4f} s (P1 = {self._x[X_P1]!r} Pa, "
             f"P2 = {self._x[X_P2]!r} Pa; plant state {self._x!r}): the integrator did not resolve these parameters; "
-            "pass more substeps"
+            f"pass more substeps{self._outside_hint('P1')}"
         )
 
-    def _raise_outside(self) -> None:
-        inside = (self._obs >= self._model.obs_low) & (self._obs <= self._model.obs_high)
+    def _raise_outside(self, low: np.ndarray | None = None, high: np.ndarray | None = None) -> None:
+        low = self._model.obs_low if low is None else low
+        high = self._model.obs_high if high is None else high
+        inside = (self._obs >= low) & (self._obs <= high)
         i = int(np.flatnonzero(~inside)[0])  # also catches NaN
         raise FloatingPointError(
             f"observation {OBS_NAMES[i]!r} = {self._obs[i]!r} left its bound "
-            f"{self._model.obs_high[i]!r} at t = {self._k * self.dt:.4f} s (plant state {self._x!r}): "
-            "the simulation has left the physical range"
+            f"{high[i]!r} at t = {self._k * self.dt:.4f} s (plant state {self._x!r}): "
+            f"the simulation has left the physical range{self._outside_hint(OBS_NAMES[i])}"
         )
+
+    def _outside_hint(self, name: str) -> str:
+        """What to check when the state left its physical range: the scenario's spring, when there is one (a stiff
+        or preloaded spring is what drives these parameters' fastest motions)."""
+        env = None if self._real is None else self._real.environment
+        if env is None or not env.K > 0.0:
+            return ""
+        d0 = self._real.initial_state[X_XS] - env.x_c if self._real is not None else 0.0
+        d0 = abs(d0) if not env.one_sided else max(d0, 0.0)
+        return (f"; the scenario's spring (stiffness {env.K:g} N/m, contact {env.x_c:g} m, "
+                f"{'one-sided' if env.one_sided else 'two-sided'}, {env.K * d0:.4g} N at the start) drives it: a "
+                f"softer or less compressed spring, or more substeps than {self.substeps}, keeps it in range")
 
     def _sample_python_forces(self, t: float) -> None:
         assert self._real is not None
@@ -666,6 +732,15 @@ class PneumaticTeleopEnv(gym.Env):
         if not abs(v[NX + 1]) <= (1.0 + m) * p.u_max:
             raise ValueError(f"state u_prev = {v[NX + 1]!r} V (about the neutral) must be in "
                              f"[{-p.u_max}, {p.u_max}] V (1 % margin)")
+        old = self.get_state()  # (refuses a random loop before anything changes)
+        try:
+            self._apply_state(arr)
+            self._check_physical(self._state_low, self._state_high)
+        except BaseException:
+            self._apply_state(old)  # atomic: a refused state leaves the environment as it was
+            raise
+
+    def _apply_state(self, arr: np.ndarray) -> None:
         self._x[:] = arr[:NX]
         self._ctl[0] = arr[NX]
         self._ctl[1] = self._x[X_XS] - self._x[X_XM]
@@ -673,7 +748,6 @@ class PneumaticTeleopEnv(gym.Env):
         self.refresh_signals()
         if self._realism is not None:
             self._realism.set_extra_state(arr[NX], arr[NX + 2:])
-        self._check_physical()
 
     def set_time(self, t: float) -> None:
         """Move the episode clock to the sample at time ``t`` [s] (a multiple of ``dt`` within the episode).

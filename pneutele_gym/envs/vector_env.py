@@ -16,6 +16,7 @@ import time
 from typing import Any, NamedTuple
 
 import numpy as np
+from gymnasium import error as gym_error
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -208,9 +209,17 @@ def _seed_words(entropy, pool, out):  # pragma: no cover (compiled)
         out[i] = v ^ (v >> _SHIFT)
 
 
+class SeedError(gym_error.Error, ValueError):
+    """A negative seed: refused as by the single environment (gymnasium's ``seeding.np_random`` raises
+    ``gymnasium.error.Error``) and by numpy (``np.random.SeedSequence`` raises ``ValueError``); catchable as
+    either."""
+
+
 def pcg64_seed_state(seed: int, scratch: np.ndarray | None = None) -> dict[str, Any]:
     """The ``bit_generator.state`` of ``np.random.PCG64(np.random.SeedSequence(seed))`` for an int ``seed >= 0``
-    (what ``gymnasium.utils.seeding.np_random(seed)`` starts from)."""
+    (what ``gymnasium.utils.seeding.np_random(seed)`` starts from); :class:`SeedError` for a negative one."""
+    if seed < 0:  # its 32-bit words would never end (n >>= 32 stays -1)
+        raise SeedError(f"seed must be >= 0, got {seed}")
     words = []
     n = seed
     while True:
@@ -395,11 +404,17 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise SeedError(f"seed must be >= 0 (as numpy's SeedSequence and gymnasium's seeding require), got "
+                                f"{int(seed)}")
             seeds = [int(seed) + i for i in range(n)]
         elif isinstance(seed, (list, tuple)):
             for j, s in enumerate(seed):
-                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
+                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
                     raise TypeError(f"seed[{j}] must be None or a non-negative int, got {type(s).__name__} {s!r}")
+                if s is not None and s < 0:
+                    raise SeedError(f"seed[{j}] must be None or a non-negative int (as numpy's SeedSequence and "
+                                    f"gymnasium's seeding require), got {int(s)}")
             seeds = [None if s is None else int(s) for s in seed]
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got a list of {len(seeds)}")

@@ -71,6 +71,19 @@ class SlaveEnvironment:
     def check_params(self, params: PneumaticParams) -> None:
         """Raise ``ValueError`` if this environment cannot act on a rig with ``params`` (e.g. outside its stroke)."""
 
+    def spring(self) -> Spring | None:
+        """The spring this environment holds (at most one), or None."""
+        return None
+
+    def preload(self, start: float) -> tuple[float, str]:
+        """(largest compression [m] of this environment's spring at a start position ``start``, its description):
+        the energy K d^2 / 2 it then holds can launch the piston (the integrator's substep choice must resolve that
+        speed). (0, '') without a spring."""
+        sp = self.spring()
+        if sp is None:
+            return 0.0, ""
+        return sp.compression(start), repr(sp)
+
     def __add__(self, other: SlaveEnvironment) -> Combined:
         return Combined((self, other))
 
@@ -112,6 +125,14 @@ class Spring(SlaveEnvironment):
     def load_bounds(self):
         return float(self.stiffness), float(self.damping), 0.0
 
+    def spring(self):
+        return self
+
+    def compression(self, x_s: float) -> float:
+        """How far [m] the spring is compressed (one-sided) or stretched or compressed (two-sided) at x_s."""
+        d = float(x_s) - float(self.contact)
+        return abs(d) if not self.one_sided else max(d, 0.0)
+
     def check_params(self, params):
         if not 0.0 <= self.contact <= params.L:
             raise ValueError(f"Spring contact {self.contact!r} m is outside the stroke [0, {params.L}] m")
@@ -126,6 +147,7 @@ HUMAN_MODES = ("push", "resistive", "assistive")
 #: human arm's mechanical impedance at the hand has a damping of order tens of N s/m in a relaxed posture and up to
 #: a few hundred N s/m with the muscles co-contracted (docs/model.md, "The human at the slave").
 HUMAN_MAX_DAMPING = 200.0
+HUMAN_V_REF_MIN = 1e-4  #: [m/s] the smallest velocity scale of a human's velocity-dependent force
 
 
 @dataclass(frozen=True)
@@ -159,9 +181,10 @@ class HumanForce(SlaveEnvironment):
             raise ValueError(f"mode must be one of {HUMAN_MODES}, got {self.mode!r}")
         check_band("band", self.band)
         check_positive("max_damping", self.max_damping)
+        check_in_range("max_damping", self.max_damping, 0.0, SPRING_DAMPING_MAX, "N s/m")
         if self.v_ref is not None:
             v_ref = check_positive("v_ref", self.v_ref)
-            check_in_range("v_ref", v_ref, 1e-4, 1.0, "m/s")
+            check_in_range("v_ref", v_ref, HUMAN_V_REF_MIN, 1.0, "m/s")
             if self.mode != "push" and self.peak / v_ref > self.max_damping * (1.0 + 1e-12):
                 raise ValueError(
                     f"v_ref = {v_ref!r} m/s gives a damping peak / v_ref = {self.peak / v_ref:.4g} N s/m, more than "
@@ -171,8 +194,12 @@ class HumanForce(SlaveEnvironment):
 
     @property
     def velocity_scale(self) -> float:
-        """The switch's velocity scale v_ref [m/s] in use."""
-        return float(self.v_ref) if self.v_ref is not None else self.peak / self.max_damping
+        """The switch's velocity scale v_ref [m/s] in use: ``v_ref``, or peak / max_damping but no less than
+        :data:`HUMAN_V_REF_MIN` (the least an explicit ``v_ref`` may be; a tiny peak then has a gentler slope
+        than ``max_damping``, never a steeper one, and no v_ref rounds to 0)."""
+        if self.v_ref is not None:
+            return float(self.v_ref)
+        return max(float(self.peak) / float(self.max_damping), HUMAN_V_REF_MIN)
 
     def load_bounds(self):
         return 0.0, 0.0, (0.0 if self.mode == "push" else float(self.peak) / self.velocity_scale)
@@ -235,6 +262,12 @@ class Combined(SlaveEnvironment):
     def check_params(self, params):
         for p in self._flat():
             p.check_params(params)
+
+    def spring(self):
+        for p in self._flat_tuple():
+            if isinstance(p, Spring):
+                return p
+        return None
 
     def _flat(self) -> list[SlaveEnvironment]:
         return list(self._flat_tuple())

@@ -22,10 +22,23 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from pneutele_gym.params import PneumaticParams, check_finite, check_int, check_nonnegative, check_positive
+from pneutele_gym.params import (
+    PneumaticParams,
+    check_finite,
+    check_in_range,
+    check_int,
+    check_nonnegative,
+    check_positive,
+)
 from pneutele_gym.scenarios.profile import Profile, check_band, constant, smooth_random
 
 TimeFn = Callable[[np.ndarray], np.ndarray]
+#: Allowed magnitudes (docs/model.md): a hand's push at the master [N] (as a human's at the slave,
+#: ``contacts.HUMAN_PEAK_MAX``), and a hand motion's amplitude [m]: x_d spans up to 2 |amplitude|, at most the
+#: longest allowed stroke (5 m). Where the motion goes is checked against the rig's stroke when the environment is
+#: made (:meth:`Operator.check_params`).
+OPERATOR_FORCE_MAX = 500.0
+MOTION_AMPLITUDE_MAX = 2.5
 _NO_STEPS = np.zeros((0, 2))
 _NO_STEPS.flags.writeable = False
 
@@ -56,6 +69,23 @@ class Operator:
     def grip(self) -> tuple[float, float]:
         """The grip impedance (k_h [N/m], b_h [N s/m]) that the operator adds to the master arm."""
         return float(getattr(self, "grip_stiffness", 0.0)), float(getattr(self, "grip_damping", 0.0))
+
+    def intended_range(self) -> tuple[float, float] | None:
+        """(lowest, highest) intended hand position [m] over any episode, or None for an operator without an
+        intended position (a force)."""
+        return None
+
+    def check_params(self, params: PneumaticParams) -> None:
+        """Raise ``ValueError`` naming the argument if the intended hand motion leaves [-L, 2 L]: the master range
+        in which the tracking error stays inside its observation bound (|e| <= 2 L) wherever the slave is."""
+        rng = self.intended_range()
+        if rng is None:
+            return
+        lo, hi = rng
+        L = params.L
+        if not (-L <= lo and hi <= 2.0 * L):
+            raise ValueError(f"{self!r}: the intended hand position spans [{lo:.4g}, {hi:.4g}] m, outside "
+                             f"[-L, 2 L] = [{-L:g}, {2 * L:g}] m, the master range this rig's observation covers")
 
 
 @njit(cache=True)
@@ -96,7 +126,7 @@ class ConstantForce(Operator):
     name = "constant-force"
 
     def __post_init__(self) -> None:
-        check_finite("force", self.force)
+        check_in_range("force", self.force, -OPERATOR_FORCE_MAX, OPERATOR_FORCE_MAX, "N")
 
     def realize(self, rng, params, duration):
         return OperatorForce(A=Profile(c0=float(self.force)))
@@ -115,13 +145,17 @@ class PeriodicMotion(Operator):
 
     def __post_init__(self) -> None:
         check_finite("start", self.start)
-        check_finite("amplitude", self.amplitude)
+        check_in_range("amplitude", self.amplitude, -MOTION_AMPLITUDE_MAX, MOTION_AMPLITUDE_MAX, "m")
         check_positive("frequency", self.frequency)
         check_nonnegative("grip_stiffness", self.grip_stiffness)
         check_nonnegative("grip_damping", self.grip_damping)
 
     def start_position(self):
         return self.start
+
+    def intended_range(self):
+        ends = (self.start, self.start + 2.0 * self.amplitude)
+        return min(ends), max(ends)
 
     def realize(self, rng, params, duration):
         w = 2.0 * np.pi * self.frequency
@@ -148,6 +182,7 @@ class RandomMotion(Operator):
     def __post_init__(self) -> None:
         check_finite("start", self.start)
         check_positive("amplitude", self.amplitude)
+        check_in_range("amplitude", self.amplitude, 0.0, MOTION_AMPLITUDE_MAX, "m")
         check_band("band", self.band)
         check_int("n_harmonics", self.n_harmonics, 1, 100)
         check_nonnegative("grip_stiffness", self.grip_stiffness)
@@ -155,6 +190,9 @@ class RandomMotion(Operator):
 
     def start_position(self):
         return self.start
+
+    def intended_range(self):
+        return self.start - self.amplitude, self.start + self.amplitude
 
     def realize(self, rng, params, duration):
         n = int(self.n_harmonics)
@@ -165,7 +203,13 @@ class RandomMotion(Operator):
         h[:, 1] = -c
         h[:, 2] = w
         dev = Profile.from_arrays(float(np.sum(c)), h, _NO_STEPS)
-        dev = dev.scaled(self.amplitude / dev.peak_abs(duration))
+        peak = dev.peak_abs(duration)
+        if not (math.isfinite(peak) and peak > 1e-6 * self.amplitude):
+            # the motion is normalised to its peak over the duration; a span in which it has barely moved (a
+            # duration far below the band's periods) would blow it up by amplitude / peak
+            raise ValueError(f"RandomMotion: duration {duration!r} s is too short for band {self.band} Hz (the motion "
+                             f"reaches only {peak:.3g} m before it is normalised to amplitude {self.amplitude} m)")
+        dev = dev.scaled(self.amplitude / peak)
         x_d = constant(self.start) + dev
         return _motion_force(x_d, params, self.grip_stiffness, self.grip_damping)
 
@@ -199,6 +243,10 @@ class StepSequence(Operator):
 
     def start_position(self):
         return self.start
+
+    def intended_range(self):
+        levels = [float(self.start), *map(float, self.positions)]
+        return min(levels), max(levels)
 
     def realize(self, rng, params, duration):
         levels = [self.start, *self.positions]

@@ -75,6 +75,12 @@ class MixedScenario(Scenario):
                 "velocity_damper": 60.0 / HumanForce(peak=60.0).velocity_scale,
                 "grip_stiffness": 0.0, "grip_damping": 0.0}
 
+    def spring_preload(self, start: float | None = None) -> tuple[float, float, str]:
+        # the stiffest drawn spring (5 kN/m) with its contact at the lowest draw (0.12 m), the start at the highest
+        # (0.26 m: a random motion starts 0.06 m above the drawn 0.06-0.20 m)
+        x0 = 0.26 if start is None else float(start)
+        return 5000.0, max(x0 - 0.12, 0.0), "the mixed scenario's stiffest spring (5 kN/m, contact 0.12 m)"
+
     def sample(self, rng: np.random.Generator) -> Scenario:
         start = _uniform(rng, 0.06, 0.20)
         kind = int(rng.integers(3))

@@ -63,6 +63,7 @@ class Scenario:
                 f"scenario pressure {self.pressure!r} Pa is outside [P_a, P_s] = [{params.P_a}, {params.P_s}] Pa"
             )
         self.environment.check_params(params)
+        self.operator.check_params(params)
 
     def load_bounds(self) -> dict[str, float]:
         """The largest loads any draw of this scenario can put on the plant, as keyword arguments of
@@ -71,6 +72,15 @@ class Scenario:
         k_h, b_h = self.operator.grip()
         return {"spring_stiffness": k, "spring_damping": d, "velocity_damper": r, "grip_stiffness": k_h,
                 "grip_damping": b_h}
+
+    def spring_preload(self, start: float | None = None) -> tuple[float, float, str]:
+        """(stiffness [N/m], compression [m], description) of the spring at the start of an episode (from
+        ``start``, default :meth:`initial_position`): the largest any draw of this scenario can start with (a
+        preloaded spring's energy can launch the piston; the substep choice resolves that speed)."""
+        x0 = self.initial_position() if start is None else float(start)
+        d, what = self.environment.preload(x0)
+        sp = self.environment.spring()
+        return (0.0 if sp is None else float(sp.stiffness)), d, what
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """A fixed scenario samples itself (randomized families override this)."""

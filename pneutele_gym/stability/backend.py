@@ -23,6 +23,7 @@ from pneutele_gym.stability.jacobians import (
     CompiledSystem,
     fd_jacobian_inplace,
     fd_scratch,
+    isolated,
     make_fd_jacobian,
     torch_functions,
 )
@@ -159,9 +160,9 @@ def resolve_backend(
     if system is not None:
         label = "analytic (numba)" if system.jacobian is not None else fd_label
         return "numba", label, system, system.jacobian
-    f_call: Callable[[FloatArray], FloatArray] = f
+    f_call: Callable[[FloatArray], FloatArray] = isolated(f)  # f may return or update its argument: copies
     if callable(jacobian):
-        return "python", "analytic", f_call, jacobian
+        return "python", "analytic", f_call, isolated(jacobian)
     if isinstance(f, NumbaSystem) and f.jacobian is not None and jacobian is None:
         return "python", "analytic (numba)", f_call, f.jac
     j_call = make_fd_jacobian(f_call, scale, rel_step=fd_step, scheme=fd_scheme)

@@ -37,6 +37,7 @@ from pneutele_gym.stability._common import (
     positive_time,
     qr_update,
 )
+from pneutele_gym.stability.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLOSED_LOOP_STEP, check_fd_steps
 from pneutele_gym.stability.result import (
     STOP_DECIDED,
     STOP_MAX_SECONDS,
@@ -409,6 +410,7 @@ def closed_loop_spectrum(
             raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}") from None
         if not (math.isfinite(fd_scalar) and fd_scalar > 0):
             raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}")
+        check_fd_steps(fd_step, np.array([fd_scalar]), MIN_CLOSED_LOOP_STEP, CLOSED_LOOP_STEP_NOTE)
     if not reset and getattr(emap.base, "_real", True) is None:
         raise ValueError("reset=False needs an environment that has been reset (call env.reset() first)")
     if reset:
@@ -428,6 +430,7 @@ def closed_loop_spectrum(
         raise ValueError(f"fd_step must be a positive number or {n} positive numbers, got {fd_step!r}") from None
     if rel.shape != (n,) or not np.all(np.isfinite(rel) & (rel > 0)):
         raise ValueError(f"fd_step must be a positive number or {n} positive numbers, got {fd_step!r}")
+    check_fd_steps(fd_step, rel, MIN_CLOSED_LOOP_STEP, CLOSED_LOOP_STEP_NOTE)
     q = initial_frame(n, kk, q0)
     reason = fast_path_reason(base)
     if backend == "auto":
@@ -508,6 +511,7 @@ def closed_loop_spectrum(
         "min_horizon": min_hor,
         "t_final_requested": T,
         "environment_left_at_final_state": left_env,
+        "fd_step": rel.tolist(),  # the relative steps used (x state_scales())
     }
     if use_compiled:
         counts = driver.counts

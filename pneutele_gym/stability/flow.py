@@ -305,6 +305,7 @@ def lyapunov_spectrum(
     if acc.n_chunks == 0:
         raise ValueError(f"max_steps = {max_steps} leaves no step to accumulate after the transient")
     settings: dict[str, Any] = {
+        "fd_step": rel.tolist() if jlabel.startswith("finite") else None,  # relative steps (x max(|x|, scale))
         "dt": h,
         "t_final": t_now,
         "t_final_max": T,

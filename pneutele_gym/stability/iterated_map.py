@@ -269,6 +269,7 @@ def lyapunov_spectrum_map(
     if acc.n_chunks == 0:
         raise ValueError(f"max_steps = {max_steps} leaves no iteration to accumulate after the transient")
     settings: dict[str, Any] = {
+        "fd_step": rel.tolist() if jlabel.startswith("finite") else None,  # relative steps (x max(|x|, scale))
         "dt": period if dt is not None else None,
         "n_steps": done,
         "n_steps_max": ns,

@@ -31,6 +31,52 @@ VecFn = Callable[[FloatArray], Any]
 EPS = float(np.finfo(np.float64).eps)
 REL_STEP_CENTRAL = EPS ** (1.0 / 3.0)
 REL_STEP_FORWARD = EPS**0.5
+#: The smallest relative step accepted on the float64 paths (flows and maps): a difference quotient's rounding error
+#: is about eps / rel of the derivative, 0.22 % at 1e-13 (the smallest step :func:`select_fd_steps` tries); below
+#: it the quotient is mostly rounding (at rel < eps the step rounds to nothing and the column to 0, then ``-inf``).
+MIN_REL_STEP = 1e-13
+EPS32 = float(np.finfo(np.float32).eps)
+#: The smallest step (relative to ``state_scales()``) accepted for the environment's sampled closed loop, whose
+#: actions are float32 (as every policy's and the observation's): see :data:`CLOSED_LOOP_STEP_NOTE`.
+MIN_CLOSED_LOOP_STEP = 1e-6
+CLOSED_LOOP_STEP_NOTE = (
+    "the loop's actions are float32, so a command moves in quanta of u_max eps32 / 2 = 3e-7 V; the quotient's error "
+    "from that rounding grows as 1 / step and swamps the derivative below ~1e-6 x state_scales() (paper-step under "
+    "the SMC: lambda_1 departs from its plateau there; at 1e-7 it reads 'chaotic'), docs/stability.md"
+)
+
+
+def check_fd_steps(value: Any, rel: FloatArray, floor: float, why: str, name: str = "fd_step") -> FloatArray:
+    """``rel`` (the relative steps parsed from ``value``) if every entry is >= ``floor``, else ``ValueError``
+    naming ``name``, the offending entries, the floor and ``why`` (a step below the floor is refused, not
+    silently raised: the caller chose it, and a quietly different step would change the answer)."""
+    low = np.flatnonzero(~(rel >= floor))
+    if low.size:
+        entries = ", ".join(f"[{j}] = {rel[j]:.3g}" for j in low[:4].tolist()) + (" ..." if low.size > 4 else "")
+        raise ValueError(f"{name} = {value!r} is below the smallest usable relative step {floor:g} ({entries}): "
+                         f"{why}")
+    return rel
+
+
+def evaluate(f: VecFn, x: FloatArray) -> FloatArray:
+    """``f(x)`` as a float64 array of its own, computed on a private copy of ``x``.
+
+    A user's function may return its argument itself (``lambda x: x``), a view of it (``x[:]``) or update it in
+    place and return it; a difference quotient that kept such a result and then moved the perturbed point would
+    see its own ``f(x + h)`` change under it (the identity map then looked exponentially stable). Copying both
+    ways costs two small copies per evaluation on the Python path, which calls a Python function anyway.
+    """
+    return np.array(f(np.array(x, dtype=np.float64)), dtype=np.float64)
+
+
+def isolated(f: VecFn) -> Callable[[FloatArray], FloatArray]:
+    """``f`` wrapped by :func:`evaluate`: its argument and its result never alias the caller's arrays."""
+
+    def g(x: FloatArray) -> FloatArray:
+        return evaluate(f, x)
+
+    g.__wrapped__ = f  # type: ignore[attr-defined]
+    return g
 
 
 def _steps(x: FloatArray, scale: FloatArray, rel_step: float | FloatArray) -> FloatArray:
@@ -75,18 +121,19 @@ def _fd_columns(
     f: VecFn, x: FloatArray, xx: FloatArray, h: FloatArray, jac: FloatArray, scheme: str, f0: FloatArray | None
 ) -> FloatArray:
     n = x.shape[0]
+    # every evaluation on a private copy, its result copied (:func:`evaluate`): f may alias or update its argument
     if scheme == "forward":
-        base = np.asarray(f(x), dtype=np.float64) if f0 is None else f0
+        base = evaluate(f, x) if f0 is None else np.array(f0, dtype=np.float64)
         for j in range(n):
             xx[j] = x[j] + h[j]
-            jac[:, j] = (np.asarray(f(xx), dtype=np.float64) - base) / h[j]
+            jac[:, j] = (evaluate(f, xx) - base) / h[j]
             xx[j] = x[j]
         return jac
     for j in range(n):
         xx[j] = x[j] + h[j]
-        fp = np.asarray(f(xx), dtype=np.float64)
+        fp = evaluate(f, xx)
         xx[j] = x[j] - h[j]
-        fm = np.asarray(f(xx), dtype=np.float64)
+        fm = evaluate(f, xx)
         xx[j] = x[j]
         jac[:, j] = (fp - fm) / (2.0 * h[j])
     return jac
@@ -317,7 +364,7 @@ def select_fd_steps(
             xm = x.copy()
             xp[j] += hj
             xm[j] -= hj
-            col = (np.asarray(f(xp), dtype=np.float64) - np.asarray(f(xm), dtype=np.float64)) / (2.0 * hj)
+            col = (evaluate(f, xp) - evaluate(f, xm)) / (2.0 * hj)
             cols.append(col * scale[j] / scale)
         best = (np.inf, 0)
         for m in range(len(cols) - 1):

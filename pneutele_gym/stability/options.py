@@ -23,7 +23,7 @@ from pneutele_gym.stability._common import (
     positive_int,
     resolve_resolution,
 )
-from pneutele_gym.stability.jacobians import REL_STEP_CENTRAL, REL_STEP_FORWARD
+from pneutele_gym.stability.jacobians import MIN_REL_STEP, REL_STEP_CENTRAL, REL_STEP_FORWARD, check_fd_steps
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -96,6 +96,8 @@ def spectrum_options(
         raise ValueError(f"sequential must be True or False, got {sequential!r}")
     scheme = check_fd_scheme(fd_scheme)
     rel = per_entry(fd_step, n, "fd_step", REL_STEP_CENTRAL if scheme == "central" else REL_STEP_FORWARD)
+    check_fd_steps(fd_step, rel, MIN_REL_STEP, "a difference quotient's rounding error is about eps / fd_step of "
+                   "the derivative (0.22 % at the floor); below it the quotient is mostly rounding")
     if state_names is not None and len(state_names) != n:
         raise ValueError(f"state_names must have {n} entries, got {len(state_names)}")
     sc = as_scale(scale, x)
