@@ -149,10 +149,14 @@ def test_closed_loop_steps_below_float32_rounding_are_refused_before_anything_ru
     from pneutele_gym.stability import closed_loop_spectrum
 
     env = gym.make("PneumaticTeleop-v0", scenario="paper-step", action_mode="direct")
-    for bad in (1e-7, 1e-300):
-        with pytest.raises(ValueError, match=r"fd_step = .* below the smallest usable relative step 1e-06.*float32"):
+    match = r"fd_step = .* below the smallest usable relative step 1e-05.*float32"
+    for bad in (1e-7, 3e-6, 1e-300):
+        with pytest.raises(ValueError, match=match):
             closed_loop_spectrum(env, SMCPolicy("direct"), t_final=1.0, fd_step=bad)
     assert env.unwrapped._real is None  # refused before the reset
+    with pytest.raises(ValueError, match=match):  # one per entry
+        closed_loop_spectrum(env, SMCPolicy("direct"), t_final=1.0, fd_step=[1e-5] * 9 + [1e-6],
+                             tangent="jacobian")
 
 
 # ---------------------------------------------------------------------------------------------------- bounds
@@ -198,33 +202,46 @@ def test_in_range_model_mismatches_run_on_every_preset(mismatch, mode):
 
 
 # ---------------------------------------------------------------------------------------------------- springs
-@pytest.mark.parametrize("spring", [Spring(1e6, contact=0.4, one_sided=False), Spring(1e7, contact=0.0)],
-                         ids=["two-sided-far-contact", "compressed-from-the-start"])
-def test_a_preloaded_stiff_spring_gets_the_substeps_it_needs(spring):
-    """``Spring(1e6, contact=0.4, one_sided=False)`` from 0.1 m starts with 3e5 N and gave e_dot = -3.7e25 at
-    step 1; ``Spring(1e7, contact=0.0)`` an all-NaN state at step 1: the substep rule counted the bristles'
-    rate at the pneumatic force's speed only, not at the speed the spring's stored energy gives."""
+def _spring_env(spring):
     scen = Scenario(ConstantForce(1.0), spring, start=0.1)
-    env = gym.make("PneumaticTeleop-v0", scenario=scen, action_mode="direct", episode_seconds=0.2)
+    return gym.make("PneumaticTeleop-v0", scenario=scen, action_mode="direct", episode_seconds=0.2)
+
+
+def _launch_speed(u, spring):
+    """The speed [m/s] the spring's stored energy K d^2 / 2 at the 0.1 m start gives the piston (M v^2 / 2)."""
+    d = spring.compression(0.1)
+    return math.sqrt(spring.stiffness * d * d / u.params.M)
+
+
+def test_a_spring_compressed_from_the_start_gets_the_substeps_it_needs_and_runs():
+    """``Spring(1e7, contact=0.0)`` from 0.1 m gave an all-NaN state at step 1 with the automatic substeps: the
+    substep rule took the bristles' rate sigma_0 v / F_c at the pneumatic force's speed only, not at the speed
+    the spring's stored energy gives (the piston reaches the stop at 0 within the first period)."""
+    spring = Spring(1e7, contact=0.0)
+    env = _spring_env(spring)
     u = env.unwrapped
-    K, d = spring.stiffness, spring.compression(0.1)
-    v = math.sqrt(K * d * d / u.params.M)  # the speed the stored energy K d^2 / 2 gives the piston
+    v = _launch_speed(u, spring)
     assert u.substeps >= math.ceil(0.002 * u.params.sigma_0 * v / u.params.F_c)
     assert smc_rollout(env) == u.max_steps
-    info = env.unwrapped._last_info
-    assert all(math.isfinite(x) for x in info.values())
 
 
-def test_the_state_guard_names_the_spring():
-    """The guard blamed "the simulation" when a stiff spring drove the state out of range; it now names the
-    spring. (Forced here with too few substeps, through the documented ``buffers`` back door.)"""
-    scen = Scenario(ConstantForce(1.0), Spring(1e6, contact=0.4, one_sided=False), start=0.1)
-    env = gym.make("PneumaticTeleop-v0", scenario=scen, action_mode="direct", episode_seconds=0.2)
-    env.reset(seed=0)
+def test_a_two_sided_spring_far_from_its_contact_is_resolved_and_the_guard_names_it():
+    """``Spring(1e6, contact=0.4, one_sided=False)`` from 0.1 m starts with 3e5 N and gave e_dot = -3.7e25 at
+    step 1 (the integration diverged), blamed on "the simulation". Resolved, the piston flies through its stroke
+    at the ~200 m/s its 4.5e4 J give, beyond the slave's 100 m/s range: refused at the first step, finite and
+    physical, naming the spring."""
+    spring = Spring(1e6, contact=0.4, one_sided=False)
+    env = _spring_env(spring)
     u = env.unwrapped
-    u.buffers.x[1] = 1e4  # v_s of 10 km/s
-    with pytest.raises(FloatingPointError, match=r"spring \(stiffness 1e\+06 N/m, contact 0.4 m, two-sided"):
-        u.step(np.zeros(1, dtype=np.float32))
+    v = _launch_speed(u, spring)
+    assert u.substeps >= math.ceil(0.002 * u.params.sigma_0 * v / u.params.F_c)
+    env.reset(seed=0)
+    with pytest.raises(FloatingPointError, match=r"spring \(stiffness 1e\+06 N/m, contact 0.4 m, two-sided, "
+                                                 r"3e\+05 N at the start\)"):
+        env.step(np.zeros(1, dtype=np.float32))
+    x = u.buffers.x
+    assert np.all(np.isfinite(x))
+    assert 100.0 < abs(x[1]) <= 1.05 * math.hypot(v, 10.0)  # energy: no faster than the spring (and air) allow
 
 
 # ---------------------------------------------------------------------------------------------------- episodes
@@ -296,7 +313,7 @@ def test_set_state_accepts_its_documented_margin_and_is_atomic():
     obs_before = u.observe()
     bad = before.copy()
     bad[7] = 1e9  # v_m far outside its range: refused by the observation check after the state was applied
-    with pytest.raises(FloatingPointError, match="v_m"):
+    with pytest.raises(FloatingPointError, match="left its bound"):
         u.set_state(bad)
     np.testing.assert_array_equal(u.get_state(), before)
     np.testing.assert_array_equal(u.observe(), obs_before)

@@ -26,6 +26,8 @@ OBS_INDEX = index(OBS_NAMES)
 N_OBS = len(OBS_NAMES)
 #: [m] the stroke at which the tracking error's bound is the layout's (100 x 1 cm = 1 m = 2 L): |e| <= 2 L.
 _NOMINAL_STROKE = 0.5
+#: [rad/s] the surface bandwidth at and below which the sliding variable's bound is the layout's (the paper's 60)
+_NOMINAL_DELTA = 60.0
 #: Entries whose physical range is exact (a state beyond it is impossible, not merely far-fetched).
 EXACT_ENTRIES = ("x_s", "u_smc", "u_prev")
 
@@ -37,17 +39,21 @@ def obs_offset_scale(p: PneumaticParams) -> tuple[np.ndarray, np.ndarray]:
     return np.array([o for o, _ in pairs]), np.array([s for _, s in pairs])
 
 
-def physical_ranges(plant: PneumaticParams, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def physical_ranges(plant: PneumaticParams, margin: float = 0.0, delta: float = _NOMINAL_DELTA
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """(centre, half-width) of each entry's physical range on ``plant``, in SI units and volts.
 
     The range of entry j is ``offset_j +- bound_j scale_j`` with the plant's own scaling and the layout's bound,
-    except the tracking error, whose range is +-2 L (the layout's 1 m at the nominal 0.5 m stroke). ``margin``
+    except the tracking error, whose range is +-2 L (the layout's 1 m at the nominal 0.5 m stroke), and the sliding
+    variable, whose bound grows as delta^3 above delta = 60 rad/s (see :func:`obs_bounds`). ``margin``
     widens x_s and u_prev by that fraction of the stroke and of the command range on each side (what
     ``set_state`` admits for finite-difference perturbations).
     """
     off, sc = obs_offset_scale(plant)
     half = np.array([f[3] for f in OBS_FIELDS], dtype=np.float64) * sc
     half[OBS_INDEX["e"]] *= plant.L / _NOMINAL_STROKE
+    if delta > _NOMINAL_DELTA:
+        half[OBS_INDEX["S"]] *= (delta / _NOMINAL_DELTA) ** 3
     if margin:
         for name in ("x_s", "u_prev"):
             j = OBS_INDEX[name]
@@ -56,7 +62,8 @@ def physical_ranges(plant: PneumaticParams, margin: float = 0.0) -> tuple[np.nda
 
 
 def obs_bounds(
-    plant: PneumaticParams | None = None, controller: PneumaticParams | None = None, margin: float = 0.0
+    plant: PneumaticParams | None = None, controller: PneumaticParams | None = None, margin: float = 0.0,
+    delta: float = _NOMINAL_DELTA,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) float32 bounds of the observation Box for a ``plant`` observed with the ``controller``'s
     scaling (default: the paper's parameters; ``controller`` defaults to ``plant``).
@@ -65,11 +72,13 @@ def obs_bounds(
     :func:`physical_ranges` and the controller's (offset, scale): the largest |observation| the range gives. When
     the two agree in an entry's offset and scale the bound is the layout's exactly (for the error, times L / 0.5 m);
     otherwise it is rounded one float32 step outward, so that a value on the edge of its range, computed in
-    float64 and rounded to float32, never falls outside.
+    float64 and rounded to float32, never falls outside. The sliding variable S = e_ddot + 2 delta e_dot +
+    delta^2 e + delta^3 int_e (eq. 12) weighs the error's integral by delta^3: its bound is the layout's times
+    (delta / 60 rad/s)^3 for an SMC bandwidth ``delta`` above the paper's 60 rad/s.
     """
     p = plant if plant is not None else PneumaticParams()
     c = controller if controller is not None else p
-    centre, half = physical_ranges(p, margin)
+    centre, half = physical_ranges(p, margin, delta)
     off_c, sc_c = obs_offset_scale(c)
     off_p, sc_p = obs_offset_scale(p)
     ratio = half / sc_p  # the range in the plant's own units: the layout's bound (x L / 0.5 m for e)

@@ -176,9 +176,13 @@ class PneumaticTeleopEnv(gym.Env):
     | 13  | u_smc  | V     | 5 / 5 (SMC command of this sample, saturated)    | 1 (exact) |
     | 14  | u_prev | V     | 5 / 5 (command applied over the last period)     | 1 (exact) |
 
-    Entries are scaled to order one in normal operation and never clipped. The bounds other than the
-    exact ones lie far outside what the rig can reach; a state that leaves them raises
-    ``FloatingPointError`` (the simulation would have left the physical range), never a silent clip.
+    Entries are scaled to order one in normal operation and never clipped. The bounds are Table 1's with the
+    controller's model equal to the plant; in general each is the largest |observation| the entry's physical range
+    on the plant gives under the controller's scaling (``pneutele_gym.envs.observation.obs_bounds``: the stroke,
+    the plant's command range, |e| <= 2 L, ...), so they follow ``params``, ``controller_params`` and
+    ``plant_randomization``. The bounds other than the exact ones lie far outside what the rig can reach; a
+    state that leaves them raises ``FloatingPointError`` (the simulation would have left the physical range),
+    never a silent clip.
 
     ## Rewards
 
@@ -395,7 +399,7 @@ class PneumaticTeleopEnv(gym.Env):
                 if s > 0.0:
                     plants += [self.params.replace(**{f: getattr(self.params, f) * (1.0 + sign * s) for f in group})
                                for sign in (-1.0, 1.0)]
-        high = np.max([obs_bounds(p, self.controller_params, margin)[1] for p in plants], axis=0)
+        high = np.max([obs_bounds(p, self.controller_params, margin, self.gains.delta)[1] for p in plants], axis=0)
         return -high, high
 
     def _choose_substeps(self, substeps: int | None) -> int:
@@ -710,7 +714,12 @@ class PneumaticTeleopEnv(gym.Env):
         return np.concatenate([self._x, [self._realism.int_e, self._ctl[2]], self._realism.extra_state()])
 
     def set_state(self, state: np.ndarray) -> None:
-        """Restore a state from :meth:`get_state` at the present time (SMC and observation recomputed)."""
+        """Restore a state from :meth:`get_state` at the present time (SMC and observation recomputed).
+
+        x_s and u_prev may lie up to 1 % of the stroke and of the command range beyond their ranges (the
+        observation may then exceed its Box by as much: finite-difference perturbations of a state on a stop or at
+        saturation); anything else outside is refused, and a refused state leaves the environment as it was.
+        """
         arr = np.asarray(state, dtype=np.float64)
         n = NX + 2 + (0 if self._realism is None else self._realism.extra_scales().size)
         if arr.shape != (n,):

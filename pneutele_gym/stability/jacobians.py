@@ -37,12 +37,14 @@ REL_STEP_FORWARD = EPS**0.5
 MIN_REL_STEP = 1e-13
 EPS32 = float(np.finfo(np.float32).eps)
 #: The smallest step (relative to ``state_scales()``) accepted for the environment's sampled closed loop, whose
-#: actions are float32 (as every policy's and the observation's): see :data:`CLOSED_LOOP_STEP_NOTE`.
-MIN_CLOSED_LOOP_STEP = 1e-6
+#: actions are float32 (as every policy's and the observation's): see :data:`CLOSED_LOOP_STEP_NOTE`. It is the
+#: default step (``closed_loop.CLOSED_LOOP_FD_STEP``): larger steps are accepted, smaller ones refused.
+MIN_CLOSED_LOOP_STEP = 1e-5
 CLOSED_LOOP_STEP_NOTE = (
-    "the loop's actions are float32, so a command moves in quanta of u_max eps32 / 2 = 3e-7 V; the quotient's error "
-    "from that rounding grows as 1 / step and swamps the derivative below ~1e-6 x state_scales() (paper-step under "
-    "the SMC: lambda_1 departs from its plateau there; at 1e-7 it reads 'chaotic'), docs/stability.md"
+    "the loop's actions are float32, so a command moves in quanta of u_max eps32 / 2 = 3e-7 V, which move the spool "
+    "by ~3e-6 of its state scale in a period: divided by the step, that rounding is as large as the derivative "
+    "below ~1e-5 (paper-step under the SMC over 100 s: lambda_1 -0.022, -0.024, -0.027 1/s at steps 1e-4, 3e-5, "
+    "1e-5; -0.15 'exponentially stable' at 3e-6, +2.8 'chaotic' at 1e-6, docs/robustness.md)"
 )
 
 
