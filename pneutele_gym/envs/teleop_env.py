@@ -436,11 +436,12 @@ class PneumaticTeleopEnv(gym.Env):
             out = stiffness_rates(p, **loads)
             if K > 0.0 and d > 0.0:
                 # a spring compressed at the start holds K d^2 / 2, which can launch the piston far faster than
-                # the pneumatic force alone (the bristles' rate sigma_0 v / F_c grows with that speed)
+                # the pneumatic force alone: the bristles' rate sigma_0 v / F_c at that speed
                 v = spring_launch_speed(p, K, d)
-                out["spring preload"] = (p.sigma_0 * v / p.F_c,
-                                         f"{what}, compressed {d:.4g} m at the start ({K * d:.4g} N; it can launch "
-                                         f"the piston at {v:.4g} m/s), with sigma_0, F_c, M")
+                rate = p.sigma_0 * v / p.F_c
+                if rate > out["bristles"][0]:
+                    out["bristles"] = (rate, f"sigma_0, F_c, M and {what}, compressed {d:.4g} m at the start "
+                                             f"({K * d:.4g} N), which can launch the piston at {v:.4g} m/s")
             return out
 
         nominal = rates_of(self.params)
