@@ -77,7 +77,7 @@ def test_negative_seeds_are_refused_by_the_vector_env_like_the_single_env_and_nu
     v = gym.make_vec("PneumaticTeleop-v0", num_envs=2, vectorization_mode="vector_entry_point",
                      scenario="free-space")
     v.reset(seed=0)
-    with _Deadline(5.0):
+    with _Deadline(3.0):  # (the old code looped here, its memory growing ~0.45 GiB/s)
         for bad in (-1, np.int64(-3), [0, -1], [-(2**70), None]):
             with pytest.raises(SeedError, match="seed.* must be .*>= 0|non-negative"):
                 v.reset(seed=bad)
@@ -183,6 +183,12 @@ def test_a_long_stroke_runs_a_whole_episode():
     bound was 1 m whatever the stroke."""
     env = gym.make("PneumaticTeleop-v0", scenario="mixed", params=PneumaticParams(L=2.0), episode_seconds=3.0)
     assert smc_rollout(env) == env.unwrapped.max_steps
+    from pneutele_gym.scenarios.presets import PRESETS
+
+    for name in PRESETS:  # and every preset in direct mode
+        env = gym.make("PneumaticTeleop-v0", scenario=name, action_mode="direct", params=PneumaticParams(L=2.0),
+                       episode_seconds=1.0)
+        assert smc_rollout(env) == env.unwrapped.max_steps, name
 
 
 MISMATCHES = [{"u_max": 4.95}, {"L": 0.49}, {"K_v": 1.2e-4}, {"P_s": 1.2e5}]

@@ -327,7 +327,8 @@ def closed_loop_spectrum(
             below it leaves a single look at the end.
         fd_step: finite-difference step relative to ``state_scales()``; entry j moves by
             ``fd_step_j * scale_j`` (one per entry allowed by the Jacobian tangents, a scalar for the directional
-            one). Observations are float32, so steps far below ~1e-6 of a scale are lost in rounding.
+            one). Actions are float32: steps below 1e-5 (``jacobians.MIN_CLOSED_LOOP_STEP``) are refused, their
+            quotients being mostly rounding; ``settings["fd_step"]`` reports the steps used.
         fd_scheme: ``"forward"`` (the default) or ``"central"`` (environment backend only, 2n + 1 steps).
         qr_interval: samples between re-orthonormalisations.
         q0: initial frame (n x k); in units of ``state_scales()`` for the directional tangent.
