@@ -65,6 +65,19 @@ def smc_rollout(env, steps: int | None = None) -> int:
     return n
 
 
+def bang_bang_rollout(env) -> int:
+    """Run ``env`` (direct mode) with the full valve command one way for the first half of the episode and the
+    other way after: the spool saturates at K_v u_max and the piston crosses the stroke onto both stops."""
+    env.reset(seed=0)
+    n = env.unwrapped.max_steps
+    for k in range(n):
+        obs, _, _, truncated, _ = env.step(np.array([1.0 if k < n // 2 else -1.0], dtype=np.float32))
+        assert env.observation_space.contains(obs), f"step {k}: {obs}"
+        if truncated:
+            return k + 1
+    return n
+
+
 # ---------------------------------------------------------------------------------------------------- seeds
 def test_negative_seeds_are_refused_by_the_vector_env_like_the_single_env_and_numpy():
     """``reset(seed=-1)`` of the native vector env looped forever with growing memory (its PCG64 seeding shifted a
@@ -185,10 +198,11 @@ def test_a_long_stroke_runs_a_whole_episode():
     assert smc_rollout(env) == env.unwrapped.max_steps
     from pneutele_gym.scenarios.presets import PRESETS
 
-    for name in PRESETS:  # and every preset in direct mode
+    for name in PRESETS:  # and every preset in direct mode, under the SMC and with full-scale commands
         env = gym.make("PneumaticTeleop-v0", scenario=name, action_mode="direct", params=PneumaticParams(L=2.0),
-                       episode_seconds=1.0)
+                       episode_seconds=2.0)
         assert smc_rollout(env) == env.unwrapped.max_steps, name
+        assert bang_bang_rollout(env) == env.unwrapped.max_steps, name  # x_s crosses 2 m: |e| ~ 1.9 m
 
 
 MISMATCHES = [{"u_max": 4.95}, {"L": 0.49}, {"K_v": 1.2e-4}, {"P_s": 1.2e5}]
@@ -205,6 +219,8 @@ def test_in_range_model_mismatches_run_on_every_preset(mismatch, mode):
         env = gym.make("PneumaticTeleop-v0", scenario=name, action_mode=mode, controller_params=mismatch,
                        episode_seconds=2.0)
         assert smc_rollout(env) == env.unwrapped.max_steps, name
+        if mode == "direct":  # full-scale commands: the spool at K_v u_max, the piston on both stops
+            assert bang_bang_rollout(env) == env.unwrapped.max_steps, name
 
 
 # ---------------------------------------------------------------------------------------------------- springs
