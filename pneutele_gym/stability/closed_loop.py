@@ -18,9 +18,11 @@ Requirements of the reference backend on ``env.unwrapped``: ``get_state()``, ``s
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time as _time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,9 +39,9 @@ from pneutele_gym.stability._common import (
     positive_time,
     qr_update,
 )
+from pneutele_gym.stability.engine import RunPlan, finish
+from pneutele_gym.stability.engine import run as engine_run
 from pneutele_gym.stability.result import (
-    STOP_DECIDED,
-    STOP_MAX_SECONDS,
     STOP_MAX_STEPS,
     STOP_T_FINAL,
     LyapunovResult,
@@ -245,30 +247,302 @@ def _budget(value: Any) -> float:
     return v
 
 
-def _accumulate(acc: SpectrumAccumulator, driver: Any, base_chunk: int, n_acc: int, dt: float, scales: FloatArray,
-                seq: bool, bounded: bool, wall0: float, wall_budget: float,
-                callback: Callable[[float, FloatArray], None] | None, full_jac: bool, n: int) -> str:
-    """Feed records of ``driver`` to ``acc`` until decided (``seq``), ``n_acc`` samples or the wall budget."""
-    left = n_acc
-    while True:
-        m = min(base_chunk * acc.chunk_factor, left)
-        logs = np.zeros(acc.k)
-        driver.logdet = 0.0
-        driver.run(m, logs)
-        driver.flush(logs)
+@dataclass(frozen=True)
+class LoopOptions:
+    """The validated keywords of one sampled-loop run (see :func:`closed_loop_spectrum` for each)."""
+
+    t_final: float | None
+    t_transient: float
+    k: int | None
+    seed: int | None
+    reset: bool
+    resolution: float
+    sequential: bool
+    max_seconds: float
+    min_horizon: float
+    fd_step: Any
+    fd_scheme: str
+    qr_interval: int
+    q0: Any
+    n_records: int
+    deterministic: bool
+    callback: Callable[[float, FloatArray], None] | None
+    backend: str
+    tangent: str
+    kink_guard: bool
+
+    def replace(self, **changes: Any) -> LoopOptions:
+        return dataclasses.replace(self, **changes)
+
+
+def loop_options(
+    *, t_final: Any, t_transient: Any, k: Any, seed: Any, reset: Any, resolution: Any, tol: Any, sequential: Any,
+    max_seconds: Any, min_horizon: Any, fd_step: Any, fd_scheme: Any, qr_interval: Any, q0: Any, n_records: Any,
+    n_batches: Any, deterministic: Any, callback: Any, backend: Any, tangent: Any, kink_guard: Any,
+) -> LoopOptions:
+    """Validate the keywords of :func:`closed_loop_spectrum` before anything runs; ValueError names the argument."""
+    from pneutele_gym.stability.sampled_loop import TANGENTS
+
+    seq = _flag(sequential, "sequential")
+    T = None if t_final is None else positive_time(t_final, "t_final")
+    ttr = nonnegative_time(t_transient, "t_transient")
+    if T is not None and ttr >= T:
+        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
+    if T is None and not seq:
+        raise ValueError("t_final is needed when sequential=False (a fixed-horizon run)")
+    res_val = _resolution(resolution, tol)
+    wall_budget = _budget(max_seconds)
+    min_hor = nonnegative_time(min_horizon, "min_horizon")
+    if T is None and math.isinf(wall_budget):
+        raise ValueError("t_final=None and max_seconds=inf: nothing would end an undecided run; give one of them")
+    if fd_scheme not in ("central", "forward"):
+        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {fd_scheme!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if tangent not in TANGENTS:
+        raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
+    guard = _flag(kink_guard, "kink_guard")
+    if backend == "compiled" and fd_scheme != "forward":
+        raise ValueError("fd_scheme='central' needs backend='environment' (the compiled backend takes forward "
+                         "differences and re-takes those that straddle a kink)")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+        raise ValueError(f"seed must be an integer or None, got {seed!r}")
+    if n_batches is not None:
+        positive_int(n_batches, "n_batches")
+    if callback is not None and not callable(callback):
+        raise ValueError(f"callback must be callable or None, got {callback!r}")
+    if k is not None:
+        positive_int(k, "k")
+    _check_scalar_fd_step(fd_step)
+    return LoopOptions(T, ttr, k, None if seed is None else int(seed), _flag(reset, "reset"),
+                       res_val, seq, wall_budget, min_hor, fd_step,
+                       str(fd_scheme), positive_int(qr_interval, "qr_interval"), q0,
+                       positive_int(n_records, "n_records"), _flag(deterministic, "deterministic"), callback,
+                       str(backend), str(tangent), guard)
+
+
+def _check_scalar_fd_step(fd_step: Any) -> None:
+    if np.ndim(fd_step):
+        return
+    try:
+        fd_scalar = float(fd_step)
+    except (TypeError, ValueError):
+        raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}") from None
+    if not (math.isfinite(fd_scalar) and fd_scalar > 0):
+        raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}")
+
+
+def sample_counts(opts: LoopOptions, dt: float) -> tuple[int, int, int]:
+    """``(transient samples, accumulated samples, total samples)`` of a run at control period ``dt``."""
+    n_tr = int(round(opts.t_transient / dt))
+    if opts.t_final is None:
+        return n_tr, MAX_STEPS_DEFAULT, n_tr + MAX_STEPS_DEFAULT
+    n_total = int(round(opts.t_final / dt))
+    n_acc = n_total - n_tr
+    if n_acc < 1:
+        raise ValueError(f"t_final - t_transient ({opts.t_final - opts.t_transient}) is shorter than one control "
+                         f"period ({dt})")
+    return n_tr, n_acc, n_total
+
+
+@dataclass
+class _LoopSetup:
+    """What a run reads from the reset environment: the state's size and scales, the steps, the frame."""
+
+    n: int
+    kk: int
+    scales: FloatArray
+    rel: FloatArray
+    q: FloatArray
+    use_compiled: bool
+    state_names: tuple[str, ...] | None
+
+
+def _loop_setup(base: Any, opts: LoopOptions) -> _LoopSetup:
+    from pneutele_gym.stability.sampled_loop import fast_path_reason
+
+    x = np.asarray(base.get_state(), dtype=np.float64)
+    if x.ndim != 1 or x.size == 0:
+        raise ValueError(f"get_state() must return a 1-D array, got shape {x.shape}")
+    n = x.size
+    kk = n_exponents(opts.k, n)
+    scales = np.asarray(base.state_scales(), dtype=np.float64).reshape(-1)
+    if scales.shape != (n,) or not np.all(np.isfinite(scales) & (scales > 0)):
+        raise ValueError(f"state_scales() must return {n} positive numbers, got {scales}")
+    fd_step = opts.fd_step
+    try:
+        rel = np.array(fd_step, dtype=np.float64).reshape(-1) if np.ndim(fd_step) else np.full(n, float(fd_step))
+    except (TypeError, ValueError):
+        raise ValueError(f"fd_step must be a positive number or {n} positive numbers, got {fd_step!r}") from None
+    if rel.shape != (n,) or not np.all(np.isfinite(rel) & (rel > 0)):
+        raise ValueError(f"fd_step must be a positive number or {n} positive numbers, got {fd_step!r}")
+    q = initial_frame(n, kk, opts.q0)
+    reason = fast_path_reason(base)
+    if opts.backend == "auto":
+        use_compiled = reason is None and opts.fd_scheme == "forward"
+    else:
+        use_compiled = opts.backend == "compiled"
+        if use_compiled and reason is not None:
+            raise ValueError(f"backend='compiled' cannot run this environment: {reason}; use backend='environment'")
+    if use_compiled and opts.tangent == "directional" and not np.all(rel == rel[0]):
+        raise ValueError("fd_step must be a single number for the directional tangent (its steps lie along the "
+                         "frame's columns); per-entry steps need tangent='jacobian' or backend='environment'")
+    names = getattr(base, "state_names", None)
+    state_names = tuple(names) if isinstance(names, tuple | list) and len(names) == n else None
+    return _LoopSetup(n, kk, scales, rel, q, use_compiled, state_names)
+
+
+class LoopStepper:
+    """The engine's :class:`~.engine.Stepper` for the sampled loop: a compiled :class:`~.sampled_loop.
+    TangentRunner` or the reference :class:`_EnvDriver`, advanced ``units`` samples at a time."""
+
+    def __init__(self, driver: Any, full_jac: bool, n: int, k: int, scales: FloatArray, max_call: int) -> None:
+        self.driver = driver
+        self.full_jac = full_jac
+        self.n = n
+        self.k = k
+        self.scales = scales
+        self.max_call = max_call
+
+    def advance(self, units: int, logs: FloatArray) -> float:
+        self.driver.run(units, logs)
+        return 0.0
+
+    def end_chunk(self, logs: FloatArray) -> float:
         # the trace check: ln|det J| of the full Jacobian; for a full directional frame the sum of its logs (not an
         # independent check); none for a partial frame
-        trace = driver.logdet if full_jac else (float(np.sum(logs)) if acc.k == n else math.nan)
-        acc.add(logs, m * dt, lognorm=log_norm(np.asarray(driver.s, dtype=np.float64), scales), trace=trace)
-        left -= m
-        if callback is not None:
-            callback(driver.time, acc.estimate()[0])
-        if seq and acc.should_look() and acc.look().decided:
-            return STOP_DECIDED
-        if left <= 0:
-            return STOP_T_FINAL if bounded else STOP_MAX_STEPS
-        if _time.perf_counter() - wall0 > wall_budget:
-            return STOP_MAX_SECONDS
+        self.driver.flush(logs)
+        trace = self.driver.logdet if self.full_jac else (float(np.sum(logs)) if self.k == self.n else math.nan)
+        self.driver.logdet = 0.0
+        return trace
+
+    def lognorm(self) -> float:
+        return log_norm(np.asarray(self.driver.s, dtype=np.float64), self.scales)
+
+
+#: Samples per engine call (the wall budget is checked between calls): compiled policy, Python policy or reference.
+MAX_CALL_KERNEL = 500
+MAX_CALL_PYTHON = 50
+
+
+def _loop_stepper(emap: EnvMap, policy: Any, opts: LoopOptions, su: _LoopSetup, n_total: int
+                  ) -> tuple[LoopStepper, EnvMap, bool]:
+    """The stepper of the run (compiled or reference), the map it steps and whether it steps the caller's env."""
+    from pneutele_gym.stability.sampled_loop import TangentRunner
+
+    base = emap.base
+    driver: Any
+    left_env = True
+    if su.use_compiled:
+        # the directional frame lives in units of state_scales(), the Jacobian one in raw coordinates
+        driver = TangentRunner(base, policy, su.kk, su.q, su.scales, float(su.rel[0]), opts.qr_interval,
+                               opts.tangent, opts.kink_guard, opts.deterministic)
+        if opts.tangent == "jacobian" and not np.all(su.rel == su.rel[0]):
+            driver.h = 1.0
+            driver.scales = np.ascontiguousarray(su.rel * su.scales)
+        driver.warm()
+        fast = opts.tangent == "directional" and driver.code != 0
+    else:
+        max_steps = getattr(base, "max_steps", None)
+        k_start = int(round(emap.time / emap.dt))
+        if isinstance(max_steps, int | np.integer) and k_start + n_total > max_steps:
+            # the run may outlast the episode: step a private copy whose episode is long enough
+            n_tr = int(round(opts.t_transient / emap.dt))
+            k_end = k_start + n_total if opts.t_final is not None else k_start + n_tr + int(round(1e6 / emap.dt))
+            emap = EnvMap(_private_copy_for(base, k_end), policy, opts.deterministic)
+            left_env = False
+        driver = _EnvDriver(emap, su.q, su.scales, su.rel, opts.fd_scheme, opts.qr_interval, su.state_names)
+        fast = False
+    full_jac = not su.use_compiled or opts.tangent == "jacobian"
+    step = LoopStepper(driver, full_jac, su.n, su.kk, su.scales, MAX_CALL_KERNEL if fast else MAX_CALL_PYTHON)
+    return step, emap, left_env
+
+
+def _base_chunk(opts: LoopOptions, n_acc: int) -> int:
+    if opts.sequential or opts.t_final is None:
+        base_chunk = SEQUENTIAL_CHUNK_SAMPLES
+        if opts.t_final is not None:
+            base_chunk = max(1, min(base_chunk, n_acc // 64))
+    else:
+        base_chunk = max(1, -(-n_acc // opts.n_records))
+    return -(-base_chunk // opts.qr_interval) * opts.qr_interval
+
+
+def spectrum_once(env: Any, policy: Any, opts: LoopOptions) -> LyapunovResult:
+    """One run of the sampled loop at the environment's own substep count (``resolve=False``)."""
+    start = _time.perf_counter()
+    emap = EnvMap(env, policy, opts.deterministic)
+    n_tr, n_acc, n_total = sample_counts(opts, emap.dt)
+    if not opts.reset and getattr(emap.base, "_real", True) is None:
+        raise ValueError("reset=False needs an environment that has been reset (call env.reset() first)")
+    if opts.reset:
+        env.reset(seed=opts.seed)
+    base = emap.base
+    su = _loop_setup(base, opts)
+    t_start = emap.time
+    stepper, emap, left_env = _loop_stepper(emap, policy, opts, su, n_total)
+    wall0 = _time.perf_counter()  # the budget starts once the kernels are compiled (or loaded from the cache)
+    plan = RunPlan(k=su.kk, unit_time=emap.dt, base_units=_base_chunk(opts, n_acc), total_units=n_acc,
+                   transient_units=n_tr, transient_call=stepper.max_call, wall_budget=opts.max_seconds, wall0=wall0,
+                   exhausted=STOP_T_FINAL if opts.t_final is not None else STOP_MAX_STEPS)
+    acc = SpectrumAccumulator(su.kk, resolution=opts.resolution, sequential=opts.sequential, kind="map",
+                              units="1/s", n_state=su.n, min_horizon=opts.min_horizon)
+    cb = opts.callback
+    report = None if cb is None else (lambda: cb(stepper.driver.time, acc.estimate()[0]))
+    stop = engine_run(stepper, plan, acc, sequential=opts.sequential, callback=report, transient_message=(
+        f"max_seconds = {opts.max_seconds} ran out during the transient (t_transient = {opts.t_transient})"))
+    final = np.array(stepper.driver.s, dtype=np.float64)
+    if su.use_compiled:
+        left_env = _leave_env(base, stepper.driver.time, final)
+    settings = _loop_settings(base, policy, opts, su, stepper, acc, t_start, n_tr, left_env)
+    settings["compile_s"] = wall0 - start
+    return finish(acc, stop, final_state=final, settings=settings, wall0=start, state_names=su.state_names,
+                  empty_message="the run accumulated nothing")
+
+
+def _leave_env(base: Any, t_end: float, final: FloatArray) -> bool:
+    """Leave the environment on the nominal trajectory, as the reference path does, if its episode reaches."""
+    k_end = int(round(t_end / float(base.dt)))
+    max_steps = getattr(base, "max_steps", None)
+    if isinstance(max_steps, int | np.integer) and k_end <= max_steps:
+        base.set_time(t_end)
+        base.set_state(final)
+        return True
+    return False
+
+
+def _loop_settings(base: Any, policy: Any, opts: LoopOptions, su: _LoopSetup, stepper: LoopStepper,
+                   acc: SpectrumAccumulator, t_start: float, n_tr: int, left_env: bool) -> dict[str, Any]:
+    driver = stepper.driver
+    dt = float(base.dt)
+    settings: dict[str, Any] = {
+        "dt": dt, "t_start": t_start, "t_final": driver.time, "t_transient": n_tr * dt,
+        "n_steps": int(round(acc.horizon / dt)), "qr_interval": opts.qr_interval,
+        "backend": "compiled" if su.use_compiled else "environment", "env_steps": driver.env_steps,
+        # the integrator's resolution: a long-horizon verdict can depend on it (docs/stability.md)
+        "substeps": getattr(base, "substeps", None),
+        "scenario": getattr(getattr(base, "scenario", None), "name", None),
+        "policy": type(policy).__name__, "max_seconds": opts.max_seconds, "min_horizon": opts.min_horizon,
+        "t_final_requested": opts.t_final, "environment_left_at_final_state": left_env,
+    }
+    if su.use_compiled:
+        counts = driver.counts
+        h = float(su.rel[0])
+        settings["tangent"] = opts.tangent
+        settings["jacobian"] = (f"forward differences of the compiled step along the frame's {su.kk} columns, step "
+                                f"{h:g} x state_scales()" if opts.tangent == "directional" else
+                                f"forward differences (n columns) of the compiled step, steps {opts.fd_step} x "
+                                "state_scales()")
+        settings["kink_guard"] = opts.kink_guard
+        settings["kink_samples"] = int(counts[0])
+        settings["kink_backward"] = int(counts[1])
+        settings["kink_central"] = int(counts[2])
+        settings["policy_compiled"] = driver.code != 0
+    else:
+        settings["jacobian"] = (f"finite differences ({opts.fd_scheme}) of the environment step, steps "
+                                f"{opts.fd_step} x state_scales()")
+        settings["bound_backward"] = int(driver.emap.n_bound_retries)  # forward steps refused at a hard bound
+    return settings
 
 
 def closed_loop_spectrum(
@@ -296,14 +570,25 @@ def closed_loop_spectrum(
     backend: str = "auto",
     tangent: str = "directional",
     kink_guard: bool = True,
+    resolve: bool = True,
+    substeps: int | None = None,
 ) -> LyapunovResult:
     """Lyapunov spectrum [1/s] of the sampled closed loop of ``env`` under ``policy``, with a decided verdict.
 
     By default the run is *sequential*: it goes on until the verdict on the largest exponent is decided at
     ``resolution`` (``"exponentially stable"``, ``"marginal"``, ``"chaotic"``, ``"unstable"``; see
     :mod:`pneutele_gym.stability.result`), or until a budget ends: ``t_final`` (the longest horizon) or
-    ``max_seconds`` of wall time; the result says which (``stop_reason``) and is ``"inconclusive"`` when nothing
-    was decided. ``sequential=False`` runs exactly to ``t_final`` and judges once.
+    ``max_seconds`` of wall time (counted after the kernels are compiled or loaded, and checked every few hundred
+    samples); the result says which (``stop_reason``) and is ``"inconclusive"`` when nothing was decided.
+    ``sequential=False`` runs exactly to ``t_final`` and judges once.
+
+    By default the verdict is *resolution-checked* (:mod:`pneutele_gym.stability.resolution`): the loop is rebuilt
+    on the same initial state at an evaluator-chosen RK4 substep count (``substeps``, default
+    :data:`~pneutele_gym.stability.resolution.RESOLVED_SUBSTEPS`, never fewer than the environment needs), not the
+    environment's own, and again at twice that count over the same horizon; the verdict is decisive only when both
+    agree (same verdict, overlapping 95 % intervals for every exponent), else finer counts are tried within
+    ``max_seconds`` and the run ends ``"inconclusive"`` with ``stop_reason = "resolution"``. The counts and their
+    exponents are in ``res.resolutions``. ``resolve=False`` (a study tool) runs once at the environment's own count.
 
     Args:
         env: e.g. ``gym.make("PneumaticTeleop-v0", scenario="paper-step", action_mode="direct")``. The run may
@@ -320,7 +605,7 @@ def closed_loop_spectrum(
         resolution: the verdict's resolution [1/s] (default :data:`CLOSED_LOOP_RESOLUTION`); ``tol`` is its
             old name.
         sequential: stop as soon as the verdict is decided (default).
-        max_seconds: wall-clock budget [s] (default 60; ``math.inf`` for none).
+        max_seconds: wall-clock budget [s] (default 60; ``math.inf`` for none), for all the counts together.
         min_horizon: a sequential run takes no decision look before this accumulation time [s] (default
             :data:`CLOSED_LOOP_MIN_HORIZON`; shorter looks were found overconfident on these loops). A ``t_final``
             below it leaves a single look at the end.
@@ -342,189 +627,28 @@ def closed_loop_spectrum(
             ``"jacobian"`` (the reference's n + 1 coordinate steps; same numbers as the environment backend).
         kink_guard: compiled backend: re-take a difference whose step straddles one of the model's
             non-differentiable points (backward, else central; counted in ``settings["kink_samples"]``).
+        resolve: check the verdict at two substep counts (default); False: one run at the env's own count.
+        substeps: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
 
     Returns:
         A :class:`~pneutele_gym.stability.result.LyapunovResult` (exponents, ``ci95``, ``verdict``,
-        ``stop_reason``, ``horizon``); ``settings`` records the scenario time span, the steps, the backend, the
-        kink counts and the number of environment steps used. A direction the map annihilates (e.g. the last
-        applied command when the policy does not observe it) has exponent ``-inf``.
+        ``stop_reason``, ``horizon``, ``resolutions``); ``settings`` records the scenario time span, the steps,
+        the backend, the substeps, the kink counts and the number of environment steps used. A direction the
+        map annihilates (e.g. the last applied command when the policy does not observe it) has exponent ``-inf``.
 
     Raises:
         ValueError: bad arguments (each message names the argument), checked before anything runs.
         NonFiniteError: the state or the Jacobian became non-finite, or the simulation left the physical
             range (the environment's ``FloatingPointError``), with the time and state.
     """
-    from pneutele_gym.stability.sampled_loop import TANGENTS, TangentRunner, fast_path_reason
+    opts = loop_options(
+        t_final=t_final, t_transient=t_transient, k=k, seed=seed, reset=reset, resolution=resolution, tol=tol,
+        sequential=sequential, max_seconds=max_seconds, min_horizon=min_horizon, fd_step=fd_step,
+        fd_scheme=fd_scheme, qr_interval=qr_interval, q0=q0, n_records=n_records, n_batches=n_batches,
+        deterministic=deterministic, callback=callback, backend=backend, tangent=tangent, kink_guard=kink_guard)
+    sample_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # a horizon shorter than a period: refused now
+    if not _flag(resolve, "resolve"):
+        return spectrum_once(env, policy, opts)
+    from pneutele_gym.stability.resolution import resolved_spectrum
 
-    wall0 = _time.perf_counter()
-    emap = EnvMap(env, policy, deterministic)
-    seq = _flag(sequential, "sequential")
-    T = None if t_final is None else positive_time(t_final, "t_final")
-    ttr = nonnegative_time(t_transient, "t_transient")
-    if T is not None and ttr >= T:
-        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
-    if T is None and not seq:
-        raise ValueError("t_final is needed when sequential=False (a fixed-horizon run)")
-    res_val = _resolution(resolution, tol)
-    wall_budget = _budget(max_seconds)
-    min_hor = nonnegative_time(min_horizon, "min_horizon")
-    if T is None and math.isinf(wall_budget):
-        raise ValueError("t_final=None and max_seconds=inf: nothing would end an undecided run; give one of them")
-    if fd_scheme not in ("central", "forward"):
-        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {fd_scheme!r}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if tangent not in TANGENTS:
-        raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
-    guard = _flag(kink_guard, "kink_guard")
-    _flag(reset, "reset")
-    _flag(deterministic, "deterministic")
-    if backend == "compiled" and fd_scheme != "forward":
-        raise ValueError("fd_scheme='central' needs backend='environment' (the compiled backend takes forward "
-                         "differences and re-takes those that straddle a kink)")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-        raise ValueError(f"seed must be an integer or None, got {seed!r}")
-    qre = positive_int(qr_interval, "qr_interval")
-    n_records = positive_int(n_records, "n_records")
-    if n_batches is not None:
-        positive_int(n_batches, "n_batches")
-    if callback is not None and not callable(callback):
-        raise ValueError(f"callback must be callable or None, got {callback!r}")
-    dt = emap.dt
-    n_tr = int(round(ttr / dt))
-    if T is not None:
-        n_total = int(round(T / dt))
-        n_acc = n_total - n_tr
-        if n_acc < 1:
-            raise ValueError(f"t_final - t_transient ({T - ttr}) is shorter than one control period ({dt})")
-    else:
-        n_acc = MAX_STEPS_DEFAULT
-        n_total = n_tr + n_acc
-    if k is not None:
-        positive_int(k, "k")
-    if not np.ndim(fd_step):
-        try:
-            fd_scalar = float(fd_step)
-        except (TypeError, ValueError):
-            raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}") from None
-        if not (math.isfinite(fd_scalar) and fd_scalar > 0):
-            raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}")
-    if not reset and getattr(emap.base, "_real", True) is None:
-        raise ValueError("reset=False needs an environment that has been reset (call env.reset() first)")
-    if reset:
-        env.reset(seed=seed)
-    base = emap.base
-    x = np.asarray(base.get_state(), dtype=np.float64)
-    if x.ndim != 1 or x.size == 0:
-        raise ValueError(f"get_state() must return a 1-D array, got shape {x.shape}")
-    n = x.size
-    kk = n_exponents(k, n)
-    scales = np.asarray(base.state_scales(), dtype=np.float64).reshape(-1)
-    if scales.shape != (n,) or not np.all(np.isfinite(scales) & (scales > 0)):
-        raise ValueError(f"state_scales() must return {n} positive numbers, got {scales}")
-    try:
-        rel = np.array(fd_step, dtype=np.float64).reshape(-1) if np.ndim(fd_step) else np.full(n, float(fd_step))
-    except (TypeError, ValueError):
-        raise ValueError(f"fd_step must be a positive number or {n} positive numbers, got {fd_step!r}") from None
-    if rel.shape != (n,) or not np.all(np.isfinite(rel) & (rel > 0)):
-        raise ValueError(f"fd_step must be a positive number or {n} positive numbers, got {fd_step!r}")
-    q = initial_frame(n, kk, q0)
-    reason = fast_path_reason(base)
-    if backend == "auto":
-        use_compiled = reason is None and fd_scheme == "forward"
-    else:
-        use_compiled = backend == "compiled"
-        if use_compiled and reason is not None:
-            raise ValueError(f"backend='compiled' cannot run this environment: {reason}; use backend='environment'")
-    if use_compiled and tangent == "directional" and not np.all(rel == rel[0]):
-        raise ValueError("fd_step must be a single number for the directional tangent (its steps lie along the "
-                         "frame's columns); per-entry steps need tangent='jacobian' or backend='environment'")
-    t_start = emap.time
-    names = getattr(base, "state_names", None)
-    state_names = tuple(names) if isinstance(names, tuple | list) and len(names) == n else None
-    k_start = int(round(t_start / dt))
-    left_env = True
-    driver: Any
-    if use_compiled:
-        # the directional frame lives in units of state_scales(), the Jacobian one in raw coordinates
-        driver = TangentRunner(base, policy, kk, q, scales, float(rel[0]), qre, tangent, guard, deterministic)
-        if tangent == "jacobian" and not np.all(rel == rel[0]):
-            driver.h = 1.0
-            driver.scales = np.ascontiguousarray(rel * scales)
-    else:
-        max_steps = getattr(base, "max_steps", None)
-        if isinstance(max_steps, int | np.integer) and k_start + n_total > max_steps:
-            # the run may outlast the episode: step a private copy whose episode is long enough
-            k_end = k_start + n_total if T is not None else k_start + n_tr + int(round(1e6 / dt))
-            emap = EnvMap(_private_copy_for(base, k_end), policy, deterministic)
-            left_env = False
-        driver = _EnvDriver(emap, q, scales, rel, fd_scheme, qre, state_names)
-    full_jac = not use_compiled or tangent == "jacobian"
-
-    junk = np.zeros(kk)
-    driver.run(n_tr, junk)
-    driver.flush(junk)
-    if _time.perf_counter() - wall0 > wall_budget:
-        raise ValueError(f"max_seconds = {max_seconds} ran out during the transient (t_transient = {ttr})")
-    if seq or T is None:
-        base_chunk = SEQUENTIAL_CHUNK_SAMPLES
-        if T is not None:
-            base_chunk = max(1, min(base_chunk, n_acc // 64))
-    else:
-        base_chunk = max(1, -(-n_acc // n_records))
-    base_chunk = -(-base_chunk // qre) * qre
-    acc = SpectrumAccumulator(kk, resolution=res_val, sequential=seq, kind="map", units="1/s", n_state=n,
-                              min_horizon=min_hor)
-    # A direction the loop leaves exactly unchanged (e.g. the integral of e under a law that ignores it) has a
-    # cumulative log-stretch of exactly 0 and a variogram of exactly 0: the standard-error fit then divides by
-    # zero on its way to the correct answer 0. The floating-point error state is silenced for that reason.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        stop = _accumulate(acc, driver, base_chunk, n_acc, dt, scales, seq, T is not None, wall0, wall_budget,
-                           callback, full_jac, n)
-    t_end = driver.time
-    final = np.array(driver.s, dtype=np.float64)
-    if use_compiled:
-        k_end = int(round(t_end / dt))
-        max_steps = getattr(base, "max_steps", None)
-        if isinstance(max_steps, int | np.integer) and k_end <= max_steps:
-            base.set_time(t_end)  # leave the environment on the nominal trajectory, as the reference path does
-            base.set_state(final)
-        else:
-            left_env = False
-    settings: dict[str, Any] = {
-        "dt": dt,
-        "t_start": t_start,
-        "t_final": t_end,
-        "t_transient": n_tr * dt,
-        "n_steps": int(round(acc.horizon / dt)),
-        "qr_interval": qre,
-        "backend": "compiled" if use_compiled else "environment",
-        "env_steps": driver.env_steps,
-        # the integrator's resolution: a long-horizon verdict can depend on it (docs/stability.md)
-        "substeps": getattr(base, "substeps", None),
-        "scenario": getattr(getattr(base, "scenario", None), "name", None),
-        "policy": type(policy).__name__,
-        "max_seconds": max_seconds,
-        "min_horizon": min_hor,
-        "t_final_requested": T,
-        "environment_left_at_final_state": left_env,
-    }
-    if use_compiled:
-        counts = driver.counts
-        settings["tangent"] = tangent
-        settings["jacobian"] = (f"forward differences of the compiled step along the frame's {kk} columns, step "
-                                f"{float(rel[0]):g} x state_scales()" if tangent == "directional" else
-                                f"forward differences (n columns) of the compiled step, steps {fd_step} x "
-                                "state_scales()")
-        settings["kink_guard"] = guard
-        settings["kink_samples"] = int(counts[0])
-        settings["kink_backward"] = int(counts[1])
-        settings["kink_central"] = int(counts[2])
-        settings["policy_compiled"] = driver.code != 0
-    else:
-        settings["jacobian"] = (f"finite differences ({fd_scheme}) of the environment step, steps {fd_step} x "
-                                "state_scales()")
-        settings["bound_backward"] = int(driver.emap.n_bound_retries)  # forward steps refused at a hard bound
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return acc.result(stop_reason=stop, final_state=final, settings=settings,
-                          wall_time=_time.perf_counter() - wall0, state_names=state_names)
+    return resolved_spectrum(env, policy, opts, substeps)

@@ -25,6 +25,7 @@ closed-form tail on a fixed point).
 from __future__ import annotations
 
 import time as _time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,23 +35,20 @@ from pneutele_gym.stability._common import (
     DEFAULT_MAX_SECONDS,
     MAX_STEPS_DEFAULT,
     NonFiniteError,
-    chunk_sizes,
     log_norm,
     nonnegative_time,
     positive_time,
 )
 from pneutele_gym.stability.backend import STATUS, NumbaSystem, check_compiled, is_numba_function, resolve_backend
+from pneutele_gym.stability.engine import RunPlan, StepLimit, finish
+from pneutele_gym.stability.engine import run as engine_run
 from pneutele_gym.stability.fixed_point import FixedPointTail
 from pneutele_gym.stability.flow_kernel import FlowSteps, flow_chunk
 from pneutele_gym.stability.flow_numpy import python_chunk
 from pneutele_gym.stability.jacobians import CompiledSystem, fd_jacobian, fd_jacobian_inplace, fd_scratch
-from pneutele_gym.stability.options import spectrum_options
+from pneutele_gym.stability.options import SpectrumOptions, spectrum_options
 from pneutele_gym.stability.result import (
     DEFAULT_RESOLUTION_FLOW,
-    STOP_DECIDED,
-    STOP_MAX_SECONDS,
-    STOP_MAX_STEPS,
-    STOP_T_FINAL,
     LyapunovResult,
     SpectrumAccumulator,
     roundoff_floor,
@@ -148,7 +146,7 @@ def lyapunov_spectrum(
         NonFiniteError: the state or the Jacobian became non-finite (the message names time and state).
     """
     del n_batches
-    wall0 = _time.perf_counter()
+    start = _time.perf_counter()
     T = None if t_final is None else positive_time(t_final, "t_final")
     h0 = positive_time(dt, "dt")
     ttr = nonnegative_time(t_transient, "t_transient")
@@ -160,169 +158,181 @@ def lyapunov_spectrum(
                             resolution=resolution, tol=tol, default_resolution=DEFAULT_RESOLUTION_FLOW,
                             max_seconds=max_seconds, sequential=sequential, fd_step=fd_step, fd_scheme=fd_scheme,
                             state_names=state_names, scale=scale, q0=q0)
-    x, n, kk, sc, rel, q = opts.x, opts.n, opts.k, opts.scale, opts.rel_step, opts.q
-    n_records, chunk_steps, max_steps = opts.n_records, opts.chunk_steps, opts.max_steps
-    res_val, wall_budget = opts.resolution, opts.wall_budget
     fp_tol = None if fixed_point_tol is None else positive_time(fixed_point_tol, "fixed_point_tol")
+    grid = _flow_grid(opts, T, h0, ttr, qr_interval, fp_tol, fixed_point_check)
+    stepper = _FlowStepper(f, jacobian, backend, opts, grid, fp_tol, fd_scheme, state_names)
+    stepper.warm()
+    wall0 = _time.perf_counter()  # the budget starts once the kernel is compiled
+    plan = RunPlan(k=opts.k, unit_time=grid.qr_time, base_units=grid.base_units, total_units=grid.n_qr_acc,
+                   transient_units=grid.n_qr_tr, transient_call=grid.base_units, wall_budget=opts.wall_budget,
+                   wall0=wall0)
+    acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(sequential), kind="flow",
+                              units="1/s", n_state=opts.n, max_chunks=opts.n_records,
+                              roundoff=roundoff_floor(opts.n, grid.qr_time))
+    try:
+        stop = engine_run(stepper, plan, acc, sequential=bool(sequential), transient_message=(
+            f"max_seconds = {max_seconds} ran out during the transient (t_transient = {ttr})"))
+    except StepLimit:
+        raise ValueError(f"the transient t_transient = {ttr} needs more than max_steps = {opts.max_steps} steps"
+                         ) from None
+    settings: dict[str, Any] = {
+        "dt": grid.h, "t_final": stepper.t_now, "t_final_max": T, "t_transient": grid.n_qr_tr * grid.qr_time,
+        "qr_interval": grid.qr_time, "n_steps": stepper.steps_done, "jacobian": stepper.jlabel,
+        "backend": stepper.be, "integrator": "classical RK4, tangent by the same stages", "fd_scheme": fd_scheme,
+        "max_seconds": max_seconds,
+    }
+    if stepper.tail is not None:
+        settings.update(stepper.tail.info())
+    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
+                  empty_message=f"max_steps = {opts.max_steps} leaves no step to accumulate after the transient")
+
+
+@dataclass(frozen=True)
+class _FlowGrid:
+    """The time grid of a flow run: RK4 step, QR interval, units of the transient, of the run and of a record."""
+
+    h: float
+    steps_per_qr: int
+    qr_time: float
+    n_qr_tr: int
+    n_qr_acc: int | None
+    base_units: int
+    check_units: int
+
+
+def _flow_grid(opts: SpectrumOptions, T: float | None, h0: float, ttr: float, qr_interval: Any,
+               fp_tol: float | None, fixed_point_check: Any) -> _FlowGrid:
     qi = h0 if qr_interval is None else positive_time(qr_interval, "qr_interval")
     steps_per_qr = max(1, int(round(qi / h0)))
-    n_qr_acc: int | None
+    n_qr_acc: int | None = None
+    h = h0
     if T is not None:
-        n_acc_units = max(1, int(round((T - ttr) / (steps_per_qr * h0))))
-        h = (T - ttr) / (n_acc_units * steps_per_qr)
-        n_qr_acc = n_acc_units
-    else:
-        n_qr_acc = None
-        h = h0
+        n_qr_acc = max(1, int(round((T - ttr) / (steps_per_qr * h0))))
+        h = (T - ttr) / (n_qr_acc * steps_per_qr)
     qr_time = steps_per_qr * h
     n_qr_tr = int(round(ttr / qr_time))
     if n_qr_acc is not None:
         total_steps = (n_qr_acc + n_qr_tr) * steps_per_qr
-        if total_steps > max_steps and fp_tol is None:
-            raise ValueError(f"t_final / dt = {total_steps} steps exceeds max_steps = {max_steps}")
-    base_units = max(1, -(-chunk_steps // steps_per_qr))
+        if total_steps > opts.max_steps and fp_tol is None:
+            raise ValueError(f"t_final / dt = {total_steps} steps exceeds max_steps = {opts.max_steps}")
+    base_units = max(1, -(-opts.chunk_steps // steps_per_qr))
     if n_qr_acc is not None:
         base_units = max(1, min(base_units, n_qr_acc // 128))
+    check_units = 0
     if fp_tol is not None:
         check_units = 1000 if fixed_point_check is None else max(
             1, int(round(positive_time(fixed_point_check, "fixed_point_check") / qr_time)))
-    else:
-        check_units = 0
-    be, jlabel, fs, js = resolve_backend(f, jacobian, backend, sc, rel, fd_scheme)
-    if be == "numba":
-        check_compiled(fs, x)
-    fx0 = np.asarray(fs(x))
-    if fx0.shape != (n,):
-        raise ValueError(f"f(x0) must return shape ({n},), got {fx0.shape}")
-    if be == "python":
-        j0 = np.asarray(js(x))
-        if j0.shape != (n, n):
-            raise ValueError(f"the Jacobian must return shape ({n}, {n}), got {j0.shape}")
-    fd_mode = 0 if fd_scheme == "central" else 1
-    system = CompiledSystem(fs.rhs, fs.args, fs.jac_args, sc, rel, fd_mode) if be == "numba" else None
-    steps_done = 0
+    return _FlowGrid(h, steps_per_qr, qr_time, n_qr_tr, n_qr_acc, base_units, check_units)
 
-    def run(n_qr: int, logs: FloatArray, t_start: float) -> float:
-        nonlocal x, q, steps_done
-        if system is not None:
-            bad = np.empty(n)
-            st, step, tr = flow_chunk(system, js, x, q, FlowSteps(h, steps_per_qr, n_qr), logs, bad)
+
+#: RK4 steps per engine call (the wall budget is checked between calls): compiled and Python right-hand sides.
+MAX_CALL_STEPS_NUMBA = 1 << 17
+MAX_CALL_STEPS_PYTHON = 1 << 10
+
+
+class _FlowStepper:
+    """The engine's stepper of a flow: RK4 with the tangent frame by the same stages, QR intervals as units, the
+    closed-form tail once the state sits on a fixed point."""
+
+    def __init__(self, f: Any, jacobian: Any, backend: str, opts: SpectrumOptions, grid: _FlowGrid,
+                 fp_tol: float | None, fd_scheme: str, state_names: tuple[str, ...] | None) -> None:
+        self.x, self.q, self.sc, self.n = opts.x, opts.q, opts.scale, opts.n
+        self.grid, self.fp_tol, self.max_steps, self.names = grid, fp_tol, opts.max_steps, state_names
+        be, jlabel, fs, js = resolve_backend(f, jacobian, backend, opts.scale, opts.rel_step, fd_scheme)
+        if be == "numba":
+            check_compiled(fs, self.x)
+        fx0 = np.asarray(fs(self.x))
+        if fx0.shape != (self.n,):
+            raise ValueError(f"f(x0) must return shape ({self.n},), got {fx0.shape}")
+        if be == "python":
+            j0 = np.asarray(js(self.x))
+            if j0.shape != (self.n, self.n):
+                raise ValueError(f"the Jacobian must return shape ({self.n}, {self.n}), got {j0.shape}")
+        self.be, self.jlabel, self.fs, self.js = be, jlabel, fs, js
+        self.rel = opts.rel_step
+        self.system = (CompiledSystem(fs.rhs, fs.args, fs.jac_args, opts.scale, opts.rel_step,
+                                      0 if fd_scheme == "central" else 1) if be == "numba" else None)
+        per = MAX_CALL_STEPS_NUMBA if self.system is not None else MAX_CALL_STEPS_PYTHON
+        self.max_call = max(1, per // grid.steps_per_qr)
+        self.steps_done = 0
+        self.t_now = 0.0
+        self.x_prev = self.x.copy()
+        self.since_check = 0
+        self.tail: FixedPointTail | None = None
+
+    def warm(self) -> None:
+        """Compile the kernel (zero QR intervals on copies), so a wall budget started after it excludes that."""
+        if self.system is not None:
+            g = self.grid
+            flow_chunk(self.system, self.js, self.x.copy(), self.q.copy(), FlowSteps(g.h, g.steps_per_qr, 0),
+                       np.zeros(self.q.shape[1]), np.empty(self.n))
+
+    def _run(self, n_qr: int, logs: FloatArray) -> float:
+        g = self.grid
+        if self.system is not None:
+            bad = np.empty(self.n)
+            st, step, tr = flow_chunk(self.system, self.js, self.x, self.q, FlowSteps(g.h, g.steps_per_qr, n_qr),
+                                      logs, bad)
             bad_state: FloatArray | None = bad if st else None
         else:
-            st, step, tr, x, q, bad_state = python_chunk(fs, js, x, q, h, steps_per_qr, n_qr, logs)
-        steps_done += int(step)
+            st, step, tr, self.x, self.q, bad_state = python_chunk(self.fs, self.js, self.x, self.q, g.h,
+                                                                   g.steps_per_qr, n_qr, logs)
+        self.steps_done += int(step)
         if st:
             assert bad_state is not None
-            raise NonFiniteError(STATUS[int(st)], t_start + step * h, bad_state, state_names)
+            raise NonFiniteError(STATUS[int(st)], self.t_now + step * g.h, bad_state, self.names)
         return float(tr)
 
-    def jac_at(xp: FloatArray) -> FloatArray:
+    def _jac_at(self, xp: FloatArray) -> FloatArray:
         """The Jacobian at the fixed point: the run's own, but central if it is a difference quotient.
 
         A forward quotient at a kink (LuGre's |v| at v = 0) returns the one-sided derivative of whichever
         side the step points to; the central one returns the average of both sides (docs/stability.md).
         """
-        if callable(js) and "finite differences" not in jlabel:
+        n, js = self.n, self.js
+        if callable(js) and "finite differences" not in self.jlabel:
             return np.asarray(js(xp), dtype=np.float64)
-        if be == "numba" and js is not None:
-            jm = np.empty((n, n))
-            js(xp, *fs.jac_args, jm)
+        jm = np.empty((n, n))
+        if self.be == "numba" and js is not None:
+            js(xp, *self.fs.jac_args, jm)
             return jm
-        if system is not None:
-            jm = np.empty((n, n))
-            fd_jacobian_inplace(system, xp, jm, fd_scratch(n))  # central: it reads no fd_mode
+        if self.system is not None:
+            fd_jacobian_inplace(self.system, xp, jm, fd_scratch(n))  # central: it reads no fd_mode
             return jm
-        return fd_jacobian(fs, xp, sc, rel_step=rel, scheme="central")
+        return fd_jacobian(self.fs, xp, self.sc, rel_step=self.rel, scheme="central")
 
-    t_now = 0.0
-    x_prev = x.copy()
-    since_check = 0
-    tail: FixedPointTail | None = None
-
-    def advance(units: int, logs: FloatArray) -> float:
+    def advance(self, units: int, logs: FloatArray) -> float:
         """Advance ``units`` QR intervals (RK4, or the closed-form tail once on a fixed point)."""
-        nonlocal t_now, x_prev, since_check, tail, q
+        g = self.grid
         trace = 0.0
         left = units
         while left > 0:
-            if tail is not None:
-                q, tr = tail.advance(q, left, logs)
-                trace += tr
-                t_now += left * qr_time
-                return trace
-            m = left if check_units == 0 else min(left, check_units - since_check)
-            if steps_done + m * steps_per_qr > max_steps:
-                raise _StepCeiling
-            trace += run(m, logs, t_now)
-            t_now += m * qr_time
+            if self.tail is not None:
+                self.q, tr = self.tail.advance(self.q, left, logs)
+                self.t_now += left * g.qr_time
+                return trace + tr
+            m = left if g.check_units == 0 else min(left, g.check_units - self.since_check)
+            if self.steps_done + m * g.steps_per_qr > self.max_steps:
+                raise StepLimit
+            trace += self._run(m, logs)
+            self.t_now += m * g.qr_time
             left -= m
-            if check_units:
-                since_check += m
-                if since_check >= check_units:
-                    since_check = 0
-                    moved = float(np.max(np.abs(x - x_prev) / sc))
-                    x_prev = x.copy()
-                    if fp_tol is not None and moved < fp_tol:
-                        tail = FixedPointTail(jac_at(x), x, qr_time, state_names, t_now)
+            if g.check_units:
+                self._check_fixed_point(m)
         return trace
 
-    wall_limited = False
-    for size in chunk_sizes(n_qr_tr, max(1, -(-n_qr_tr // base_units))) if n_qr_tr else []:
-        try:
-            advance(size, np.zeros(kk))
-        except _StepCeiling:
-            raise ValueError(f"the transient t_transient = {ttr} needs more than max_steps = {max_steps} steps"
-                             ) from None
-        if _time.perf_counter() - wall0 > wall_budget:
-            raise ValueError(f"max_seconds = {max_seconds} ran out during the transient (t_transient = {ttr})")
-    t_transient_used = t_now
-    acc = SpectrumAccumulator(kk, resolution=res_val, sequential=sequential, kind="flow", units="1/s",
-                              n_state=n, max_chunks=n_records, roundoff=roundoff_floor(n, qr_time))
-    done_units = 0
-    stop = STOP_T_FINAL
-    while True:
-        units = base_units * acc.chunk_factor
-        if n_qr_acc is not None:
-            units = min(units, n_qr_acc - done_units)
-        logs = np.zeros(kk)
-        try:
-            trace = advance(units, logs)
-        except _StepCeiling:
-            stop = STOP_MAX_STEPS
-            break
-        done_units += units
-        acc.add(logs, units * qr_time, log_norm(x, sc), trace)
-        if sequential and acc.should_look() and acc.look().decided:
-            stop = STOP_DECIDED
-            break
-        if n_qr_acc is not None and done_units >= n_qr_acc:
-            stop = STOP_T_FINAL
-            break
-        if _time.perf_counter() - wall0 > wall_budget:
-            stop = STOP_MAX_SECONDS
-            wall_limited = True
-            break
-    if acc.n_chunks == 0:
-        raise ValueError(f"max_steps = {max_steps} leaves no step to accumulate after the transient")
-    settings: dict[str, Any] = {
-        "dt": h,
-        "t_final": t_now,
-        "t_final_max": T,
-        "t_transient": t_transient_used,
-        "qr_interval": qr_time,
-        "n_steps": steps_done,
-        "jacobian": jlabel,
-        "backend": be,
-        "integrator": "classical RK4, tangent by the same stages",
-        "fd_scheme": fd_scheme,
-        "max_seconds": max_seconds,
-        "wall_limited": wall_limited,
-    }
-    if tail is not None:
-        settings.update(tail.info())
-    return acc.result(stop_reason=stop, final_state=x, settings=settings, wall_time=_time.perf_counter() - wall0,
-                      state_names=state_names)
+    def _check_fixed_point(self, m: int) -> None:
+        self.since_check += m
+        if self.since_check < self.grid.check_units:
+            return
+        self.since_check = 0
+        moved = float(np.max(np.abs(self.x - self.x_prev) / self.sc))
+        self.x_prev = self.x.copy()
+        if self.fp_tol is not None and moved < self.fp_tol:
+            self.tail = FixedPointTail(self._jac_at(self.x), self.x, self.grid.qr_time, self.names, self.t_now)
 
+    def end_chunk(self, logs: FloatArray) -> float:
+        return 0.0
 
-class _StepCeiling(Exception):
-    """Internal: the next chunk would exceed ``max_steps``."""
+    def lognorm(self) -> float:
+        return log_norm(self.x, self.sc)

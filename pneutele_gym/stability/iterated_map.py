@@ -26,12 +26,12 @@ from pneutele_gym.stability._common import (
     qr_update,
 )
 from pneutele_gym.stability.backend import STATUS, check_compiled, resolve_backend
+from pneutele_gym.stability.engine import RunPlan, finish
+from pneutele_gym.stability.engine import run as engine_run
 from pneutele_gym.stability.jacobians import CompiledSystem, FDScratch, fd_jacobian_inplace, gram_schmidt_inplace
-from pneutele_gym.stability.options import check_fd_scheme, spectrum_options
+from pneutele_gym.stability.options import SpectrumOptions, check_fd_scheme, spectrum_options
 from pneutele_gym.stability.result import (
     DEFAULT_RESOLUTION_MAP,
-    STOP_DECIDED,
-    STOP_MAX_SECONDS,
     STOP_MAX_STEPS,
     STOP_T_FINAL,
     LyapunovResult,
@@ -179,105 +179,97 @@ def lyapunov_spectrum_map(
         A :class:`~pneutele_gym.stability.result.LyapunovResult`.
     """
     del n_batches
-    wall0 = _time.perf_counter()
+    start = _time.perf_counter()
     ns = None if n_steps is None else positive_int(n_steps, "n_steps")
     ntr = positive_int(n_transient, "n_transient", minimum=0)
     qre = positive_int(qr_interval, "qr_interval")
     period = 1.0 if dt is None else positive_time(dt, "dt")
-    units = "1/step" if dt is None else "1/s"
     opts = spectrum_options(x0=x0, k=k, n_records=n_records, chunk_steps=chunk_steps, max_steps=max_steps,
                             resolution=resolution, tol=tol, default_resolution=DEFAULT_RESOLUTION_MAP / period,
                             max_seconds=max_seconds, sequential=sequential, fd_step=fd_step,
                             fd_scheme=check_fd_scheme(fd_scheme), state_names=state_names, scale=scale, q0=q0)
-    x, n, kk, sc, rel, q = opts.x, opts.n, opts.k, opts.scale, opts.rel_step, opts.q
-    n_records, chunk_steps, max_steps = opts.n_records, opts.chunk_steps, opts.max_steps
-    res_val, wall_budget = opts.resolution, opts.wall_budget
-    if ns is not None and ns + ntr > max_steps:
-        raise ValueError(f"n_steps + n_transient = {ns + ntr} exceeds max_steps = {max_steps}")
-    if ntr > max_steps:
-        raise ValueError(f"n_transient = {ntr} exceeds max_steps = {max_steps}")
-    # the compiled map kernel computes central differences only: other schemes run on the numpy loop
-    be, jlabel, fs, js = resolve_backend(F, jacobian, backend, sc, rel, fd_scheme, name="F",
-                                         kernel_schemes=("central",))
-    system = fs if be == "numba" else None
-    f_call: Callable[[FloatArray], FloatArray] = fs
-    j_call: Callable[[FloatArray], FloatArray] = js
-    if system is not None:
-        check_compiled(system, x, name="F")
-        compiled = CompiledSystem(system.rhs, system.args, system.jac_args, sc, rel, 0)
-    x1 = np.asarray(f_call(x))
-    if x1.shape != (n,):
-        raise ValueError(f"F(x0) must return shape ({n},), got {x1.shape}")
-
-    def run(n_iter: int, logs: FloatArray, it0: int) -> float:
-        nonlocal x, q
-        if system is not None:
-            bad = np.empty(n)
-            st, it, ld = _map_chunk(compiled, system.jacobian, x, q, n_iter, qre, logs, bad)
-            bad_state = bad
-        else:
-            st, it, ld, x, q = _python_map_chunk(f_call, j_call, x, q, n_iter, qre, logs)
-            bad_state = x
-        if st:
-            raise NonFiniteError(STATUS[int(st)], (it0 + it) * period, bad_state, state_names)
-        return float(ld)
-
-    # chunks hold whole QR intervals so that every chunk ends with a QR (the last one may be shorter)
-    it_now = 0
-    base = max(1, -(-chunk_steps // qre))
+    if ns is not None and ns + ntr > opts.max_steps:
+        raise ValueError(f"n_steps + n_transient = {ns + ntr} exceeds max_steps = {opts.max_steps}")
+    if ntr > opts.max_steps:
+        raise ValueError(f"n_transient = {ntr} exceeds max_steps = {opts.max_steps}")
+    stepper = _MapStepper(F, jacobian, backend, opts, fd_scheme, qre, period, state_names)
+    stepper.warm()
+    wall0 = _time.perf_counter()  # the budget starts once the kernel is compiled
+    # records hold whole QR intervals so that every record ends with a QR (the last one may be shorter)
+    base = max(1, -(-opts.chunk_steps // qre))
     if ns is not None:
         base = max(1, min(base, -(-ns // qre) // 128))
-    base *= qre
-    while it_now < ntr:
-        m = min(base, ntr - it_now)
-        run(m, np.zeros(kk), it_now)
-        it_now += m
-        if _time.perf_counter() - wall0 > wall_budget:
-            raise ValueError(f"max_seconds = {max_seconds} ran out during the transient (n_transient = {ntr})")
-    acc = SpectrumAccumulator(kk, resolution=res_val, sequential=sequential, kind="map", units=units, n_state=n,
-                              max_chunks=n_records, roundoff=roundoff_floor(n, qre * period))
-    done = 0
-    stop = STOP_T_FINAL
-    wall_limited = False
-    while True:
-        m = base * acc.chunk_factor
-        if ns is not None:
-            m = min(m, ns - done)
-        if it_now + m > max_steps:
-            m = max_steps - it_now
-            if m <= 0:
-                stop = STOP_MAX_STEPS
-                break
-        logs = np.zeros(kk)
-        logdet = run(m, logs, it_now)
-        it_now += m
-        done += m
-        acc.add(logs, m * period, log_norm(x, sc), logdet)
-        if sequential and acc.should_look() and acc.look().decided:
-            stop = STOP_DECIDED
-            break
-        if ns is not None and done >= ns:
-            stop = STOP_T_FINAL
-            break
-        if it_now >= max_steps:
-            stop = STOP_MAX_STEPS
-            break
-        if _time.perf_counter() - wall0 > wall_budget:
-            stop = STOP_MAX_SECONDS
-            wall_limited = True
-            break
-    if acc.n_chunks == 0:
-        raise ValueError(f"max_steps = {max_steps} leaves no iteration to accumulate after the transient")
+    plan = RunPlan(k=opts.k, unit_time=period, base_units=base * qre,
+                   total_units=ns if ns is not None else opts.max_steps - ntr, transient_units=ntr,
+                   transient_call=base * qre, wall_budget=opts.wall_budget, wall0=wall0,
+                   exhausted=STOP_T_FINAL if ns is not None else STOP_MAX_STEPS)
+    acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(sequential), kind="map",
+                              units="1/step" if dt is None else "1/s", n_state=opts.n, max_chunks=opts.n_records,
+                              roundoff=roundoff_floor(opts.n, qre * period))
+    stop = engine_run(stepper, plan, acc, sequential=bool(sequential), transient_message=(
+        f"max_seconds = {max_seconds} ran out during the transient (n_transient = {ntr})"))
     settings: dict[str, Any] = {
-        "dt": period if dt is not None else None,
-        "n_steps": done,
-        "n_steps_max": ns,
-        "n_transient": ntr,
-        "qr_interval": qre,
-        "jacobian": jlabel,
-        "backend": be,
+        "dt": period if dt is not None else None, "n_steps": stepper.it_now - ntr, "n_steps_max": ns,
+        "n_transient": ntr, "qr_interval": qre, "jacobian": stepper.jlabel, "backend": stepper.be,
         "max_seconds": max_seconds,
-        "wall_limited": wall_limited,
     }
-    return acc.result(stop_reason=stop, final_state=x, settings=settings, wall_time=_time.perf_counter() - wall0,
-                      state_names=state_names)
+    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
+                  empty_message=f"max_steps = {opts.max_steps} leaves no iteration to accumulate after the transient")
+
+
+#: Iterations per engine call (the wall budget is checked between calls): compiled and Python maps.
+MAX_CALL_NUMBA = 1 << 18
+MAX_CALL_PYTHON = 1 << 12
+
+
+class _MapStepper:
+    """The engine's stepper of an iterated map: iterations as units, a QR every ``qr_interval`` of them (the phase
+    carried across calls) and at the end of every record."""
+
+    def __init__(self, F: Any, jacobian: Any, backend: str, opts: SpectrumOptions, fd_scheme: str, qre: int,
+                 period: float, state_names: tuple[str, ...] | None) -> None:
+        self.x, self.q, self.n, self.names = opts.x, opts.q, opts.n, state_names
+        self.qre, self.period = qre, period
+        # the compiled map kernel computes central differences only: other schemes run on the numpy loop
+        be, jlabel, fs, js = resolve_backend(F, jacobian, backend, opts.scale, opts.rel_step, fd_scheme, name="F",
+                                             kernel_schemes=("central",))
+        self.be, self.jlabel, self.fs, self.js = be, jlabel, fs, js
+        self.system = fs if be == "numba" else None
+        if self.system is not None:
+            check_compiled(self.system, self.x, name="F")
+            self.compiled = CompiledSystem(self.system.rhs, self.system.args, self.system.jac_args, opts.scale,
+                                           opts.rel_step, 0)
+        x1 = np.asarray(fs(self.x))
+        if x1.shape != (self.n,):
+            raise ValueError(f"F(x0) must return shape ({self.n},), got {x1.shape}")
+        per = MAX_CALL_NUMBA if self.system is not None else MAX_CALL_PYTHON
+        self.max_call = max(1, per // qre) * qre
+        self.sc = opts.scale
+        self.it_now = 0
+
+    def warm(self) -> None:
+        """Compile the kernel (zero iterations on copies), so a wall budget started after it excludes that."""
+        if self.system is not None:
+            _map_chunk(self.compiled, self.system.jacobian, self.x.copy(), self.q.copy(), 0, self.qre,
+                       np.zeros(self.q.shape[1]), np.empty(self.n))
+
+    def advance(self, n_iter: int, logs: FloatArray) -> float:
+        """``n_iter`` iterations, a QR every ``qr_interval`` and at the end (``max_call`` is a multiple of the QR
+        interval, so cutting a record into calls leaves every QR where it was)."""
+        if self.system is not None:
+            bad = np.empty(self.n)
+            st, it, ld = _map_chunk(self.compiled, self.system.jacobian, self.x, self.q, n_iter, self.qre, logs, bad)
+            bad_state = bad
+        else:
+            st, it, ld, self.x, self.q = _python_map_chunk(self.fs, self.js, self.x, self.q, n_iter, self.qre, logs)
+            bad_state = self.x
+        if st:
+            raise NonFiniteError(STATUS[int(st)], (self.it_now + it) * self.period, bad_state, self.names)
+        self.it_now += n_iter
+        return float(ld)
+
+    def end_chunk(self, logs: FloatArray) -> float:
+        return 0.0
+
+    def lognorm(self) -> float:
+        return log_norm(self.x, self.sc)

@@ -47,7 +47,9 @@ STOP_DECIDED = "decided"
 STOP_MAX_SECONDS = "max_seconds"
 STOP_T_FINAL = "t_final"
 STOP_MAX_STEPS = "max_steps"
-STOP_REASONS = (STOP_DECIDED, STOP_MAX_SECONDS, STOP_T_FINAL, STOP_MAX_STEPS)
+#: A resolution-checked run whose substep counts did not agree before its budget ended (``stability.resolution``).
+STOP_RESOLUTION = "resolution"
+STOP_REASONS = (STOP_DECIDED, STOP_MAX_SECONDS, STOP_T_FINAL, STOP_MAX_STEPS, STOP_RESOLUTION)
 
 #: Two-sided level of the reported intervals.
 CONFIDENCE = 0.95
@@ -322,6 +324,8 @@ class LyapunovResult:
         settings: the settings actually used (step, QR interval, transient, Jacobian method...).
         wall_time: seconds spent in the computation.
         state_names: optional names of the state entries.
+        resolutions: a resolution-checked sampled loop's runs, one per RK4 substep count (``substeps``,
+            ``exponents``, ``ci95``, ``verdict``, ``stop_reason``, ``horizon``, ``wall_time``); empty otherwise.
     """
 
     exponents: FloatArray
@@ -350,6 +354,7 @@ class LyapunovResult:
     settings: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
     state_names: tuple[str, ...] | None = None
+    resolutions: tuple[dict[str, Any], ...] = ()
 
     @property
     def decided(self) -> bool:
@@ -392,6 +397,12 @@ class LyapunovResult:
         keys = ("dt", "substeps", "t_final", "t_transient", "qr_interval", "n_steps", "jacobian", "backend")
         shown = ", ".join(f"{k}={self.settings[k]}" for k in keys if k in self.settings)
         lines.append(f"settings: {shown}; wall time {self.wall_time:.2f} s")
+        for r in self.resolutions:
+            lo, hi = r["ci95"][0]
+            lines.append(f"  at {r['substeps']:>3} substeps: lambda_1 {r['exponents'][0]:.4g} [{lo:.4g}, {hi:.4g}] "
+                         f"{r['verdict']} ({r['stop_reason']}, horizon {r['horizon']:.4g}, {r['wall_time']:.1f} s)")
+        if "resolution_check" in self.settings:
+            lines.append(f"resolution check: {self.settings['resolution_check']}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
@@ -415,6 +426,7 @@ class LyapunovResult:
             "kind": self.kind,
             "settings": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.settings.items()},
             "wall_time": self.wall_time,
+            "resolutions": [dict(r) for r in self.resolutions],
         }
 
 

@@ -28,6 +28,7 @@ profiles are defined for all times).
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -208,6 +209,17 @@ class TangentRunner:
     @property
     def time(self) -> float:
         return self.k * self.dt
+
+    def warm(self) -> None:
+        """Compile (or load from numba's cache) the kernels a run calls, on a throwaway copy: nothing of this runner
+        moves, so a wall budget started after it excludes compilation."""
+        trial = copy.deepcopy(self)
+        logs = np.zeros(self.kk)
+        try:
+            trial.run(1, logs)
+            trial.flush(logs)
+        except (FloatingPointError, ValueError):
+            pass  # the real run meets (and reports) the same failure
 
     def _fail(self, status: int, sample: int, copy: int) -> None:
         t = (self.k + sample) * self.dt

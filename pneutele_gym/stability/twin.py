@@ -18,6 +18,8 @@ underestimates lambda_1.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import time as _time
 from dataclasses import dataclass, field
@@ -26,8 +28,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import NonFiniteError, nonnegative_time, positive_int, positive_time
-from pneutele_gym.stability.result import Z95, variogram_stderr
+from pneutele_gym.stability._common import NonFiniteError, budget_seconds, nonnegative_time, positive_int, positive_time
+from pneutele_gym.stability.engine import RunPlan
+from pneutele_gym.stability.engine import run as engine_run
+from pneutele_gym.stability.result import STOP_T_FINAL, SpectrumAccumulator
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -35,6 +39,8 @@ FloatArray = npt.NDArray[np.float64]
 TWIN_PERTURBATION = 1e-5
 #: Default samples between renormalisations.
 TWIN_RENORM = 5
+#: Default wall-clock budget of a twin run [s] (each count of a resolution check shares it).
+TWIN_MAX_SECONDS = 60.0
 
 
 @dataclass(frozen=True)
@@ -61,16 +67,220 @@ class TwinResult:
     lost: int
     settings: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
+    stop_reason: str = STOP_T_FINAL
+    resolutions: tuple[dict[str, Any], ...] = ()
 
     def summary(self) -> str:
-        return (f"twin divergence: lambda_1 = {self.exponent:.4g} +- {self.stderr:.2g} 1/s "
+        text = (f"twin divergence: lambda_1 = {self.exponent:.4g} +- {self.stderr:.2g} 1/s "
                 f"(95 % [{self.ci95[0]:.4g}, {self.ci95[1]:.4g}]) over {self.horizon:.4g} s, perturbation "
                 f"{self.settings.get('perturbation')} x state_scales(), renormalised every "
-                f"{self.settings.get('renorm_interval')} samples, transient {self.settings.get('t_transient')} s")
+                f"{self.settings.get('renorm_interval')} samples, transient {self.settings.get('t_transient')} s, "
+                f"{self.settings.get('substeps')} substeps; stopped: {self.stop_reason}")
+        for r in self.resolutions:
+            text += (f"\n  at {r['substeps']:>3} substeps: lambda_1 {r['exponent']:.4g} [{r['ci95'][0]:.4g}, "
+                     f"{r['ci95'][1]:.4g}] ({r['stop_reason']}, horizon {r['horizon']:.4g}, {r['wall_time']:.1f} s)")
+        if "resolution_check" in self.settings:
+            text += f"\nresolution check: {self.settings['resolution_check']}"
+        return text
 
     def to_dict(self) -> dict[str, Any]:
         return {"exponent": self.exponent, "stderr": self.stderr, "ci95": self.ci95.tolist(), "horizon": self.horizon,
-                "lost": self.lost, "settings": dict(self.settings), "wall_time": self.wall_time}
+                "lost": self.lost, "settings": dict(self.settings), "wall_time": self.wall_time,
+                "stop_reason": self.stop_reason, "resolutions": [dict(r) for r in self.resolutions]}
+
+
+@dataclass(frozen=True)
+class TwinOptions:
+    """The validated keywords of one twin run (see :func:`twin_divergence` for each)."""
+
+    t_final: float
+    t_transient: float
+    perturbation: float
+    renorm_interval: int
+    seed: int | None
+    reset: bool
+    direction_seed: int
+    n_records: int
+    deterministic: bool
+    backend: str
+    max_seconds: float
+
+    def replace(self, **changes: Any) -> TwinOptions:
+        return dataclasses.replace(self, **changes)
+
+
+def twin_options(*, t_final: Any, t_transient: Any, perturbation: Any, renorm_interval: Any, seed: Any, reset: Any,
+                 direction_seed: Any, n_records: Any, deterministic: Any, backend: Any, max_seconds: Any
+                 ) -> TwinOptions:
+    """Validate the keywords of :func:`twin_divergence` before anything runs; ValueError names the argument."""
+    from pneutele_gym.stability.closed_loop import BACKENDS
+
+    T = positive_time(t_final, "t_final")
+    ttr = nonnegative_time(t_transient, "t_transient")
+    if ttr >= T:
+        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
+    d0 = positive_time(perturbation, "perturbation")
+    if d0 >= 1.0:
+        raise ValueError(f"perturbation must be small compared with 1 (a fraction of state_scales()), got {d0!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+        raise ValueError(f"seed must be an integer or None, got {seed!r}")
+    if isinstance(direction_seed, bool) or not isinstance(direction_seed, int | np.integer):
+        raise ValueError(f"direction_seed must be an integer, got {direction_seed!r}")
+    return TwinOptions(T, ttr, d0, positive_int(renorm_interval, "renorm_interval"),
+                       None if seed is None else int(seed), bool(reset), int(direction_seed),
+                       positive_int(n_records, "n_records", minimum=16), bool(deterministic), str(backend),
+                       budget_seconds(max_seconds))
+
+
+def _twin_counts(opts: TwinOptions, dt: float) -> tuple[int, int, int]:
+    """``(transient samples, accumulated samples, renormalisations accumulated)``."""
+    ren = opts.renorm_interval
+    n_tr = -(-int(round(opts.t_transient / dt)) // ren) * ren
+    n_acc = int(round(opts.t_final / dt)) - n_tr
+    n_units = n_acc // ren
+    if n_units < 16:
+        raise ValueError(f"t_final - t_transient ({opts.t_final - opts.t_transient} s) holds fewer than 16 "
+                         f"renormalisations of renorm_interval = {ren} samples")
+    return n_tr, n_acc, n_units
+
+
+class _TwinStepper:
+    """The engine's stepper of a renormalised twin: the nominal state ``s`` and its twin, ``units`` samples at a
+    time, ``ln(d / d0)`` added to ``logs`` at every renormalisation (the phase carried across calls)."""
+
+    def __init__(self, base: Any, emap: Any, policy: Any, s: FloatArray, twin: FloatArray, scales: FloatArray,
+                 opts: TwinOptions, k0: int, compiled: bool) -> None:
+        from pneutele_gym.stability import loop_kernel as lk
+        from pneutele_gym.stability.sampled_loop import LoopCopies, compiled_policy_code
+
+        self.lk = lk
+        self.emap = emap
+        self.policy = policy
+        self.s, self.twin, self.scales = s, twin, scales
+        self.d0, self.ren, self.det = opts.perturbation, opts.renorm_interval, opts.deterministic
+        self.k = k0
+        self.dt = float(emap.dt)
+        self.names = getattr(base, "state_names", None)
+        self.lost = 0
+        self.phase = np.zeros(1, dtype=np.int64)
+        self.compiled = compiled
+        self.code = lk.POLICY_GIVEN
+        if compiled:
+            self.c = LoopCopies(base, 1)
+            self.code = compiled_policy_code(policy)
+        self.max_call = 2000 if compiled and self.code != lk.POLICY_GIVEN else 50
+
+    def warm(self) -> None:
+        """Compile (or load) the kernels on a throwaway copy, so a wall budget started after it excludes that."""
+        trial = copy.deepcopy(self)
+        try:
+            trial.advance(trial.ren, np.zeros(1))
+        except (FloatingPointError, ValueError):
+            pass
+
+    def advance(self, units: int, logs: FloatArray) -> float:
+        if self.compiled and self.code != self.lk.POLICY_GIVEN:
+            lk = self.lk
+            status, done, _ = lk.run_twin(self.code, self.k, units, lk.TwinPair(self.s, self.twin, self.scales,
+                                          self.d0, self.ren), lk.Tally(self.phase, logs, np.zeros(3, np.int64)),
+                                          self.c.tan, self.c.batch)
+            if status != lk.STATUS_OK:
+                raise NonFiniteError("state", (self.k + int(done)) * self.dt, self.s, self.names)
+        else:
+            for i in range(units):
+                self._one(self.k + i, logs)
+        self.k += units
+        return 0.0
+
+    def _one(self, k: int, logs: FloatArray) -> None:
+        from pneutele_gym.stability.sampled_loop import single_action
+
+        t = k * self.dt
+        if self.compiled:  # both trajectories stepped by one compiled call, the policy called as a rollout calls it
+            c = self.c
+            c.S[0] = self.s
+            c.S[1] = self.twin
+            c.prepare(k, c.S)
+            c.A[0] = single_action(self.policy, c.OBS[0].copy(), self.det)
+            c.A[1] = single_action(self.policy, c.OBS[1].copy(), self.det)
+            status, _ = c.step(k)
+            if status != self.lk.STATUS_OK:
+                raise NonFiniteError("state", t, self.s, self.names)
+            x0, x1 = c.OUT[0], c.OUT[1]
+        else:
+            try:
+                x1 = self.emap.step_from(self.twin, t, k)
+                x0 = self.emap.step_from(self.s, t, k)
+            except FloatingPointError as exc:
+                raise NonFiniteError("state", t, self.s, self.names) from exc
+        self.s[:] = x0
+        self.twin[:] = x1
+        self.phase[0] += 1
+        if self.phase[0] >= self.ren:
+            self.phase[0] = 0
+            if not self.lk.renormalize_twin(self.s, self.twin, self.scales, self.d0, logs):
+                raise NonFiniteError("tangent", t, self.s, self.names)
+
+    def end_chunk(self, logs: FloatArray) -> float:
+        if logs[0] == -math.inf:
+            self.lost += 1
+        return 0.0
+
+    def lognorm(self) -> float:
+        return 0.0
+
+
+def twin_once(env: Any, policy: Any, opts: TwinOptions) -> TwinResult:
+    """One twin run at the environment's own substep count (``resolve=False``)."""
+    from pneutele_gym.stability.closed_loop import EnvMap, _private_copy_for
+    from pneutele_gym.stability.sampled_loop import fast_path_reason
+
+    start = _time.perf_counter()
+    emap = EnvMap(env, policy, opts.deterministic)
+    n_tr, n_acc, n_units = _twin_counts(opts, emap.dt)
+    if opts.reset:
+        env.reset(seed=opts.seed)
+    base = emap.base
+    s = np.asarray(base.get_state(), dtype=np.float64).copy()
+    scales = np.asarray(base.state_scales(), dtype=np.float64).reshape(-1)
+    v = np.random.default_rng(opts.direction_seed).standard_normal(s.size)
+    twin = s + opts.perturbation * scales * v / np.linalg.norm(v)
+    reason = fast_path_reason(base)
+    if opts.backend == "compiled" and reason is not None:
+        raise ValueError(f"backend='compiled' cannot run this environment: {reason}; use backend='environment'")
+    compiled = reason is None and opts.backend != "environment"
+    t_start = emap.time
+    k0 = int(round(t_start / emap.dt))
+    max_steps = getattr(base, "max_steps", None)
+    if not compiled and isinstance(max_steps, int | np.integer) and k0 + n_tr + n_acc > max_steps:
+        emap = EnvMap(_private_copy_for(base, k0 + n_tr + n_acc), policy, opts.deterministic)
+    stepper = _TwinStepper(base, emap, policy, s, twin, scales, opts, k0, compiled)
+    stepper.warm()
+    wall0 = _time.perf_counter()  # the budget starts once the kernels are compiled (or loaded from the cache)
+    upr = max(1, n_units // opts.n_records)
+    n_rec = -(-n_units // upr)
+    plan = RunPlan(k=1, unit_time=stepper.dt, base_units=upr * opts.renorm_interval,
+                   total_units=n_units * opts.renorm_interval, transient_units=n_tr, transient_call=stepper.max_call,
+                   wall_budget=opts.max_seconds, wall0=wall0)
+    acc = SpectrumAccumulator(1, resolution=1.0, sequential=False, kind="map", units="1/s", n_state=s.size,
+                              max_chunks=max(2, n_rec + n_rec % 2), min_chunks=1)
+    stop = engine_run(stepper, plan, acc, sequential=False, transient_message=(
+        f"max_seconds = {opts.max_seconds} ran out during the transient (t_transient = {opts.t_transient})"))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        res = acc.result(stop_reason=stop, final_state=s)
+    settings = {
+        "perturbation": opts.perturbation, "renorm_interval": opts.renorm_interval, "t_transient": n_tr * stepper.dt,
+        "t_start": t_start, "t_final": stepper.k * stepper.dt, "dt": stepper.dt, "seed": opts.seed,
+        "direction_seed": opts.direction_seed, "backend": "compiled" if compiled else "environment",
+        "policy": type(policy).__name__, "scenario": getattr(getattr(base, "scenario", None), "name", None),
+        "substeps": getattr(base, "substeps", None), "max_seconds": opts.max_seconds, "compile_s": wall0 - start,
+    }
+    lam = float(res.exponents[0])
+    return TwinResult(exponent=lam, stderr=float(res.stderr[0]), ci95=res.ci95[0].copy(), horizon=res.horizon,
+                      times=res.times, running=res.running[:, 0], lost=stepper.lost, settings=settings,
+                      wall_time=_time.perf_counter() - start, stop_reason=stop)
 
 
 def twin_divergence(
@@ -85,8 +295,17 @@ def twin_divergence(
     n_records: int = 256,
     deterministic: bool = True,
     backend: str = "auto",
+    max_seconds: float = TWIN_MAX_SECONDS,
+    resolve: bool = True,
+    substeps: int | None = None,
 ) -> TwinResult:
     """lambda_1 [1/s] of the sampled loop of ``env`` under ``policy`` from a renormalised twin trajectory.
+
+    Like :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`, by default the estimate is
+    resolution-checked (:mod:`pneutele_gym.stability.resolution`): the loop is rebuilt at the evaluator's substep
+    count and at twice it over the same horizon, and the estimate stands when the two 95 % intervals overlap; else
+    finer counts are tried within ``max_seconds`` and ``stop_reason`` is ``"resolution"``. The counts run are in
+    ``resolutions``.
 
     Args:
         env: the environment (as for :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`; the run
@@ -103,154 +322,23 @@ def twin_divergence(
         deterministic: passed to ``predict``.
         backend: ``"auto"``, ``"compiled"`` (both trajectories stepped by one compiled call per sample) or
             ``"environment"`` (``set_state`` / ``step`` of the environment).
+        max_seconds: wall-clock budget [s] of all the counts together, counted after compilation; a run that
+            reaches it stops early with ``stop_reason = "max_seconds"``.
+        resolve: check the estimate at two substep counts (default); False: one run at the env's own count.
+        substeps: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
 
     Raises:
         ValueError: bad arguments (named), checked before the run.
         NonFiniteError: the simulation left the physical range or the separation became non-finite.
     """
-    from pneutele_gym.stability.closed_loop import BACKENDS, EnvMap, _private_copy_for
-    from pneutele_gym.stability.sampled_loop import LoopCopies, compiled_policy_code, fast_path_reason, single_action
+    from pneutele_gym.stability.closed_loop import EnvMap
 
-    wall0 = _time.perf_counter()
-    emap = EnvMap(env, policy, deterministic)
-    T = positive_time(t_final, "t_final")
-    ttr = nonnegative_time(t_transient, "t_transient")
-    if ttr >= T:
-        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
-    d0 = positive_time(perturbation, "perturbation")
-    if d0 >= 1.0:
-        raise ValueError(f"perturbation must be small compared with 1 (a fraction of state_scales()), got {d0!r}")
-    ren = positive_int(renorm_interval, "renorm_interval")
-    n_records = positive_int(n_records, "n_records", minimum=16)
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-        raise ValueError(f"seed must be an integer or None, got {seed!r}")
-    if isinstance(direction_seed, bool) or not isinstance(direction_seed, int | np.integer):
-        raise ValueError(f"direction_seed must be an integer, got {direction_seed!r}")
-    dt = emap.dt
-    n_tr = -(-int(round(ttr / dt)) // ren) * ren
-    n_acc = int(round(T / dt)) - n_tr
-    n_units = n_acc // ren
-    if n_units < 16:
-        raise ValueError(f"t_final - t_transient ({T - ttr} s) holds fewer than 16 renormalisations of "
-                         f"renorm_interval = {ren} samples")
-    if reset:
-        env.reset(seed=seed)
-    base = emap.base
-    s = np.asarray(base.get_state(), dtype=np.float64).copy()
-    n = s.size
-    scales = np.asarray(base.state_scales(), dtype=np.float64).reshape(-1)
-    v = np.random.default_rng(int(direction_seed)).standard_normal(n)
-    twin = s + d0 * scales * v / np.linalg.norm(v)
-    reason = fast_path_reason(base)
-    if backend == "compiled" and reason is not None:
-        raise ValueError(f"backend='compiled' cannot run this environment: {reason}; use backend='environment'")
-    use_compiled = reason is None and backend != "environment"
-    t_start = emap.time
-    k0 = int(round(t_start / dt))
-    names = getattr(base, "state_names", None)
+    opts = twin_options(t_final=t_final, t_transient=t_transient, perturbation=perturbation,
+                        renorm_interval=renorm_interval, seed=seed, reset=reset, direction_seed=direction_seed,
+                        n_records=n_records, deterministic=deterministic, backend=backend, max_seconds=max_seconds)
+    _twin_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # too short a horizon: refused now
+    if isinstance(resolve, bool) and not resolve:
+        return twin_once(env, policy, opts)
+    from pneutele_gym.stability.resolution import resolved_twin
 
-    if use_compiled:
-        from pneutele_gym.stability import loop_kernel as lk
-
-        c = LoopCopies(base, 1)
-        code = compiled_policy_code(policy)
-        phase = np.zeros(1, dtype=np.int64)
-        no_counts = np.zeros(3, dtype=np.int64)  # run_twin counts no kinks
-        S = c.S
-
-        def advance(k: int, n_samples: int, logs: FloatArray) -> None:
-            if code != lk.POLICY_GIVEN:
-                status, done, bad = lk.run_twin(code, k, n_samples, lk.TwinPair(s, twin, scales, d0, ren),
-                                                lk.Tally(phase, logs, no_counts), c.tan, c.batch)
-                if status != lk.STATUS_OK:
-                    raise NonFiniteError("state", (k + int(done)) * dt, s, names)
-                return
-            for i in range(n_samples):
-                S[0] = s
-                S[1] = twin
-                c.prepare(k + i, S)
-                c.A[0] = single_action(policy, c.OBS[0].copy(), deterministic)  # each as a rollout calls it
-                c.A[1] = single_action(policy, c.OBS[1].copy(), deterministic)
-                status, _ = c.step(k + i)
-                if status != lk.STATUS_OK:
-                    raise NonFiniteError("state", (k + i) * dt, s, names)
-                s[:] = c.OUT[0]
-                twin[:] = c.OUT[1]
-                phase[0] += 1
-                if phase[0] >= ren:
-                    phase[0] = 0
-                    if not lk.renormalize_twin(s, twin, scales, d0, logs):
-                        raise NonFiniteError("tangent", (k + i) * dt, s, names)
-    else:
-        from pneutele_gym.stability import loop_kernel as lk
-
-        max_steps = getattr(base, "max_steps", None)
-        if isinstance(max_steps, int | np.integer) and k0 + n_tr + n_acc > max_steps:
-            emap = EnvMap(_private_copy_for(base, k0 + n_tr + n_acc), policy, deterministic)
-        phase_e = [0]
-
-        def advance(k: int, n_samples: int, logs: FloatArray) -> None:
-            for i in range(n_samples):
-                t = (k + i) * dt
-                try:
-                    x1 = emap.step_from(twin, t, k + i)
-                    x0 = emap.step_from(s, t, k + i)
-                except FloatingPointError as exc:
-                    raise NonFiniteError("state", t, s, names) from exc
-                s[:] = x0
-                twin[:] = x1
-                phase_e[0] += 1
-                if phase_e[0] >= ren:
-                    phase_e[0] = 0
-                    if not lk.renormalize_twin(s, twin, scales, d0, logs):
-                        raise NonFiniteError("tangent", t, s, names)
-
-    junk = np.zeros(1)
-    advance(k0, n_tr, junk)
-    units_per_record = max(1, n_units // n_records)
-    logs_list: list[float] = []
-    times_list: list[float] = []
-    k = k0 + n_tr
-    done = 0
-    lost = 0
-    while done < n_units:
-        u = min(units_per_record, n_units - done)
-        logs = np.zeros(1)
-        advance(k, u * ren, logs)
-        k += u * ren
-        done += u
-        if logs[0] == -math.inf:
-            lost += 1
-        logs_list.append(float(logs[0]))
-        times_list.append(u * ren * dt)
-    chunk_logs = np.array(logs_list)[:, None]
-    chunk_times = np.array(times_list)
-    finite = np.isfinite(chunk_logs)
-    total = float(chunk_times.sum())
-    lam = float(np.sum(np.where(finite, chunk_logs, 0.0)) / total) if finite.all() else -math.inf
-    se_arr, _, _ = variogram_stderr(np.where(finite, chunk_logs, 0.0), chunk_times)
-    se = float(se_arr[0])
-    cum = np.cumsum(np.where(finite, chunk_logs, 0.0)[:, 0])
-    times = np.cumsum(chunk_times)
-    settings = {
-        "perturbation": d0,
-        "renorm_interval": ren,
-        "t_transient": n_tr * dt,
-        "t_start": t_start,
-        "t_final": k * dt,
-        "dt": dt, "seed": seed,
-        "direction_seed": int(direction_seed),
-        "backend": "compiled" if use_compiled else "environment",
-        "policy": type(policy).__name__,
-        "scenario": getattr(getattr(base, "scenario", None), "name", None),
-    }
-    return TwinResult(
-        exponent=lam,
-        stderr=se, ci95=np.array([lam - Z95 * se, lam + Z95 * se]),
-        horizon=total,
-        times=times, running=cum / times,
-        lost=lost, settings=settings,
-        wall_time=_time.perf_counter() - wall0,
-    )
+    return resolved_twin(env, policy, opts, substeps)

@@ -1,0 +1,222 @@
+"""Resolution-checked verdicts of the sampled loop: the same loop at two RK4 substep counts must agree.
+
+The 2 ms map of the pneumatic loop is integrated by RK4 with ``substeps`` substeps per period, and a long-horizon
+exponent of a chattering loop can depend on that count (docs/stability.md, "The integrator's resolution decides
+this loop's verdict": on paper-step under the paper's SMC, 3 substeps give -0.072 "exponentially stable", 4-6
+0.21-0.32 "chaotic", 12 to 60 zero within 0.035). So the evaluator does not take the environment's count: it
+rebuilds the loop on the same initial state at its own count ``n`` (:data:`RESOLVED_SUBSTEPS`, the smallest count
+of that study from which the exponent stays at zero within the verdict's resolution, and never fewer than the
+environment's parameters need), then at ``2 n`` over the same horizon, and calls the verdict decided only when
+both runs agree: the same verdict and overlapping 95 % intervals for every exponent. Otherwise it doubles the count
+again while the wall budget lasts, and if the budget ends first the verdict is ``"inconclusive"`` with
+``stop_reason = "resolution"``. Every count run is recorded in ``res.resolutions``.
+
+The first run at ``n`` takes the caller's stopping rule (sequential by default) with a third of the budget, since
+the refined runs cost about twice as much per sample; each refined run repeats the first run's horizon exactly
+(fixed horizon, one look).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time as _time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pneutele_gym.stability.result import STOP_RESOLUTION, VERDICT_INCONCLUSIVE, LyapunovResult
+
+if TYPE_CHECKING:
+    from pneutele_gym.stability.closed_loop import LoopOptions
+    from pneutele_gym.stability.twin import TwinOptions, TwinResult
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The evaluator's first substep count (docs/stability.md's substep study: from 12 substeps on the paper-step SMC
+#: loop's lambda_1 stays within 0.035 1/s of zero, below the verdict's default resolution of 0.05 1/s).
+RESOLVED_SUBSTEPS = 12
+#: Each refinement multiplies the count by this.
+REFINE_FACTOR = 2
+#: The finest count tried (the environment's own ceiling).
+MAX_RESOLVED_SUBSTEPS = 500
+#: Share of the wall budget given to the first count (each refined run costs about twice the previous one).
+FIRST_SHARE = 1.0 / 3.0
+
+
+def can_resolve(base: Any) -> bool:
+    """Whether ``base`` (an unwrapped environment) can be rebuilt at another substep count."""
+    from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv
+
+    return isinstance(base, PneumaticTeleopEnv)
+
+
+def starting_count(base: Any, substeps: int | None) -> int:
+    """The first count: ``substeps`` (default :data:`RESOLVED_SUBSTEPS`), raised to what the env's parameters need."""
+    if substeps is None:
+        start = RESOLVED_SUBSTEPS
+    else:
+        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
+        start = int(substeps)
+    need = int(base._choose_substeps(None))  # the default count raised to what the stiffness needs
+    return min(max(start, need), MAX_RESOLVED_SUBSTEPS)
+
+
+def loop_at_substeps(base: Any, n: int) -> Any:
+    """A copy of the reset, unwrapped environment ``base`` (same scenario realization, state, time and episode)
+    whose integrator takes ``n`` RK4 substeps per control period; ``base`` itself is not changed."""
+    from pneutele_gym.envs.kernel import new_buffers
+
+    work = copy.deepcopy(base)
+    old = work.buffers
+    buf = new_buffers(int(n))
+    for name in ("x", "ctl", "sig", "obs", "info", "dext"):
+        getattr(buf, name)[...] = getattr(old, name)
+    work.substeps = int(n)
+    work._model = work._model._replace(n_sub=int(n))
+    work._buf = buf
+    work._x, work._ctl, work._sig, work._obs = buf.x, buf.ctl, buf.sig, buf.obs
+    work._info_row, work._ext, work._dext = buf.info, buf.ext, buf.dext
+    work._stage_offsets = np.arange(2 * int(n) + 1) * (0.5 * work.dt / int(n))
+    work._bind_kernels()
+    work.refresh_signals()
+    return work
+
+
+def intervals_agree(a: LyapunovResult, b: LyapunovResult) -> bool:
+    """Same verdict and, for every exponent, overlapping 95 % intervals (two ``-inf`` exponents agree)."""
+    if a.verdict != b.verdict or a.exponents.shape != b.exponents.shape:
+        return False
+    for (lo_a, hi_a), (lo_b, hi_b), la, lb in zip(a.ci95, b.ci95, a.exponents, b.exponents, strict=True):
+        if not (math.isfinite(la) and math.isfinite(lb)):
+            if la != lb:
+                return False
+            continue
+        if not (lo_a <= hi_b and lo_b <= hi_a):
+            return False
+    return True
+
+
+def record(n: int, res: LyapunovResult) -> dict[str, Any]:
+    """What ``res.resolutions`` keeps of one count's run."""
+    return {"substeps": int(n), "exponents": res.exponents.tolist(), "ci95": res.ci95.tolist(),
+            "verdict": res.verdict, "stop_reason": res.stop_reason, "horizon": res.horizon,
+            "wall_time": res.wall_time}
+
+
+def _prepare(env: Any, reset: bool, seed: int | None) -> Any:
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    if reset:
+        env.reset(seed=seed)
+    elif getattr(base, "_real", None) is None:
+        raise ValueError("reset=False needs an environment that has been reset (call env.reset() first)")
+    return base
+
+
+def refine(first: tuple[int, Any], run_at: Callable[[int, float], Any], agree: Callable[[Any, Any], bool],
+           budget: float, start: float) -> tuple[list[tuple[int, Any]], bool]:
+    """Double the count from ``first`` = (count, result) until two successive counts agree, the finest count is
+    reached, or the budget (from ``start``) cannot pay for the next run; ``run_at(count, seconds_left)`` runs one
+    count. Returns every (count, result) and whether the last two agreed."""
+    runs = [first]
+    while True:
+        n_next = runs[-1][0] * REFINE_FACTOR
+        left = budget - (_time.perf_counter() - start)
+        # the refined run costs about REFINE_FACTOR times the last one: do not start one that cannot end
+        if n_next > MAX_RESOLVED_SUBSTEPS or left <= 0 or REFINE_FACTOR * runs[-1][1].wall_time > left:
+            return runs, False
+        runs.append((n_next, run_at(n_next, left)))
+        if agree(runs[-2][1], runs[-1][1]):
+            return runs, True
+
+
+def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | None) -> LyapunovResult:
+    """The resolution-checked run of :func:`~.closed_loop.closed_loop_spectrum` (see the module docstring)."""
+    from pneutele_gym.stability.closed_loop import spectrum_once
+
+    start = _time.perf_counter()
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    if not can_resolve(base):
+        res = spectrum_once(env, policy, opts)
+        return dataclasses.replace(res, settings=dict(res.settings, resolution_check=NOT_APPLICABLE))
+    n = starting_count(base, substeps)
+    base = _prepare(env, opts.reset, opts.seed)
+    first = spectrum_once(loop_at_substeps(base, n), policy,
+                          opts.replace(reset=False, max_seconds=opts.max_seconds * FIRST_SHARE))
+    # each refined run repeats the first run's horizon exactly, with one look
+    total = first.settings["t_final"] - first.settings["t_start"]
+
+    def run_at(count: int, left: float) -> LyapunovResult:
+        return spectrum_once(loop_at_substeps(base, count), policy, opts.replace(
+            reset=False, t_final=total, sequential=False, max_seconds=left, callback=None))
+
+    runs, agreed = refine((n, first), run_at, intervals_agree, opts.max_seconds, start)
+    return _combined(runs, agreed, _time.perf_counter() - start)
+
+
+NOT_APPLICABLE = "not applicable: the environment has no substep count to refine"
+
+
+def twin_intervals_agree(a: TwinResult, b: TwinResult) -> bool:
+    """Overlapping 95 % intervals (two ``-inf`` estimates agree)."""
+    if not (math.isfinite(a.exponent) and math.isfinite(b.exponent)):
+        return a.exponent == b.exponent
+    return bool(a.ci95[0] <= b.ci95[1] and b.ci95[0] <= a.ci95[1])
+
+
+def resolved_twin(env: Any, policy: Any, opts: TwinOptions, substeps: int | None) -> TwinResult:
+    """The resolution-checked run of :func:`~.twin.twin_divergence`: counts ``n``, ``2 n``, ... over the same
+    horizon until two successive estimates overlap or the budget ends (``stop_reason = "resolution"``)."""
+    from pneutele_gym.stability.twin import twin_once
+
+    start = _time.perf_counter()
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    if not can_resolve(base):
+        res = twin_once(env, policy, opts)
+        return dataclasses.replace(res, settings=dict(res.settings, resolution_check=NOT_APPLICABLE))
+    n = starting_count(base, substeps)
+    base = _prepare(env, opts.reset, opts.seed)
+    first = twin_once(loop_at_substeps(base, n), policy,
+                      opts.replace(reset=False, max_seconds=opts.max_seconds * FIRST_SHARE))
+    total = first.settings["t_final"] - first.settings["t_start"]
+
+    def run_at(count: int, left: float) -> TwinResult:
+        return twin_once(loop_at_substeps(base, count), policy,
+                         opts.replace(reset=False, t_final=total, max_seconds=left))
+
+    runs, agreed = refine((n, first), run_at, twin_intervals_agree, opts.max_seconds, start)
+    counts = [c for c, _ in runs]
+    last = runs[-1][1]
+    recs = tuple({"substeps": c, "exponent": r.exponent, "ci95": r.ci95.tolist(), "stop_reason": r.stop_reason,
+                  "horizon": r.horizon, "wall_time": r.wall_time} for c, r in runs)
+    check = (f"agreed at {counts[-2]} and {counts[-1]} substeps" if agreed else
+             f"not confirmed (counts run: {counts}): the budget ended before two counts agreed")
+    return dataclasses.replace(last, stop_reason=first.stop_reason if agreed else STOP_RESOLUTION, resolutions=recs,
+                               settings=dict(last.settings, substeps_run=counts, resolution_check=check),
+                               wall_time=_time.perf_counter() - start)
+
+
+def _combined(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float) -> LyapunovResult:
+    """The finest run's numbers, the verdict only if the last two counts agreed, and every count's record."""
+    n_last, last = runs[-1]
+    first = runs[0][1]
+    counts = [n for n, _ in runs]
+    settings = dict(last.settings, substeps_run=counts, resolution_check=(
+        f"agreed at {counts[-2]} and {counts[-1]} substeps" if agreed else
+        f"not confirmed (counts run: {counts})"))
+    if agreed:
+        return dataclasses.replace(last, stop_reason=first.stop_reason, settings=settings, wall_time=wall,
+                                   resolutions=tuple(record(n, r) for n, r in runs))
+    if len(runs) == 1:
+        why = (f"resolution not checked: the budget ended before {counts[0] * REFINE_FACTOR} substeps could repeat "
+               f"the run at {counts[0]}")
+    else:
+        why = (f"the verdict changes with the integrator's resolution: {runs[-2][1].verdict} at {counts[-2]} "
+               f"substeps, {last.verdict} at {counts[-1]} (or their intervals do not overlap); the budget ended "
+               "before a finer count could settle it")
+    return dataclasses.replace(last, verdict=VERDICT_INCONCLUSIVE, stop_reason=STOP_RESOLUTION, decision_reason=why,
+                               resolutions=tuple(record(n, r) for n, r in runs), settings=settings, wall_time=wall)
