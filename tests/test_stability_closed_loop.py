@@ -123,7 +123,9 @@ def test_real_env_leaves_the_nominal_trajectory_untouched(paper_env):
     from pneutele_gym.control import SMCPolicy
 
     policy = SMCPolicy.for_env(paper_env)
-    res = closed_loop_spectrum(paper_env, policy, t_final=0.4, n_records=20, seed=3)
+    # resolve=False: the single run at the env's own count steps the env itself (a resolution-checked run steps
+    # copies rebuilt at the evaluator's counts and leaves the env at its reset)
+    res = closed_loop_spectrum(paper_env, policy, t_final=0.4, n_records=20, seed=3, resolve=False)
     x_lyap = paper_env.unwrapped.get_state()
     paper_env.reset(seed=3)
     obs = paper_env.unwrapped.observe()
@@ -153,7 +155,7 @@ def test_result_records_the_integrators_substeps(make_env):
     from pneutele_gym.control import SMCPolicy
 
     env = make_env(scenario="paper-step", action_mode="direct", episode_seconds=1.0, substeps=7)
-    res = closed_loop_spectrum(env, SMCPolicy.for_env(env), t_final=0.2, n_records=10)
+    res = closed_loop_spectrum(env, SMCPolicy.for_env(env), t_final=0.2, n_records=10, resolve=False)
     assert res.settings["substeps"] == 7
     assert "substeps=7" in res.summary()
 

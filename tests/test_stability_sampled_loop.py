@@ -111,7 +111,8 @@ def test_directional_tangent_agrees_with_the_jacobian_tangent():
 
 def test_compiled_path_leaves_the_env_on_the_nominal_trajectory():
     env = make("direct")
-    res = closed_loop_spectrum(env, SMCPolicy("direct"), t_final=0.4, sequential=False, k=2, seed=3)
+    res = closed_loop_spectrum(env, SMCPolicy("direct"), t_final=0.4, sequential=False, k=2, seed=3,
+                               resolve=False)  # the single run at the env's own count steps the env itself
     x_lyap = env.unwrapped.get_state()
     env.reset(seed=3)
     obs = env.unwrapped.observe()

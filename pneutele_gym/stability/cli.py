@@ -51,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument("--max-seconds", type=float, default=60.0, help="wall-clock budget [s] (default 60)")
     cl.add_argument("--fixed-horizon", action="store_true",
                     help="run exactly --seconds and judge once (default: sequential, stop when decided)")
+    cl.add_argument("--no-resolve", action="store_true",
+                    help="a study tool: one run at the env's own substep count, without the resolution check "
+                         "(default: the verdict is checked at two substep counts, docs/stability.md)")
     cl.add_argument("--transient", type=float, default=0.0, help="simulated time skipped first [s]")
     cl.add_argument("--seed", type=int, default=0)
     cl.add_argument("--fd-step", type=float, default=None, help="FD step relative to state_scales()")
@@ -131,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 env, policy, t_final=args.seconds, t_transient=args.transient, k=args.k or None, seed=args.seed,
                 fd_step=CLOSED_LOOP_FD_STEP if args.fd_step is None else args.fd_step, fd_scheme=args.fd_scheme,
                 resolution=args.resolution, tol=args.tol, max_seconds=args.max_seconds,
-                sequential=not args.fixed_horizon, backend=args.backend)
+                sequential=not args.fixed_horizon, backend=args.backend, resolve=not args.no_resolve)
         except ValueError as exc:
             raise SystemExit(f"pneutele stability closed-loop: {exc}") from None
         _report(res, args, f"{args.scenario}, policy {args.policy} ({mode}): {res.verdict}")
@@ -142,15 +145,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             try:
                 tw = twin_divergence(env, policy, t_final=total, t_transient=ttr, seed=args.seed,
                                      perturbation=args.twin_perturbation, renorm_interval=args.twin_renorm,
-                                     backend=args.backend)
+                                     backend=args.backend, max_seconds=args.max_seconds,
+                                     resolve=not args.no_resolve)
             except ValueError as exc:
                 print(f"twin divergence: not run ({exc})")
             else:
+                from pneutele_gym.stability.resolution import reconcile_twin
+
                 print(tw.summary())
                 lo, hi = res.ci95[0]
-                agree = tw.ci95[0] <= hi and lo <= tw.ci95[1]
+                res = reconcile_twin(res, tw)
+                agree = res.settings["twin_agrees"]
                 print(f"lambda_1 (tangent) {res.exponents[0]:.4g} [{lo:.4g}, {hi:.4g}] vs twin {tw.exponent:.4g} "
                       f"[{tw.ci95[0]:.4g}, {tw.ci95[1]:.4g}]: intervals {'overlap' if agree else 'do NOT overlap'}")
+                print(f"verdict with the twin: {res.verdict}" + ("" if agree else f" ({res.decision_reason})"))
                 if args.json:
                     data = json.loads(Path(args.json).read_text())
                     data["twin"] = tw.to_dict()

@@ -220,3 +220,20 @@ def _combined(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float)
                "before a finer count could settle it")
     return dataclasses.replace(last, verdict=VERDICT_INCONCLUSIVE, stop_reason=STOP_RESOLUTION, decision_reason=why,
                                resolutions=tuple(record(n, r) for n, r in runs), settings=settings, wall_time=wall)
+
+
+def reconcile_twin(res: LyapunovResult, twin: TwinResult) -> LyapunovResult:
+    """The tangent result, ``"inconclusive"`` (saying so) when the twin's 95 % interval for lambda_1 and the
+    tangent's do not overlap: two independent estimates of one exponent that exclude each other decide nothing."""
+    lo, hi = (float(v) for v in res.ci95[0])
+    t_lo, t_hi = (float(v) for v in twin.ci95)
+    if not (math.isfinite(twin.exponent) and math.isfinite(float(res.exponents[0]))):
+        overlap = twin.exponent == float(res.exponents[0])
+    else:
+        overlap = t_lo <= hi and lo <= t_hi
+    settings = dict(res.settings, twin=[twin.exponent, t_lo, t_hi], twin_agrees=bool(overlap))
+    if overlap:
+        return dataclasses.replace(res, settings=settings)
+    why = (f"tangent and twin disagree: lambda_1 {float(res.exponents[0]):.4g} [{lo:.4g}, {hi:.4g}] (tangent) vs "
+           f"{twin.exponent:.4g} [{t_lo:.4g}, {t_hi:.4g}] (twin); the intervals do not overlap")
+    return dataclasses.replace(res, verdict=VERDICT_INCONCLUSIVE, decision_reason=why, settings=settings)

@@ -155,7 +155,6 @@ class _TwinStepper:
         from pneutele_gym.stability import loop_kernel as lk
         from pneutele_gym.stability.sampled_loop import LoopCopies, compiled_policy_code
 
-        self.lk = lk
         self.emap = emap
         self.policy = policy
         self.s, self.twin, self.scales = s, twin, scales
@@ -181,8 +180,9 @@ class _TwinStepper:
             pass
 
     def advance(self, units: int, logs: FloatArray) -> float:
-        if self.compiled and self.code != self.lk.POLICY_GIVEN:
-            lk = self.lk
+        from pneutele_gym.stability import loop_kernel as lk
+
+        if self.compiled and self.code != lk.POLICY_GIVEN:
             status, done, _ = lk.run_twin(self.code, self.k, units, lk.TwinPair(self.s, self.twin, self.scales,
                                           self.d0, self.ren), lk.Tally(self.phase, logs, np.zeros(3, np.int64)),
                                           self.c.tan, self.c.batch)
@@ -195,6 +195,7 @@ class _TwinStepper:
         return 0.0
 
     def _one(self, k: int, logs: FloatArray) -> None:
+        from pneutele_gym.stability import loop_kernel as lk
         from pneutele_gym.stability.sampled_loop import single_action
 
         t = k * self.dt
@@ -206,7 +207,7 @@ class _TwinStepper:
             c.A[0] = single_action(self.policy, c.OBS[0].copy(), self.det)
             c.A[1] = single_action(self.policy, c.OBS[1].copy(), self.det)
             status, _ = c.step(k)
-            if status != self.lk.STATUS_OK:
+            if status != lk.STATUS_OK:
                 raise NonFiniteError("state", t, self.s, self.names)
             x0, x1 = c.OUT[0], c.OUT[1]
         else:
@@ -220,7 +221,7 @@ class _TwinStepper:
         self.phase[0] += 1
         if self.phase[0] >= self.ren:
             self.phase[0] = 0
-            if not self.lk.renormalize_twin(self.s, self.twin, self.scales, self.d0, logs):
+            if not lk.renormalize_twin(self.s, self.twin, self.scales, self.d0, logs):
                 raise NonFiniteError("tangent", t, self.s, self.names)
 
     def end_chunk(self, logs: FloatArray) -> float:
