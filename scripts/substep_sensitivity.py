@@ -4,7 +4,8 @@
     .venv/bin/python scripts/substep_sensitivity.py --substeps 3 15 --seconds 300
 
 For each count: the compiled sampled-loop spectrum (paper-step scenario, direct mode, ``SMCPolicy``, 3 exponents,
-fixed horizon) with its verdict and the 95 % interval of the largest exponent. A chattering loop's long-horizon
+fixed horizon, ``resolve=False``: one run at each count) with its verdict and the 95 % interval of the largest
+exponent. A chattering loop's long-horizon
 exponent can depend on the integrator's resolution even where every count meets the open-loop accuracy criterion
 of docs/numerics.md: this prints how much.
 """
@@ -41,8 +42,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     for n in args.substeps:
         env = gym.make("PneumaticTeleop-v0", scenario="paper-step", action_mode="direct", substeps=n)
         t0 = time.perf_counter()
+        # resolve=False: the study is of the env's own count (the default rebuilds the loop at the evaluator's counts)
         res = closed_loop_spectrum(env, SMCPolicy.for_env(env), t_final=args.seconds, sequential=False, k=3,
-                                   max_seconds=float("inf"))
+                                   max_seconds=float("inf"), resolve=False)
         lo, hi = (float(v) for v in res.ci95[0])
         print(f"{n:>8}  {res.exponents[0]:>14.4f}  ({lo:>9.4f}, {hi:>9.4f})  {res.verdict} "
               f"({time.perf_counter() - t0:.1f} s)", flush=True)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import faulthandler
-import math
 import subprocess
 import sys
 import time
@@ -11,8 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
 from pneutele_gym.stability import iterated_map as imap
+from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
 from pneutele_gym.stability import resolution as rs
 from pneutele_gym.stability import systems as S
 
@@ -57,7 +56,8 @@ def test_flow_budget_holds_for_an_endless_horizon():
     res = lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 1e9, dt=0.01, jacobian=S.lorenz_jacobian,
                             sequential=False, max_seconds=1.0, max_steps=10**12)
     assert time.perf_counter() - t0 < 1.0 + res.settings.get("compile_s", 0.0) + 20.0
-    assert res.stop_reason == "max_seconds" and res.verdict == "inconclusive"
+    assert res.stop_reason == "max_seconds" and res.settings["t_final"] < 1e9
+    assert res.verdict in ("chaotic", "inconclusive")  # judged on what it computed (Lorenz: lambda_1 = 0.906)
 
 
 # --------------------------------------------------------------------------------------- budgets that hold
@@ -137,17 +137,22 @@ def test_resolve_false_is_the_single_run_at_the_envs_count():
     assert own.settings["substeps"] == 3
 
 
-def _map_result(rate: float):
-    """A 1-D linear map with exponent ``rate`` per step: a decided verdict ("unstable" or "exponentially stable")."""
-    return lyapunov_spectrum_map(lambda x: math.exp(rate) * x, [1e-3], 2000, jacobian=lambda x: np.array(
-        [[math.exp(rate)]]), sequential=False, backend="python", scale=[1.0])
+def _map_result(rate: float, seed: int = 0):
+    """A run whose exponent is ``rate`` [1/s] with an honest interval: 400 one-second records of log-stretch
+    ``rate`` plus independent noise of sd 0.4 (standard error ~0.02), judged at the default resolution."""
+    from pneutele_gym.stability.result import assemble_result
+
+    logs = rate + 0.4 * np.random.default_rng(seed).standard_normal((400, 1))
+    return assemble_result(chunk_logs=logs, chunk_times=np.ones(400), chunk_lognorm=np.zeros(400), trace_integral=0.0,
+                           n_state=1, kind="map", units="1/s", final_state=np.zeros(1), settings={}, wall_time=0.0,
+                           resolution=0.05)
 
 
 def test_counts_that_keep_disagreeing_end_inconclusive_naming_the_resolution():
-    """A synthetic loop whose verdict flips with every refinement (decided "chaotic"-like growth at one count,
-    decay at the next): the check never confirms, and the result says it is the resolution."""
+    """A synthetic loop whose verdict flips with every refinement ("chaotic" at one count, "exponentially stable" at
+    the next): the check never confirms, and the result says it is the resolution."""
     def run_at(n: int, left: float):
-        return _map_result(0.3 if (n // rs.RESOLVED_SUBSTEPS) % 3 == 1 else -0.3)
+        return _map_result(0.3 if (n // rs.RESOLVED_SUBSTEPS) % 3 == 1 else -0.3, seed=n)
 
     first = (rs.RESOLVED_SUBSTEPS, run_at(rs.RESOLVED_SUBSTEPS, 10.0))
     runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6, start=time.perf_counter())
@@ -159,7 +164,7 @@ def test_counts_that_keep_disagreeing_end_inconclusive_naming_the_resolution():
 
 def test_counts_that_agree_give_the_decided_verdict():
     def run_at(n: int, left: float):
-        return _map_result(-0.3 - 1.0 / n)  # converges with the count; every count "exponentially stable"
+        return _map_result(-0.3 - 0.1 / n, seed=n)  # converges with the count; every count "exponentially stable"
 
     first = (12, run_at(12, 10.0))
     runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6, start=time.perf_counter())

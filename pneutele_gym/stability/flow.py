@@ -179,7 +179,7 @@ def lyapunov_spectrum(
         "dt": grid.h, "t_final": stepper.t_now, "t_final_max": T, "t_transient": grid.n_qr_tr * grid.qr_time,
         "qr_interval": grid.qr_time, "n_steps": stepper.steps_done, "jacobian": stepper.jlabel,
         "backend": stepper.be, "integrator": "classical RK4, tangent by the same stages", "fd_scheme": fd_scheme,
-        "max_seconds": max_seconds,
+        "max_seconds": max_seconds, "compile_s": wall0 - start,
     }
     if stepper.tail is not None:
         settings.update(stepper.tail.info())

@@ -211,7 +211,7 @@ def lyapunov_spectrum_map(
     settings: dict[str, Any] = {
         "dt": period if dt is not None else None, "n_steps": stepper.it_now - ntr, "n_steps_max": ns,
         "n_transient": ntr, "qr_interval": qre, "jacobian": stepper.jlabel, "backend": stepper.be,
-        "max_seconds": max_seconds,
+        "max_seconds": max_seconds, "compile_s": wall0 - start,
     }
     return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
                   empty_message=f"max_steps = {opts.max_steps} leaves no iteration to accumulate after the transient")

@@ -9,7 +9,8 @@ of that study from which the exponent stays at zero within the verdict's resolut
 environment's parameters need), then at ``2 n`` over the same horizon, and calls the verdict decided only when
 both runs agree: the same verdict and overlapping 95 % intervals for every exponent. Otherwise it doubles the count
 again while the wall budget lasts, and if the budget ends first the verdict is ``"inconclusive"`` with
-``stop_reason = "resolution"``. Every count run is recorded in ``res.resolutions``.
+``stop_reason = "resolution"`` (a first count that itself ended undecided keeps its own stop reason: there was
+nothing to confirm). Every count run is recorded in ``res.resolutions``.
 
 The first run at ``n`` takes the caller's stopping rule (sequential by default) with a third of the budget, since
 the refined runs cost about twice as much per sample; each refined run repeats the first run's horizon exactly
@@ -210,6 +211,12 @@ def _combined(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float)
         f"not confirmed (counts run: {counts})"))
     if agreed:
         return dataclasses.replace(last, stop_reason=first.stop_reason, settings=settings, wall_time=wall,
+                                   resolutions=tuple(record(n, r) for n, r in runs))
+    if len(runs) == 1 and not first.decided:
+        # nothing to confirm: the first count itself ended undecided, on its own budget or horizon
+        why = (f"not decided at {counts[0]} substeps ({first.decision_reason}); the budget left could not pay for "
+               f"the run at {counts[0] * REFINE_FACTOR}")
+        return dataclasses.replace(last, decision_reason=why, settings=settings, wall_time=wall,
                                    resolutions=tuple(record(n, r) for n, r in runs))
     if len(runs) == 1:
         why = (f"resolution not checked: the budget ended before {counts[0] * REFINE_FACTOR} substeps could repeat "
