@@ -111,10 +111,10 @@ def test_rebuilt_loop_steps_like_an_env_made_at_that_count():
 
 
 def test_the_envs_own_count_does_not_decide_the_result():
-    """Envs made at 3, 4 and 6 substeps give one and the same resolution-checked run: the loop is rebuilt at the
+    """Envs made at 3, 4, 6 and 12 substeps give one and the same resolution-checked run: the loop is rebuilt at the
     evaluator's counts on the same initial state."""
     runs = [closed_loop_spectrum(paper(substeps=n), SMCPolicy("direct"), t_final=1.0, sequential=False, k=2)
-            for n in (3, 4, 6)]
+            for n in (3, 4, 6, 12)]
     for r in runs:
         assert [x["substeps"] for x in r.resolutions] == [rs.RESOLVED_SUBSTEPS, 2 * rs.RESOLVED_SUBSTEPS]
         assert r.settings["substeps"] == 2 * rs.RESOLVED_SUBSTEPS
@@ -157,7 +157,7 @@ def test_counts_that_keep_disagreeing_end_inconclusive_naming_the_resolution():
     first = (rs.RESOLVED_SUBSTEPS, run_at(rs.RESOLVED_SUBSTEPS, 10.0))
     runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6, start=time.perf_counter())
     assert not agreed and [n for n, _ in runs][-1] * rs.REFINE_FACTOR > rs.MAX_RESOLVED_SUBSTEPS
-    res = rs._combined(runs, agreed, 1.0)
+    res = rs.combine(runs, agreed, 1.0)
     assert res.verdict == "inconclusive" and res.stop_reason == "resolution"
     assert "resolution" in res.decision_reason and len(res.resolutions) == len(runs)
 
@@ -168,7 +168,7 @@ def test_counts_that_agree_give_the_decided_verdict():
 
     first = (12, run_at(12, 10.0))
     runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6, start=time.perf_counter())
-    res = rs._combined(runs, agreed, 1.0)
+    res = rs.combine(runs, agreed, 1.0)
     assert agreed and [n for n, _ in runs] == [12, 24]
     assert res.verdict == "exponentially stable" and res.stop_reason == first[1].stop_reason
 
@@ -179,7 +179,7 @@ def test_no_budget_for_the_refined_count_is_not_a_decision():
 
     first = (12, run_at(12, 10.0))
     runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=0.0, start=time.perf_counter())
-    res = rs._combined(runs, agreed, 1.0)
+    res = rs.combine(runs, agreed, 1.0)
     assert len(runs) == 1 and res.verdict == "inconclusive" and res.stop_reason == "resolution"
 
 

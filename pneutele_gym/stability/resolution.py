@@ -156,7 +156,7 @@ def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | 
             reset=False, t_final=total, sequential=False, max_seconds=left, callback=None))
 
     runs, agreed = refine((n, first), run_at, intervals_agree, opts.max_seconds, start)
-    return _combined(runs, agreed, _time.perf_counter() - start)
+    return combine(runs, agreed, _time.perf_counter() - start)
 
 
 NOT_APPLICABLE = "not applicable: the environment has no substep count to refine"
@@ -201,7 +201,7 @@ def resolved_twin(env: Any, policy: Any, opts: TwinOptions, substeps: int | None
                                wall_time=_time.perf_counter() - start)
 
 
-def _combined(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float) -> LyapunovResult:
+def combine(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float) -> LyapunovResult:
     """The finest run's numbers, the verdict only if the last two counts agreed, and every count's record."""
     n_last, last = runs[-1]
     first = runs[0][1]

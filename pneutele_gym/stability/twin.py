@@ -332,13 +332,13 @@ def twin_divergence(
         ValueError: bad arguments (named), checked before the run.
         NonFiniteError: the simulation left the physical range or the separation became non-finite.
     """
-    from pneutele_gym.stability.closed_loop import EnvMap
+    from pneutele_gym.stability.closed_loop import EnvMap, _flag
 
     opts = twin_options(t_final=t_final, t_transient=t_transient, perturbation=perturbation,
                         renorm_interval=renorm_interval, seed=seed, reset=reset, direction_seed=direction_seed,
                         n_records=n_records, deterministic=deterministic, backend=backend, max_seconds=max_seconds)
     _twin_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # too short a horizon: refused now
-    if isinstance(resolve, bool) and not resolve:
+    if not _flag(resolve, "resolve"):
         return twin_once(env, policy, opts)
     from pneutele_gym.stability.resolution import resolved_twin
 
