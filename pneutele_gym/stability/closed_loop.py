@@ -651,4 +651,4 @@ def closed_loop_spectrum(
         return spectrum_once(env, policy, opts)
     from pneutele_gym.stability.resolution import resolved_spectrum
 
-    return resolved_spectrum(env, policy, opts, substeps)
+    return resolved_spectrum(env, policy, opts, substeps, spectrum_once)

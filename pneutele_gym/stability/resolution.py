@@ -135,10 +135,10 @@ def refine(first: tuple[int, Any], run_at: Callable[[int, float], Any], agree: C
             return runs, True
 
 
-def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | None) -> LyapunovResult:
-    """The resolution-checked run of :func:`~.closed_loop.closed_loop_spectrum` (see the module docstring)."""
-    from pneutele_gym.stability.closed_loop import spectrum_once
-
+def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | None,
+                      spectrum_once: Callable[[Any, Any, LoopOptions], LyapunovResult]) -> LyapunovResult:
+    """The resolution-checked run of :func:`~.closed_loop.closed_loop_spectrum` (see the module docstring);
+    ``spectrum_once(env, policy, opts)`` is its single-count run."""
     start = _time.perf_counter()
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     if not can_resolve(base):
@@ -169,11 +169,11 @@ def twin_intervals_agree(a: TwinResult, b: TwinResult) -> bool:
     return bool(a.ci95[0] <= b.ci95[1] and b.ci95[0] <= a.ci95[1])
 
 
-def resolved_twin(env: Any, policy: Any, opts: TwinOptions, substeps: int | None) -> TwinResult:
+def resolved_twin(env: Any, policy: Any, opts: TwinOptions, substeps: int | None,
+                  twin_once: Callable[[Any, Any, TwinOptions], TwinResult]) -> TwinResult:
     """The resolution-checked run of :func:`~.twin.twin_divergence`: counts ``n``, ``2 n``, ... over the same
-    horizon until two successive estimates overlap or the budget ends (``stop_reason = "resolution"``)."""
-    from pneutele_gym.stability.twin import twin_once
-
+    horizon until two successive estimates overlap or the budget ends (``stop_reason = "resolution"``);
+    ``twin_once(env, policy, opts)`` is its single-count run."""
     start = _time.perf_counter()
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     if not can_resolve(base):

@@ -342,4 +342,4 @@ def twin_divergence(
         return twin_once(env, policy, opts)
     from pneutele_gym.stability.resolution import resolved_twin
 
-    return resolved_twin(env, policy, opts, substeps)
+    return resolved_twin(env, policy, opts, substeps, twin_once)
