@@ -175,14 +175,8 @@ def lyapunov_spectrum(
     except StepLimit:
         raise ValueError(f"the transient t_transient = {ttr} needs more than max_steps = {opts.max_steps} steps"
                          ) from None
-    settings: dict[str, Any] = {
-        "dt": grid.h, "t_final": stepper.t_now, "t_final_max": T, "t_transient": grid.n_qr_tr * grid.qr_time,
-        "qr_interval": grid.qr_time, "n_steps": stepper.steps_done, "jacobian": stepper.jlabel,
-        "backend": stepper.be, "integrator": "classical RK4, tangent by the same stages", "fd_scheme": fd_scheme,
-        "max_seconds": max_seconds, "compile_s": wall0 - start,
-    }
-    if stepper.tail is not None:
-        settings.update(stepper.tail.info())
+    settings = dict(stepper.settings(), t_final_max=T, fd_scheme=fd_scheme, max_seconds=max_seconds,
+                    compile_s=wall0 - start)
     return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
                   empty_message=f"max_steps = {opts.max_steps} leaves no step to accumulate after the transient")
 
@@ -336,3 +330,15 @@ class _FlowStepper:
 
     def lognorm(self) -> float:
         return log_norm(self.x, self.sc)
+
+    def settings(self) -> dict[str, Any]:
+        """What the result records of the grid, the Jacobian, the back end and the fixed-point tail."""
+        g = self.grid
+        out: dict[str, Any] = {
+            "dt": g.h, "t_final": self.t_now, "t_transient": g.n_qr_tr * g.qr_time, "qr_interval": g.qr_time,
+            "n_steps": self.steps_done, "jacobian": self.jlabel, "backend": self.be,
+            "integrator": "classical RK4, tangent by the same stages",
+        }
+        if self.tail is not None:
+            out.update(self.tail.info())
+        return out
