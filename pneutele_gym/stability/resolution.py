@@ -206,7 +206,8 @@ def combine(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float) -
     n_last, last = runs[-1]
     first = runs[0][1]
     counts = [n for n, _ in runs]
-    settings = dict(last.settings, substeps_run=counts, resolution_check=(
+    # the runs stepped rebuilt copies: the caller's environment stays where the reset (or the caller) left it
+    settings = dict(last.settings, substeps_run=counts, environment_left_at_final_state=False, resolution_check=(
         f"agreed at {counts[-2]} and {counts[-1]} substeps" if agreed else
         f"not confirmed (counts run: {counts})"))
     if agreed:
