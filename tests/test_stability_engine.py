@@ -155,7 +155,7 @@ def test_counts_that_keep_disagreeing_end_inconclusive_naming_the_resolution():
         return _map_result(0.3 if (n // rs.RESOLVED_SUBSTEPS) % 3 == 1 else -0.3, seed=n)
 
     first = (rs.RESOLVED_SUBSTEPS, run_at(rs.RESOLVED_SUBSTEPS, 10.0))
-    runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6, start=time.perf_counter())
+    runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6)
     assert not agreed and [n for n, _ in runs][-1] * rs.REFINE_FACTOR > rs.MAX_RESOLVED_SUBSTEPS
     res = rs.combine(runs, agreed, 1.0)
     assert res.verdict == "inconclusive" and res.stop_reason == "resolution"
@@ -167,7 +167,7 @@ def test_counts_that_agree_give_the_decided_verdict():
         return _map_result(-0.3 - 0.1 / n, seed=n)  # converges with the count; every count "exponentially stable"
 
     first = (12, run_at(12, 10.0))
-    runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6, start=time.perf_counter())
+    runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=1e6)
     res = rs.combine(runs, agreed, 1.0)
     assert agreed and [n for n, _ in runs] == [12, 24]
     assert res.verdict == "exponentially stable" and res.stop_reason == first[1].stop_reason
@@ -178,7 +178,7 @@ def test_no_budget_for_the_refined_count_is_not_a_decision():
         return _map_result(-0.3)
 
     first = (12, run_at(12, 10.0))
-    runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=0.0, start=time.perf_counter())
+    runs, agreed = rs.refine(first, run_at, rs.intervals_agree, budget=0.0)
     res = rs.combine(runs, agreed, 1.0)
     assert len(runs) == 1 and res.verdict == "inconclusive" and res.stop_reason == "resolution"
 

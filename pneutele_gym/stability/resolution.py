@@ -119,20 +119,26 @@ def _prepare(env: Any, reset: bool, seed: int | None) -> Any:
 
 
 def refine(first: tuple[int, Any], run_at: Callable[[int, float], Any], agree: Callable[[Any, Any], bool],
-           budget: float, start: float) -> tuple[list[tuple[int, Any]], bool]:
+           budget: float) -> tuple[list[tuple[int, Any]], bool]:
     """Double the count from ``first`` = (count, result) until two successive counts agree, the finest count is
-    reached, or the budget (from ``start``) cannot pay for the next run; ``run_at(count, seconds_left)`` runs one
+    reached, or what is left of ``budget`` (wall seconds of computation, compilation excluded) cannot pay for the
+    next run; ``run_at(count, seconds_left)`` runs one
     count. Returns every (count, result) and whether the last two agreed."""
     runs = [first]
     while True:
         n_next = runs[-1][0] * REFINE_FACTOR
-        left = budget - (_time.perf_counter() - start)
+        # the budget counts computation, not compilation (each run records its own as settings["compile_s"])
+        left = budget - sum(_compute_seconds(r) for _, r in runs)
         # the refined run costs about REFINE_FACTOR times the last one: do not start one that cannot end
-        if n_next > MAX_RESOLVED_SUBSTEPS or left <= 0 or REFINE_FACTOR * runs[-1][1].wall_time > left:
+        if n_next > MAX_RESOLVED_SUBSTEPS or left <= 0 or REFINE_FACTOR * _compute_seconds(runs[-1][1]) > left:
             return runs, False
         runs.append((n_next, run_at(n_next, left)))
         if agree(runs[-2][1], runs[-1][1]):
             return runs, True
+
+
+def _compute_seconds(res: Any) -> float:
+    return max(0.0, float(res.wall_time) - float(res.settings.get("compile_s", 0.0)))
 
 
 def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | None,
@@ -155,7 +161,7 @@ def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | 
         return spectrum_once(loop_at_substeps(base, count), policy, opts.replace(
             reset=False, t_final=total, sequential=False, max_seconds=left, callback=None))
 
-    runs, agreed = refine((n, first), run_at, intervals_agree, opts.max_seconds, start)
+    runs, agreed = refine((n, first), run_at, intervals_agree, opts.max_seconds)
     return combine(runs, agreed, _time.perf_counter() - start)
 
 
@@ -189,7 +195,7 @@ def resolved_twin(env: Any, policy: Any, opts: TwinOptions, substeps: int | None
         return twin_once(loop_at_substeps(base, count), policy,
                          opts.replace(reset=False, t_final=total, max_seconds=left))
 
-    runs, agreed = refine((n, first), run_at, twin_intervals_agree, opts.max_seconds, start)
+    runs, agreed = refine((n, first), run_at, twin_intervals_agree, opts.max_seconds)
     counts = [c for c, _ in runs]
     last = runs[-1][1]
     recs = tuple({"substeps": c, "exponent": r.exponent, "ci95": r.ci95.tolist(), "stop_reason": r.stop_reason,
