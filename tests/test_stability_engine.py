@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import faulthandler
+import math
 import subprocess
 import sys
 import time
@@ -196,6 +197,8 @@ def test_twin_and_tangent_that_exclude_each_other_are_inconclusive():
     out = rs.reconcile_twin(res, twin(0.5, 0.01))
     assert out.verdict == "inconclusive" and "disagree" in out.decision_reason
     assert out.settings["twin_agrees"] is False
+    nan = rs.reconcile_twin(res, twin(0.5, math.nan))  # a twin without an interval is not a disagreement
+    assert nan.verdict == "exponentially stable" and nan.settings["twin_agrees"] is None
 
 
 def test_twin_is_resolution_checked_by_default():

@@ -157,8 +157,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 res = reconcile_twin(res, tw)
                 agree = res.settings["twin_agrees"]
                 print(f"lambda_1 (tangent) {res.exponents[0]:.4g} [{lo:.4g}, {hi:.4g}] vs twin {tw.exponent:.4g} "
-                      f"[{tw.ci95[0]:.4g}, {tw.ci95[1]:.4g}]: intervals {'overlap' if agree else 'do NOT overlap'}")
-                print(f"verdict with the twin: {res.verdict}" + ("" if agree else f" ({res.decision_reason})"))
+                      f"[{tw.ci95[0]:.4g}, {tw.ci95[1]:.4g}]: intervals "
+                      + {True: "overlap", False: "do NOT overlap", None: "cannot be compared (no interval)"}[agree])
+                print(f"verdict with the twin: {res.verdict}" + (f" ({res.decision_reason})" if agree is False else ""))
                 if args.json:
                     data = json.loads(Path(args.json).read_text())
                     data["twin"] = tw.to_dict()

@@ -238,15 +238,19 @@ def combine(runs: list[tuple[int, LyapunovResult]], agreed: bool, wall: float) -
 
 def reconcile_twin(res: LyapunovResult, twin: TwinResult) -> LyapunovResult:
     """The tangent result, ``"inconclusive"`` (saying so) when the twin's 95 % interval for lambda_1 and the
-    tangent's do not overlap: two independent estimates of one exponent that exclude each other decide nothing."""
+    tangent's do not overlap: two independent estimates of one exponent that exclude each other decide nothing.
+    ``settings["twin_agrees"]`` is True, False, or None when either has no interval (nothing to compare)."""
     lo, hi = (float(v) for v in res.ci95[0])
     t_lo, t_hi = (float(v) for v in twin.ci95)
+    overlap: bool | None
     if not (math.isfinite(twin.exponent) and math.isfinite(float(res.exponents[0]))):
         overlap = twin.exponent == float(res.exponents[0])
+    elif any(math.isnan(v) for v in (lo, hi, t_lo, t_hi)):
+        overlap = None  # one of them has no interval (too few records): nothing to compare
     else:
         overlap = t_lo <= hi and lo <= t_hi
-    settings = dict(res.settings, twin=[twin.exponent, t_lo, t_hi], twin_agrees=bool(overlap))
-    if overlap:
+    settings = dict(res.settings, twin=[twin.exponent, t_lo, t_hi], twin_agrees=overlap)
+    if overlap is None or overlap:
         return dataclasses.replace(res, settings=settings)
     why = (f"tangent and twin disagree: lambda_1 {float(res.exponents[0]):.4g} [{lo:.4g}, {hi:.4g}] (tangent) vs "
            f"{twin.exponent:.4g} [{t_lo:.4g}, {t_hi:.4g}] (twin); the intervals do not overlap")
