@@ -213,7 +213,7 @@ class TangentRunner:
     def warm(self) -> None:
         """Compile (or load from numba's cache) the kernels a run calls, on a throwaway copy: nothing of this runner
         moves, so a wall budget started after it excludes compilation."""
-        trial = copy.deepcopy(self)
+        trial = copy.deepcopy(self, {id(self.policy): self.policy})  # the policy is shared, never copied
         logs = np.zeros(self.kk)
         try:
             trial.run(1, logs)

@@ -173,7 +173,7 @@ class _TwinStepper:
 
     def warm(self) -> None:
         """Compile (or load) the kernels on a throwaway copy, so a wall budget started after it excludes that."""
-        trial = copy.deepcopy(self)
+        trial = copy.deepcopy(self, {id(self.policy): self.policy})  # the policy is shared, never copied
         try:
             trial.advance(trial.ren, np.zeros(1))
         except (FloatingPointError, ValueError):
