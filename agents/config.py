@@ -40,6 +40,7 @@ nothing read from a file is ever evaluated.
 from __future__ import annotations
 
 import copy
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,12 +56,27 @@ _OURS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "policy_k
 DEFAULT_BASE = "paper-smc"
 
 
-class LinearSchedule:
-    """rl-zoo3's ``lin_<x>``: a value that falls linearly from ``initial`` to 0 over training.
+def linear_schedule(initial: float) -> Any:
+    """rl-zoo3's ``lin_<x>``: a value that falls linearly from ``initial`` to 0 over training, as stable-baselines3's
+    own schedule object (``stable_baselines3.common.utils.LinearSchedule(initial, 0, 1)``, or ``get_linear_fn``
+    on SB3 releases before that class), so that a saved model (which pickles its schedules) loads wherever SB3 is
+    installed, without this repository on ``sys.path``.
 
     SB3 calls schedules with ``progress_remaining``, 1 at the start of training and 0 at the end; with
     ``reset_num_timesteps=False`` (resuming) the progress continues from where the checkpoint stopped.
     """
+    try:
+        from stable_baselines3.common.utils import LinearSchedule as SB3LinearSchedule
+    except ImportError:  # SB3 < 2.6: the function form (its closure pickles by value, as SB3's own code)
+        from stable_baselines3.common.utils import get_linear_fn
+
+        return get_linear_fn(float(initial), 0.0, 1.0)
+    return SB3LinearSchedule(float(initial), 0.0, 1.0)
+
+
+class LinearSchedule:
+    """The schedule of checkpoints written before :func:`linear_schedule` (kept so that ``--resume`` still
+    unpickles them; new runs never pickle it: a model holding it loads only where ``agents`` is importable)."""
 
     def __init__(self, initial: float) -> None:
         self.initial = float(initial)
@@ -204,6 +220,9 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
     noise_type = entry.get("noise_type")
     if noise_type not in (None, "normal", "ornstein-uhlenbeck"):
         raise ValueError(f"noise_type must be 'normal' or 'ornstein-uhlenbeck', got {noise_type!r}")
+    policy_kwargs = dict(entry.get("policy_kwargs") or {})
+    if "net_arch" in policy_kwargs:
+        check_net_arch(policy_kwargs["net_arch"])
     algo_kwargs = {k: _schedule(v) for k, v in entry.items() if k not in _OURS}
     return RunConfig(
         algo=algo,
@@ -213,7 +232,7 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
         n_envs=n_envs,
         normalize=normalize,
         env_kwargs=env_kwargs,
-        policy_kwargs=dict(entry.get("policy_kwargs") or {}),
+        policy_kwargs=policy_kwargs,
         zero_init=bool(entry.get("zero_init", False)),
         noise_type=noise_type,
         noise_std=float(entry.get("noise_std", 0.1)),
@@ -225,9 +244,34 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
     )
 
 
+def check_net_arch(net_arch: Any) -> None:
+    """``policy_kwargs.net_arch``: a list of layer widths (integers >= 1), or a mapping of such lists (``pi``,
+    ``vf``, ``qf``); anything else raises ``ValueError`` naming it (torch would fail later, or build nothing)."""
+
+    def widths(value: Any, where: str) -> None:
+        if not isinstance(value, list) or not all(isinstance(w, int) and not isinstance(w, bool) and w >= 1
+                                                  for w in value):
+            raise ValueError(f"policy_kwargs.{where} must be a list of layer widths (integers >= 1), got {value!r}")
+
+    if isinstance(net_arch, dict):
+        unknown = set(net_arch) - {"pi", "vf", "qf"}
+        if unknown:
+            raise ValueError(f"policy_kwargs.net_arch: unknown key(s) {sorted(unknown)}; known: pi, vf, qf")
+        for k, v in net_arch.items():
+            widths(v, f"net_arch.{k}")
+    else:
+        widths(net_arch, "net_arch")
+
+
 def _schedule(value: Any) -> Any:
     if isinstance(value, str) and value.startswith("lin_"):
-        return LinearSchedule(float(value[4:]))
+        try:
+            initial = float(value[4:])
+        except ValueError:
+            raise ValueError(f"a linear schedule is lin_<number>, got {value!r}") from None
+        if not math.isfinite(initial):
+            raise ValueError(f"a linear schedule starts at a finite number, got {value!r}")
+        return linear_schedule(initial)
     return value
 
 

@@ -15,6 +15,7 @@ every training seed. ``--smc`` adds the SMC reference on the same episodes for c
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
@@ -68,8 +69,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-seconds", type=float, default=10.0)
     parser.add_argument("--smc", action="store_true", help="also run the SMC reference on the same episodes")
     args = parser.parse_args(argv)
+    from pneutele_gym.envs.teleop_env import EPISODE_SECONDS_MAX
+    from pneutele_gym.scenarios import PRESETS
+
     if args.episodes < 1:
-        parser.error("--episodes must be >= 1")
+        parser.error(f"argument --episodes: must be >= 1, got {args.episodes}")
+    if args.seed < 0:
+        parser.error(f"argument --seed: must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.episode_seconds) and 0.0 < args.episode_seconds <= EPISODE_SECONDS_MAX):
+        parser.error(f"argument --episode-seconds: must be a finite number in (0, {EPISODE_SECONDS_MAX:g}] s, "
+                     f"got {args.episode_seconds!r}")
+    if args.scenario not in PRESETS:
+        parser.error(f"argument --scenario: unknown scenario {args.scenario!r}; known: {', '.join(sorted(PRESETS))}")
 
     import torch
 

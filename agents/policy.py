@@ -45,11 +45,17 @@ __all__ = ["ALGO_CLASSES", "CONFIG_FILE", "MODEL_FILE", "NORMALIZATION_FILE", "V
            "LearnedPolicy", "LoadedPolicy", "is_run", "load_vecnormalize", "read_run_config"]
 
 
-def load_vecnormalize(path: str | Path) -> VecNormalize:
+def load_vecnormalize(path: str | Path, trusted: bool = False) -> VecNormalize:
     """``VecNormalize`` statistics saved with ``VecNormalize.save``, frozen (no updates, rewards untouched).
 
-    This unpickles the file, which runs any code a crafted file holds: only for checkpoints of your own runs.
+    This unpickles the file, which runs any code a crafted file holds: it needs ``trusted=True``, for checkpoints
+    of your own runs (a run's safe statistics are ``normalization.json``, read by
+    :func:`pneutele_gym.policies.read_normalization`).
     """
+    if not trusted:
+        raise PermissionError(f"loading {path} unpickles it, which runs any code a crafted file holds: pass "
+                              "trusted=True for your own checkpoints (the safe statistics of a run are its "
+                              "normalization.json, pneutele_gym.policies.read_normalization)")
     with Path(path).open("rb") as fh:
         vn = pickle.load(fh)
     if not isinstance(vn, VecNormalize):

@@ -74,7 +74,15 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from agents.callbacks import DEFAULT_MAX_SECONDS, DEFAULT_SCENARIO, DEFAULT_T_FINAL, LyapunovCallback
-from agents.config import ALGOS, RunConfig, build_policy_kwargs, load_config, parse_override, resolve
+from agents.config import (
+    ALGOS,
+    DEFAULT_BASE,
+    RunConfig,
+    build_policy_kwargs,
+    load_config,
+    parse_override,
+    resolve,
+)
 from agents.envs import (
     TRAIN_SEED_STRIDE,
     VALIDATION_SEED_BASE,
@@ -205,8 +213,29 @@ class ValidationCallback(BaseCallback):
             self._evaluate()
 
 
-def run_directory(log_folder: Path, cfg: RunConfig, seed: int) -> Path:
-    return log_folder / cfg.algo / f"{cfg.scenario}-{cfg.action_mode}" / f"seed{seed}"
+def run_directory(log_folder: Path, cfg: RunConfig, seed: int, init_from: Path | None = None) -> Path:
+    """The default run folder: ``<log_folder>/<algo>/<scenario>-<mode>[-<base>][-finetuned]/seed<seed>``.
+
+    The base is named unless it is the paper's SMC (``mixed-residual-tuned-smc``), and a run started with
+    ``--init-from`` is marked ``-finetuned``: runs of different problems never share a folder.
+    """
+    name = f"{cfg.scenario}-{cfg.action_mode}"
+    if cfg.action_mode == "residual" and cfg.base != DEFAULT_BASE:
+        name += f"-{cfg.base}"
+    if init_from is not None:
+        name += "-finetuned"
+    return log_folder / cfg.algo / name / f"seed{seed}"
+
+
+def free_run_directory(folder: Path) -> Path:
+    """``folder`` if it holds no run, else the first of ``folder-2``, ``folder-3``, ... that holds none (as
+    rl-zoo3 numbers its experiments): a new run in the default layout never stops at, or replaces, an old one."""
+    if not existing_run_files(folder):
+        return folder
+    k = 2
+    while existing_run_files(folder.with_name(f"{folder.name}-{k}")):
+        k += 1
+    return folder.with_name(f"{folder.name}-{k}")
 
 
 def _has_tensorboard() -> bool:
@@ -324,6 +353,7 @@ def train(
     lyapunov_every: int = 0,
     lyapunov_kwargs: dict[str, Any] | None = None,
     init_from: Path | None = None,
+    trusted: bool = False,
 ) -> Path:
     """Train (or resume) one run of ``cfg`` with ``seed``; returns its run directory.
 
@@ -333,19 +363,30 @@ def train(
     ``lyapunov_every`` > 0 the stability evaluation of :class:`agents.callbacks.LyapunovCallback` (its options in
     ``lyapunov_kwargs``: ``scenario``, ``t_final``, ``max_seconds``, ...). ``init_from`` (a fresh run only) starts
     the model from a run folder's safe files instead of a fresh initialization (:func:`init_from_run`).
+    Without ``run_dir`` the run goes to :func:`run_directory`'s folder, or, if that holds a run already (and not
+    ``overwrite``), to the next free ``seed<k>-2``, ``seed<k>-3``, ... (:func:`free_run_directory`).
+
+    ``resume`` unpickles the checkpoint's files (SB3's zip, the VecNormalize pickle, the replay buffer), which runs
+    any code a crafted file holds: it needs ``trusted=True``, the caller's statement that the files are its own.
     """
     if save_every <= 0:
         raise ValueError(f"save_every must be > 0 environment steps, got {save_every!r}")
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed!r}")
     resume_count = 0
+    if resume is not None and not trusted:
+        raise PermissionError(f"resuming unpickles {resume} and its VecNormalize statistics, which runs any code a "
+                              "crafted file holds: pass trusted=True (--trusted) for checkpoints of your own runs")
     if resume is not None:
         resume = Path(resume)
         run_dir, vec_path, buffer_path = _checkpoint_files(resume)
         previous = read_run_config(run_dir)
         resume_count = int(previous.get("resume_count", 0)) + 1
     else:
-        run_dir = run_dir or run_directory(log_folder, cfg, seed)
+        if run_dir is None:  # the default layout: a fresh folder unless overwrite (then the layout's own)
+            run_dir = run_directory(log_folder, cfg, seed, init_from)
+            if not overwrite:
+                run_dir = free_run_directory(run_dir)
         found = existing_run_files(run_dir)
         if found and not overwrite:
             raise ExistingRunError(f"{run_dir} already holds a run ({', '.join(found)}); pass --overwrite to replace "
@@ -403,7 +444,12 @@ def train(
     completed = False
     try:
         if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=callback, tb_log_name=cfg.algo,
+            steps = whole_collections(cfg, remaining)
+            if steps != remaining:
+                print(f"note: {remaining} steps round up to whole collections of {collection_size(cfg)} samples "
+                      f"({cfg.n_envs} copies x {collection_size(cfg) // cfg.n_envs} steps): this run trains "
+                      f"{steps} steps, and the progress bar counts to that", file=sys.stderr)
+            model.learn(total_timesteps=steps, callback=callback, tb_log_name=cfg.algo,
                         reset_num_timesteps=resume is None and start_steps == 0, progress_bar=progress_bar)
         completed = True
     finally:  # an interrupted segment is timed too (resume it from its last checkpoint)
@@ -421,6 +467,23 @@ def train(
     _save_checkpoint(run_dir / CHECKPOINT_DIR, cfg.algo, model, venv)  # SB3's pickles, for --resume only
     venv.close()
     return run_dir
+
+
+def collection_size(cfg: RunConfig) -> int:
+    """Environment steps one collection adds: a PPO rollout (``n_envs x n_steps``), one step of every copy for
+    SAC/TD3 (``n_envs x train_freq`` when ``train_freq`` counts steps)."""
+    if cfg.algo == "ppo":
+        return cfg.n_envs * int(cfg.algo_kwargs.get("n_steps", 2048))
+    freq = cfg.algo_kwargs.get("train_freq", 1)
+    return cfg.n_envs * (int(freq) if isinstance(freq, int) else 1)
+
+
+def whole_collections(cfg: RunConfig, steps: int) -> int:
+    """``steps`` rounded up to whole collections: what SB3 trains for a budget of ``steps`` (it stops only
+    after a whole rollout), given to ``learn`` as such so that its progress bar ends where training ends and a
+    linear schedule reaches 0 at the last update instead of going past it (negative learning rates)."""
+    per = collection_size(cfg)
+    return -(-int(steps) // per) * per
 
 
 def _save_checkpoint(folder: Path, algo: str, model: BaseAlgorithm, venv: VecEnv) -> None:
@@ -511,8 +574,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--run-dir", type=Path, default=None, help="write here instead of the default layout")
     parser.add_argument("--overwrite", action="store_true", help="replace a previous run in the run folder")
     parser.add_argument("--resume", type=Path, default=None, metavar="CHECKPOINT",
-                        help="continue the run of this checkpoint (.zip; SB3 pickles: only your own runs); "
+                        help="continue the run of this checkpoint (.zip; SB3 pickles: needs --trusted); "
                         "settings come from its config.yml (--hyperparams n_timesteps=N extends the budget)")
+    parser.add_argument("--trusted", action="store_true",
+                        help="--resume unpickles the checkpoint (zip, VecNormalize .pkl, replay buffer), which runs "
+                        "any code a crafted file holds: say so for checkpoints of your own runs")
     parser.add_argument("--init-from", type=Path, default=None, metavar="RUN_DIR",
                         help="fine-tune: start a fresh run from this run folder's policy.pt and normalization.json "
                         "(same algorithm and network; optimizer and reward statistics start afresh)")
@@ -574,6 +640,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume is not None:
         if not args.resume.exists():
             parser.error(f"--resume: no checkpoint at {args.resume}")
+        if not args.trusted:
+            parser.error(f"--resume unpickles {args.resume} and its VecNormalize statistics (SB3's own files), which "
+                         "runs any code a crafted file holds: add --trusted if these are checkpoints of your own "
+                         "runs (evaluating a run needs no pickle: python -m agents.evaluate --model RUN_DIR)")
         run_dir, _, _ = _checkpoint_files(args.resume)
         cfg = config_from_run(run_dir)
         ignored = [f"--{name.replace('_', '-')}" for name in ("algo", "scenario", "action_mode", "base", "seed")
@@ -590,7 +660,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg.n_timesteps = budget
             cfg.raw["n_timesteps"] = budget
         seed = int(read_run_config(run_dir)["seed"])
-        out = train(cfg, seed, resume=args.resume, **common)  # type: ignore[arg-type]
+        out = train(cfg, seed, resume=args.resume, trusted=True, **common)  # type: ignore[arg-type]
         _report(out)
         return 0
     if args.base is not None:
@@ -603,14 +673,20 @@ def main(argv: list[str] | None = None) -> int:
     seeds = args.seed if args.seed is not None else [0]
     if args.run_dir is not None and len(seeds) > 1:
         parser.error("--run-dir takes a single --seed")
-    for seed in seeds:  # refuse before training anything
-        run_dir = args.run_dir or run_directory(args.log_folder, cfg, seed)
-        found = existing_run_files(run_dir)
+    if args.run_dir is not None:  # a folder the user named: refused before training anything if it holds a run
+        found = existing_run_files(args.run_dir)
         if found and not args.overwrite:
-            parser.error(f"{run_dir} already holds a run ({', '.join(found)}); pass --overwrite to replace it or "
-                         "--resume CHECKPOINT to continue it")
+            parser.error(f"{args.run_dir} already holds a run ({', '.join(found)}); pass --overwrite to replace it, "
+                         "--resume CHECKPOINT --trusted to continue it, or another --run-dir")
     for seed in seeds:
-        out = train(cfg, seed, log_folder=args.log_folder, run_dir=args.run_dir, overwrite=args.overwrite,
+        default = run_directory(args.log_folder, cfg, seed, args.init_from)
+        run_dir = args.run_dir
+        if run_dir is None and not args.overwrite:
+            run_dir = free_run_directory(default)
+            if run_dir != default:
+                print(f"note: {default} holds a run; this one goes to {run_dir} (--overwrite replaces that run "
+                      "instead)", file=sys.stderr)
+        out = train(cfg, seed, log_folder=args.log_folder, run_dir=run_dir, overwrite=args.overwrite,
                     init_from=args.init_from, **common)  # type: ignore[arg-type]
         _report(out)
     return 0

@@ -217,9 +217,10 @@ def run(
                     rows.append(row)
                     if k == 0 and bp.name not in traces[bs.name]:
                         traces[bs.name][bp.name] = trace
+                    le = (f"LE {row[LYAP]:.3g} 1/s" if math.isfinite(row[LYAP])
+                          else f"LE {row['verdict']}" if row["verdict"] else "LE not computed")
                     log(f"{bs.name:>18} {bp.name:>13} {label:>12} seed {seed}: rms {row['rms_error']:.3f} mm, "
-                        f"chattering {row['chattering']:.0f} V/s, LE {row[LYAP]:.3g} 1/s "
-                        f"({time.perf_counter() - t0:.1f} s)")
+                        f"chattering {row['chattering']:.0f} V/s, {le} ({time.perf_counter() - t0:.1f} s)")
             env.close()
     return rows, traces
 

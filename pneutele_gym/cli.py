@@ -7,16 +7,17 @@
 
 Output paths (``--out``): a file name with an image extension (.png, .pdf, .svg, .jpg) is written as given; a
 name without an extension gets ``.png``; an existing directory, or a name ending in ``/``, receives the
-default file name inside it. Missing parent directories are created, and the path is checked before anything
-is computed. ``pneutele map`` writes its CSV next to the image, with the same name and ``.csv``. Every bad
-value is a usage error that names its flag (exit status 2).
+default file name inside it. Missing parent directories are created, and the path is checked (the file is
+tried for writing) before anything is computed. ``pneutele map`` writes its CSV and JSON next to the image, with
+the same name and ``.csv`` / ``.json``; a grid point that fails is recorded as failed with its reason in all
+three (and in the printed table), and the other points keep their results (exit status 1 only if every point
+failed). Every bad value is a usage error that names its flag (exit status 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+from pneutele_gym.outputs import IMAGE_SUFFIXES
 
 
 def run_episode(env_kwargs: dict[str, Any], policy: Any, seed: int) -> dict[str, np.ndarray]:
@@ -106,30 +107,21 @@ def plot_episode(s: dict[str, np.ndarray], path: str, title: str) -> None:
 
 def resolve_out(out: str, default_name: str) -> Path:
     """The file that ``--out out`` names (see the module docstring); raises ``ValueError`` saying why not."""
-    if not out or not out.strip():
-        raise ValueError("must name a file or a directory, got ''")
-    path = Path(out)
-    if out.endswith(("/", os.sep)) or path.is_dir():
-        path = path / default_name
-    elif path.suffix == "":
-        path = path.with_suffix(".png")
-    elif path.suffix.lower() not in IMAGE_SUFFIXES:
-        raise ValueError(f"{out!r}: the image type must be one of {', '.join(IMAGE_SUFFIXES)} (or no extension)")
-    return path
+    from pneutele_gym.outputs import resolve_file
+
+    return resolve_file(out, default_name, IMAGE_SUFFIXES)
 
 
-def prepare_out(ap: argparse.ArgumentParser, out: str, default_name: str) -> Path:
-    """:func:`resolve_out`, with its directory created and checked writable, or a usage error naming ``--out``."""
+def prepare_out(ap: argparse.ArgumentParser, out: str, default_name: str, flag: str = "--out",
+                suffixes: tuple[str, ...] = IMAGE_SUFFIXES) -> Path:
+    """The file ``out`` names, its directory created and the file checked writable (before anything is computed),
+    or a usage error naming ``flag``."""
+    from pneutele_gym.outputs import prepare_file
+
     try:
-        path = resolve_out(out, default_name)
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except (ValueError, OSError) as exc:
-        ap.error(f"argument --out: {exc}")
-    if path.is_dir():
-        ap.error(f"argument --out: {str(path)!r} is a directory")
-    if not os.access(path.parent, os.W_OK):
-        ap.error(f"argument --out: cannot write into {str(path.parent)!r}")
-    return path
+        return prepare_file(out, default_name, suffixes)
+    except ValueError as exc:
+        ap.error(f"argument {flag}: {exc}")
 
 
 def _positive_float(text: str) -> float:
@@ -231,13 +223,17 @@ def _map(ap: argparse.ArgumentParser, args: argparse.Namespace, axes: dict[str, 
     try:
         m = stability_map(args.system, x=axes["--x"], y=axes["--y"], backend=args.backend, n_workers=args.workers,
                           **fixed)
-    except (ValueError, TypeError) as exc:  # a value a grid point refused (the message names the parameter)
+    except (ValueError, TypeError) as exc:  # a value out of its range, refused before the sweep (names it)
         ap.error(f"argument --x/--y: {exc}")
     print(m.summary())
-    csv_path = out.with_suffix(".csv")
+    csv_path, json_path = out.with_suffix(".csv"), out.with_suffix(".json")
     m.plot(str(out))
     m.to_csv(str(csv_path))
-    print(f"heat map written to {out} and {csv_path}")
+    m.to_json(str(json_path))
+    print(f"heat map written to {out} and {csv_path} ({json_path})")
+    if m.failed.all():
+        print("every grid point failed (reasons above)", file=sys.stderr)
+        return 1
     return 0
 
 

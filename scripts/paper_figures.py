@@ -1,4 +1,4 @@
-"""Regenerate the paper's figures in simulation (docs/figures/*.png).
+"""Regenerate the paper's figures in simulation (the committed ones are docs/figures/*.png).
 
 * Figs. 2, 3 -- the simulated bilateral step task (``paper-step``): master side (F_h, F_m, x_m, F_ext) and
   slave side (x_s, e, P1/P2, u), under the sampled SMC at 500 Hz, with the continuous-time closed loop of eq. 31
@@ -7,12 +7,23 @@
   panels (a) tracking, (b) external force, (c) error, (d) controller output, as in the paper. Each under SMC and,
   when a trained residual policy is given (``--residual``, default: the shipped one if present), under it too.
 
-    python scripts/paper_figures.py [--out docs/figures] [--residual agents/trained/ppo-residual-mixed/seed0]
+    python scripts/paper_figures.py [--out DIR] [--residual agents/trained/ppo-residual-mixed/seed0]
+    python scripts/paper_figures.py --out docs/figures        # refresh the committed figures and their numbers
+    python scripts/paper_figures.py --check docs/figures      # recompute the numbers, compare, write nothing
+
+By default the figures go into a new folder ``runs/paper-figures-<UTC time>/`` (nothing is overwritten; the
+committed figures change only when ``--out docs/figures`` says so). Beside the figures, ``paper_figures.json``
+holds the numbers their legends print (RMS error [mm] and total variation of the command [V] of every curve of
+Figs. 5-7), so that ``--check`` (and ``tests/test_paper_figures.py``) can tell whether a committed figure still
+shows what the code computes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -84,20 +95,43 @@ def fig23(out: Path, seconds: float = 1.5) -> list[Path]:
     return [p2, p3]
 
 
-def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: dict[str, tuple[Any, dict]],
-                   seconds: float = 12.0) -> Path:
-    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-    for k, (label, (policy, env_kwargs)) in enumerate(policies.items()):
+#: The experiments of Figs. 5-7: (figure number, scenario, title).
+EXPERIMENTS = (
+    (5, "soft-spring", "periodic tracking against a soft spring (1.2 kN/m)"),
+    (6, "stiff-spring", "periodic tracking against a stiff spring (10 kN/m)"),
+    (7, "human-force", "tracking under an arbitrary resistive/assistive human force (70 N peak)"),
+)
+NUMBERS_FILE = "paper_figures.json"
+EXPERIMENT_SECONDS = 12.0
+
+
+def experiment_series(scenario: str, policies: dict[str, tuple[Any, dict]], seconds: float = EXPERIMENT_SECONDS
+                      ) -> dict[str, tuple[dict[str, np.ndarray], dict[str, float]]]:
+    """Each policy's episode (seed 0) of ``scenario`` and the numbers its legend prints: RMS error [mm] and total
+    variation of the applied command [V]."""
+    out = {}
+    for label, (policy, env_kwargs) in policies.items():
         s = run_episode({"scenario": scenario, "episode_seconds": seconds, **env_kwargs}, policy, seed=0)
+        rms = float(1e3 * np.sqrt(np.mean(s["e"] ** 2)))
+        tv = float(np.sum(np.abs(np.diff(s["u_applied"][1:]))))
+        out[label] = (s, {"rms_error_mm": rms, "total_variation_V": tv})
+    return out
+
+
+def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: dict[str, tuple[Any, dict]],
+                   seconds: float = EXPERIMENT_SECONDS) -> tuple[Path, dict[str, dict[str, float]]]:
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    numbers = {}
+    for k, (label, (s, nums)) in enumerate(experiment_series(scenario, policies, seconds).items()):
+        numbers[label] = nums
         t = s["t"]
         style = "-" if k == 0 else "--"
         if k == 0:
             ax[0].plot(t, 1e3 * s["x_m"], color="k", lw=1.0, label="master x_m")
         ax[0].plot(t, 1e3 * s["x_s"], style, lw=0.9, label=f"slave x_s ({label})")
         ax[1].plot(t, s["F_ext"], style, lw=0.9, label=label)
-        rms = 1e3 * np.sqrt(np.mean(s["e"] ** 2))
+        rms, tv = nums["rms_error_mm"], nums["total_variation_V"]
         ax[2].plot(t, 1e3 * s["e"], style, lw=0.6, label=f"{label}: RMS {rms:.3f} mm")
-        tv = np.sum(np.abs(np.diff(s["u_applied"][1:])))
         ax[3].plot(t, s["u_applied"], style, lw=0.5, label=f"{label}: total variation {tv:.0f} V")
     ax[0].set(title="(a) tracking response", ylabel="mm")
     ax[1].set(title="(b) external force", ylabel="N")
@@ -110,40 +144,101 @@ def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: 
     path = out / f"fig{number}_{scenario}.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    return path
+    return path, numbers
 
 
 def load_residual(path: Path | None) -> Any:
     if path is None or not path.exists():
         return None
-    import sys
-
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository's agents package
     from agents.policy import LearnedPolicy
 
     return LearnedPolicy.load(path)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("docs/figures"))
-    ap.add_argument("--residual", type=Path, default=SHIPPED if SHIPPED.exists() else None)
-    args = ap.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    written = fig23(args.out)
+def figure_policies(residual_path: Path | None) -> dict[str, tuple[Any, dict]]:
+    """The curves of Figs. 5-7: SMC, and the residual policy at ``residual_path`` if there is one."""
     policies: dict[str, tuple[Any, dict]] = {"SMC": (SMCPolicy("direct"), {"action_mode": "direct"})}
-    residual = load_residual(args.residual)
+    residual = load_residual(residual_path)
     if residual is not None:  # evaluated with the action mode and residual scale it was trained with
         policies["SMC + PPO residual"] = (residual, residual.eval_env_kwargs())
-    written.append(fig_experiment(args.out, 5, "soft-spring", "periodic tracking against a soft spring (1.2 kN/m)",
-                                  policies))
-    written.append(fig_experiment(args.out, 6, "stiff-spring", "periodic tracking against a stiff spring (10 kN/m)",
-                                  policies))
-    written.append(fig_experiment(args.out, 7, "human-force",
-                                  "tracking under an arbitrary resistive/assistive human force (70 N peak)", policies))
+    return policies
+
+
+def figure_numbers(residual_path: Path | None) -> dict[str, dict[str, dict[str, float]]]:
+    """What :data:`NUMBERS_FILE` holds, recomputed (no plotting): ``{"fig<n>_<scenario>": {label: numbers}}``."""
+    policies = figure_policies(residual_path)
+    return {f"fig{n}_{scen}": {label: nums for label, (_, nums) in experiment_series(scen, policies).items()}
+            for n, scen, _ in EXPERIMENTS}
+
+
+def compare_numbers(committed: dict[str, Any], fresh: dict[str, Any], rel: float = 1e-6) -> list[str]:
+    """The differences between two sets of figure numbers (empty if they agree to ``rel``)."""
+    problems = []
+    for fig_name in sorted(set(committed) | set(fresh)):
+        a, b = committed.get(fig_name, {}), fresh.get(fig_name, {})
+        for label in sorted(set(a) | set(b)):
+            if label not in a or label not in b:
+                problems.append(f"{fig_name}: curve {label!r} only in {'the committed' if label in a else 'the new'}")
+                continue
+            for key, va in a[label].items():
+                vb = b[label].get(key)
+                if vb is None or abs(va - vb) > rel * max(abs(va), abs(vb), 1e-12):
+                    problems.append(f"{fig_name} {label} {key}: committed {va:.6g}, computed now {vb}")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    from pneutele_gym.outputs import fresh_folder
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=None,
+                    help="folder of the figures (default: a new folder runs/paper-figures-<UTC time>/)")
+    ap.add_argument("--residual", type=Path, default=SHIPPED if SHIPPED.exists() else None)
+    ap.add_argument("--check", type=Path, default=None, metavar="DIR",
+                    help=f"recompute the numbers of Figs. 5-7 and compare with DIR/{NUMBERS_FILE}; writes nothing")
+    args = ap.parse_args(argv)
+    if args.check is not None:
+        numbers_path = args.check / NUMBERS_FILE
+        if not numbers_path.is_file():
+            ap.error(f"--check: {numbers_path} does not exist")
+        committed = json.loads(numbers_path.read_text())
+        print(f"recomputing the numbers of Figs. 5-7 (3 scenarios x {len(figure_policies(args.residual))} "
+              f"policies, {EXPERIMENT_SECONDS:g} s each) ...", flush=True)
+        problems = compare_numbers(committed["figures"], figure_numbers(args.residual))
+        for p in problems:
+            print(p)
+        print(f"{numbers_path}: " + ("up to date" if not problems else f"{len(problems)} number(s) differ: "
+                                     f"regenerate with --out {args.check}"))
+        return 1 if problems else 0
+    if args.out is None:
+        out = fresh_folder("", "paper-figures")
+    else:
+        out = args.out
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            ap.error(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}")
+        if not os.access(out, os.W_OK):
+            ap.error(f"--out: cannot write into {str(out)!r}")
+    print("figs. 2, 3: paper-step under SMC and eq. 31 ...", flush=True)
+    written = fig23(out)
+    policies = figure_policies(args.residual)
+    numbers: dict[str, Any] = {}
+    for number, scenario, title in EXPERIMENTS:
+        print(f"fig. {number}: {scenario}, {len(policies)} policies ...", flush=True)
+        path, nums = fig_experiment(out, number, scenario, title, policies)
+        written.append(path)
+        numbers[path.stem] = nums
+    record = {"residual": None if args.residual is None else str(args.residual), "seed": 0,
+              "episode_seconds": EXPERIMENT_SECONDS, "figures": numbers,
+              "command": "python scripts/paper_figures.py " + " ".join(sys.argv[1:] if argv is None else argv)}
+    (out / NUMBERS_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    written.append(out / NUMBERS_FILE)
     for p in written:
         print(f"wrote {p}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -121,9 +121,9 @@ def test_resume_continues_timesteps_and_vecnormalize(tmp_path: Path):
     cfg = load_config("ppo", overrides=dict(TINY))
     run_dir = train(cfg, seed=1, run_dir=tmp_path / "run", save_every=128, progress_bar=False, tensorboard=False)
     ckpt = run_dir / "checkpoints" / "ppo_128_steps.zip"
-    saved = load_vecnormalize(run_dir / "checkpoints" / "ppo_vecnormalize_128_steps.pkl")
+    saved = load_vecnormalize(run_dir / "checkpoints" / "ppo_vecnormalize_128_steps.pkl", trusted=True)
     (run_dir / "policy.pt").unlink()
-    train(cfg, seed=1, resume=ckpt, save_every=128, progress_bar=False, tensorboard=False)
+    train(cfg, seed=1, resume=ckpt, save_every=128, progress_bar=False, tensorboard=False, trusted=True)
     assert load_policy(run_dir).normalization is not None
     timing = json.loads((run_dir / "timing.json").read_text())
     assert timing["segments"][-1]["start_timesteps"] == 128  # continued from 128, stopped at the budget
@@ -290,8 +290,8 @@ def test_resume_extends_the_budget_and_warns_about_ignored_overrides(tmp_path: P
     run_dir = tmp_path / "run"
     assert train_main(["--seed", "0", "--run-dir", str(run_dir), "--no-tensorboard", *TINY_ARGS]) == 0
     ckpt = run_dir / "checkpoints" / "ppo_256_steps.zip"
-    assert train_main(["--resume", str(ckpt), "--no-progress-bar", "--no-tensorboard", "--eval-freq", "0",
-                       "--seed", "3", "--hyperparams", "n_timesteps=512", "n_epochs=7"]) == 0
+    assert train_main(["--resume", str(ckpt), "--trusted", "--no-progress-bar", "--no-tensorboard",
+                       "--eval-freq", "0", "--seed", "3", "--hyperparams", "n_timesteps=512", "n_epochs=7"]) == 0
     err = capsys.readouterr().err
     assert "ignoring" in err and "--seed" in err and "n_epochs" in err and "n_timesteps" not in err.split("ignoring")[1]
     from stable_baselines3 import PPO  # our own checkpoint: SB3's loader is fine here

@@ -91,12 +91,12 @@ def test_map_writes_inside_the_directory_it_names_and_nothing_in_the_cwd(tmp_pat
     argv = ["map", "--x", "K_rb", "3000", "--y", "stiffness", "1200", "--t-final", "0.05", "--backend", "serial"]
     assert main([*argv, "--out", "results.v2/map"]) == 0
     assert (tmp_path / "results.csv").read_text() == "unrelated\n"
-    assert sorted(p.name for p in (tmp_path / "results.v2").iterdir()) == ["map.csv", "map.png"]
-    assert "results.v2/map.png and results.v2/map.csv" in capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "results.v2").iterdir()) == ["map.csv", "map.json", "map.png"]
+    assert "results.v2/map.png and results.v2/map.csv (results.v2/map.json)" in capsys.readouterr().out
     assert main(argv) == 0  # the default goes under runs/, never into the working directory itself
     files = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
-    assert files == ["results.csv", "results.v2/map.csv", "results.v2/map.png", "runs/stability-map.csv",
-                     "runs/stability-map.png"]
+    assert files == ["results.csv", "results.v2/map.csv", "results.v2/map.json", "results.v2/map.png",
+                     "runs/stability-map.csv", "runs/stability-map.json", "runs/stability-map.png"]
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")

@@ -119,6 +119,38 @@ def _from_mapping(name: str, value: Any, cls: Any) -> Any:
     return cls(**value)
 
 
+def check_spreads(spreads: PlantRandomization, params: PneumaticParams) -> None:
+    """Refuse, at construction, spreads that can draw a plant outside the parameters' ranges.
+
+    Each entry's extreme factors 1 - s and 1 + s are applied to ``params`` (alone, then all entries together at
+    either end); a plant a reset could draw but the parameters refuse raises ``ValueError`` naming the entry,
+    ``plant_randomization.<entry>``, rather than the derived parameter in the middle of a later episode.
+    """
+    from pneutele_gym.params import RANDOMIZED_FIELDS
+
+    nonzero = {name: float(v) for name, v in spreads.to_dict().items() if v > 0.0}
+
+    def draw(factors: dict[str, float]) -> None:
+        changes = {f: getattr(params, f) * k for name, k in factors.items() for f in RANDOMIZED_FIELDS[name]}
+        params.replace(**changes)
+
+    for name, s in nonzero.items():
+        for k in (1.0 - s, 1.0 + s):
+            try:
+                draw({name: k})
+            except ValueError as exc:
+                fields_ = ", ".join(RANDOMIZED_FIELDS[name])
+                raise ValueError(f"plant_randomization.{name} = {s:g} can draw {fields_} x {k:g}, which the plant "
+                                 f"parameters refuse ({exc}); lower the spread or change params") from None
+    for k_sign in (-1.0, 1.0):
+        try:
+            draw({name: 1.0 + k_sign * s for name, s in nonzero.items()})
+        except ValueError as exc:
+            raise ValueError(f"plant_randomization {nonzero} can draw, with every entry at its "
+                             f"{'lower' if k_sign < 0 else 'upper'} end together, a plant the parameters refuse "
+                             f"({exc})") from None
+
+
 class PneumaticTeleopEnv(gym.Env):
     """
     ## Description
@@ -311,6 +343,8 @@ class PneumaticTeleopEnv(gym.Env):
         #: Relative spreads of the plant drawn per episode (None: the plant is ``params`` in every episode).
         self.plant_randomization = (None if plant_randomization is None
                                     else PlantRandomization.from_mapping(plant_randomization))
+        if self.plant_randomization is not None:
+            check_spreads(self.plant_randomization, self.params)
         #: The plant of the present episode (``params`` unless ``plant_randomization`` draws another).
         self.plant_params = self.params
         if substeps is not None and (isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer))

@@ -330,6 +330,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
             raise ValueError(f"the vector environment does not render; render_mode must be None, got {render_mode!r}")
         #: The single environment that validates the options and draws each copy's scenario.
         self.template = PneumaticTeleopEnv(**kwargs)
+        self._init_args = (num_envs, threads, dict(kwargs))  # what __setstate__ rebuilds the env from
         env = self.template
         if env.realism is not None:
             raise ValueError(
@@ -386,6 +387,32 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self._autoreset = np.zeros(n, dtype=np.bool_)
         self._all_copies = np.ones(n, dtype=np.bool_)
         self._started = False
+
+    # ------------------------------------------------------------------ pickling
+    _COMPILED = ("_take_fn", "_step_fns", "_refresh_fn")
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The configuration and the state of every copy, without the compiled entry points (numba dispatchers
+        bound to this object's arrays do not pickle): :meth:`__setstate__` rebuilds those from the configuration."""
+        state = {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
+        return {"init_args": self._init_args, "state": state}
+
+    def __setstate__(self, pickled: dict[str, Any]) -> None:
+        """Rebuild the env from its configuration (the compiled kernels, and the views its buffers share), then
+        restore every copy's state: an unpickled env steps on exactly as the original would."""
+        num_envs, threads, kwargs = pickled["init_args"]
+        self.__init__(num_envs, None, threads=threads, **kwargs)  # type: ignore[misc]
+        for name, saved in pickled["state"].items():
+            fresh = self.__dict__.get(name)
+            if isinstance(saved, np.ndarray) and isinstance(fresh, np.ndarray) and saved.shape == fresh.shape:
+                np.copyto(fresh, saved)  # into the fresh array: the views of it (info rows, flags) stay views
+            elif (isinstance(saved, tuple) and hasattr(saved, "_fields") and type(saved) is type(fresh)
+                  and all(isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape
+                          for a, b in zip(saved, fresh, strict=True))):
+                for a, b in zip(saved, fresh, strict=True):
+                    np.copyto(b, a)
+            else:  # plain values, and a record whose arrays were widened (the drives): taken as saved
+                self.__dict__[name] = saved
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
