@@ -164,12 +164,89 @@ def load_config(
     path = hyperparams_path(algo, directory)
     with path.open() as fh:
         table = yaml.safe_load(fh) or {}
+    if not isinstance(table, dict):
+        raise ValueError(f"{path} must hold a mapping of entries, got {type(table).__name__}")
     key = config_key(scenario, action_mode)
-    if key not in table:
-        known = sorted(k for k in table if not str(k).startswith("."))
-        raise KeyError(f"{path} has no entry {key!r}; entries: {known}")
-    entry = merge_overrides(dict(table[key]), overrides or {})
+    if PROJECT_SECTION in table:  # rl-zoo3's entry (keyed by the env id) under the project's own entries
+        project = table[PROJECT_SECTION] or {}
+        if key not in project:
+            raise KeyError(f"{path} has no entry {key!r} in its {PROJECT_SECTION!r} section; entries: "
+                           f"{sorted(project)}")
+        zoo = normalize_entry(dict(table.get(ENV_ID) or {}), f"{path}: {ENV_ID}")
+        zoo_env = {k: v for k, v in (zoo.get("env_kwargs") or {}).items() if k not in ("scenario", "action_mode")}
+        zoo = {k: v for k, v in zoo.items() if k not in ZOO_ONLY_KEYS} | ({"env_kwargs": zoo_env} if zoo_env else {})
+        own = normalize_entry(dict(project[key] or {}), f"{path}: {key}")
+        # the project's entry replaces the keys it gives (a policy_kwargs of its own is the whole mapping), except
+        # env_kwargs, which adds to rl-zoo3's
+        env = {**(zoo.get("env_kwargs") or {}), **(own.get("env_kwargs") or {})}
+        entry = {**zoo, **own} | ({"env_kwargs": env} if env else {})
+    else:  # a file in the layout of one entry per configuration (--hyperparams-dir)
+        if key not in table:
+            known = sorted(k for k in table if not str(k).startswith("."))
+            raise KeyError(f"{path} has no entry {key!r}; entries: {known}")
+        entry = normalize_entry(dict(table[key]), f"{path}: {key}")
+    entry = merge_overrides(entry, overrides or {})
     return resolve(algo, key, entry, scenario, action_mode)
+
+
+#: The top-level section of a hyperparameter file that holds the project's own entries (rl-zoo3 reads only the
+#: entry named by the environment id).
+PROJECT_SECTION = "pneutele"
+#: Keys of the rl-zoo3 entry that only rl-zoo3 uses (how it builds the environment); agents.train builds its own.
+ZOO_ONLY_KEYS = ("env_wrapper", "vec_env_wrapper", "callback", "frame_stack", "monitor_kwargs")
+
+
+def normalize_entry(entry: dict[str, Any], where: str) -> dict[str, Any]:
+    """``entry`` with rl-zoo3's string form of ``policy_kwargs`` (``"dict(net_arch=[64, 64],
+    activation_fn=nn.Tanh)"``) read into a mapping, safely (:func:`parse_kwargs_string`: literals and
+    ``nn.<Name>`` only, nothing evaluated)."""
+    if isinstance(entry.get("policy_kwargs"), str):
+        entry["policy_kwargs"] = parse_kwargs_string(entry["policy_kwargs"], f"{where}: policy_kwargs")
+    return entry
+
+
+def parse_kwargs_string(text: str, where: str = "policy_kwargs") -> dict[str, Any]:
+    """rl-zoo3's ``"dict(key=value, ...)"`` (or ``"{'key': value}"``) as a mapping, read without evaluating it.
+
+    Values may be literals (numbers, strings, booleans, None, lists, tuples, dicts of literals) or a torch module
+    name ``nn.Tanh`` / ``th.nn.ReLU`` / ``torch.nn.ELU``, which becomes the lower-case name (``"tanh"``) that
+    :func:`build_policy_kwargs` maps back to the class; anything else (calls, names, arithmetic) raises
+    ``ValueError``.
+    """
+    import ast
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError as exc:
+        raise ValueError(f"{where}: not a dict(...) expression: {text!r} ({exc.msg})") from None
+
+    def value(node: ast.AST) -> Any:
+        if isinstance(node, ast.Attribute):
+            base = node.value
+            names = []
+            while isinstance(base, ast.Attribute):
+                names.append(base.attr)
+                base = base.value
+            if isinstance(base, ast.Name):
+                names.append(base.id)
+            if ".".join(reversed(names)) in ("nn", "th.nn", "torch.nn"):
+                return node.attr.lower()
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+            return {kw.arg: value(kw.value) for kw in node.keywords if kw.arg is not None}
+        if isinstance(node, (ast.List, ast.Tuple)):
+            return [value(v) for v in node.elts]
+        if isinstance(node, ast.Dict):
+            return {value(k): value(v) for k, v in zip(node.keys, node.values, strict=True) if k is not None}
+        try:
+            return ast.literal_eval(node)
+        except ValueError:
+            raise ValueError(f"{where}: only literals and nn.<Module> names are read, not "
+                             f"{ast.unparse(node)!r} (in {text!r})") from None
+
+    out = value(tree)
+    if not isinstance(out, dict):
+        raise ValueError(f"{where}: expected dict(...) or a mapping, got {text!r}")
+    return out
 
 
 def merge_overrides(entry: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:

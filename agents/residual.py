@@ -17,6 +17,7 @@ import math
 from typing import Any
 
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
 
@@ -78,3 +79,24 @@ def initial_action_std(model: Any) -> float:
     if isinstance(layer, nn.Linear):
         return float(torch.exp(layer.bias).mean())
     return math.nan
+
+
+class ZeroInitCallback(BaseCallback):
+    """:func:`zero_init_policy` at the start of training, as a stable-baselines3 callback: what ``zero_init: true``
+    does in ``agents.train``, for trainers that build the model themselves (rl-zoo3's ``callback:`` key in
+    ``agents/hyperparams/*.yml``). ``log_std_init`` defaults to the model's ``policy_kwargs`` entry. It acts
+    only on a fresh model (``num_timesteps == 0``), never on one that continues training."""
+
+    def __init__(self, log_std_init: float | None = None) -> None:
+        super().__init__()
+        self.log_std_init = log_std_init
+
+    def _on_training_start(self) -> None:
+        if int(self.model.num_timesteps) == 0:
+            std = self.log_std_init
+            if std is None:
+                std = (getattr(self.model, "policy_kwargs", None) or {}).get("log_std_init")
+            zero_init_policy(self.model, std)
+
+    def _on_step(self) -> bool:
+        return True

@@ -4,16 +4,19 @@
     python -m agents.train --algo ppo --scenario mixed --seed 0 1 2        # several seeds, one after another
     python -m agents.train --algo ppo --action-mode direct --seed 0        # pure PPO, no SMC underneath
     python -m agents.train --algo sac --seed 0 --hyperparams n_timesteps=20000
-    python -m agents.train --resume runs/ppo/mixed-residual/seed0/checkpoints/ppo_200000_steps.zip
-    python -m agents.train --resume <checkpoint> --hyperparams n_timesteps=2e6     # resume with a larger budget
+    python -m agents.train --resume runs/ppo/mixed-residual/seed0/checkpoints/ppo_200000_steps.zip --trusted
+    python -m agents.train --resume <checkpoint> --trusted --hyperparams n_timesteps=2e6   # with a larger budget
     python -m agents.train --base tuned-smc --seed 0        # the residual on top of the tuned SMC
     python -m agents.train --seed 0 --lyapunov-freq 2000000 # + lambda_1 of the policy's loop every 2M steps
 
-Settings come from ``agents/hyperparams/<algo>.yml`` (a layout modelled on rl-zoo3's, see :mod:`agents.config`);
+Settings come from ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format plus the project's section, see
+:mod:`agents.config`);
 ``--hyperparams name=value`` overrides entries (values read as YAML; a mapping merges into the entry's mapping).
 Training runs on the native vector environment (``SB3VecEnv``, ``vec_env: native``) unless the config says
-``vec_env: dummy``. Each run writes to ``<log-folder>/<algo>/<scenario>-<mode>/seed<k>/``, and refuses a folder that
-already holds a run unless ``--overwrite`` (which deletes that run's files first)::
+``vec_env: dummy``. Each run writes to ``<log-folder>/<algo>/<scenario>-<mode>[-<base>][-finetuned]/seed<k>/`` (the
+base unless it is the paper's SMC; ``-finetuned`` with ``--init-from``), or, if that folder holds a run already, to
+the next free ``seed<k>-2``, ``seed<k>-3``, ... (``--overwrite`` replaces the run in ``seed<k>`` instead, deleting
+that run's files first); an explicit ``--run-dir`` that holds a run is refused unless ``--overwrite``::
 
     policy.pt, normalization.json the final policy's weights and observation statistics (the safe format that
                                   pneutele_gym.policies.load_policy reads without executing anything)
@@ -49,7 +52,9 @@ override a resume takes; others, and ``--algo``, ``--scenario``, ``--action-mode
 ignored with a warning: the run's config.yml decides). The sub-environments start new episodes from fresh seeds
 (``TRAIN_SEED_STRIDE * seed + 100 * resume_count + i``), as an interrupted run on a rig would.
 A checkpoint is stable-baselines3's own zip and VecNormalize pickle, and unpickling runs any code a crafted file
-holds: resume only runs you made yourself (evaluating a run never reads them).
+holds: ``--resume`` needs ``--trusted``, your statement that the files are from your own runs (evaluating a run
+never reads them). A budget is trained in whole collections (a PPO rollout is ``n_envs x n_steps`` samples): a
+note says when ``n_timesteps`` rounds up, and the progress bar counts to the rounded number.
 """
 
 from __future__ import annotations

@@ -1,6 +1,15 @@
-# PPO hyperparameters for PneumaticTeleop-v0, in a layout modelled on rl-zoo3's (it does not load in rl-zoo3 itself;
-# agents/config.py documents every key). Key: PneumaticTeleop-v0/<scenario>/<action_mode>.
-#   python -m agents.train --algo ppo --scenario mixed --seed 0
+# PPO hyperparameters for PneumaticTeleop-v0, in rl-zoo3's format (agents/config.py documents every key).
+#
+# * The entry `PneumaticTeleop-v0` is rl-zoo3's: its keys only (the algorithm's arguments, n_timesteps, policy,
+#   n_envs, normalize, env_kwargs, policy_kwargs as its "dict(...)" string, lin_<x> schedules, callback), so that
+#     python -m rl_zoo3.train --algo ppo --env PneumaticTeleop-v0 --gym-packages pneutele_gym \
+#         --conf-file agents/hyperparams/ppo.yml
+#   (from the repository root) trains the mixed/residual configuration on SB3's DummyVecEnv, zero-initialized by
+#   the callback agents.residual.ZeroInitCallback.
+# * The section `pneutele` holds the project's own keys, one entry per configuration
+#   `PneumaticTeleop-v0/<scenario>/<action_mode>`, each on top of the rl-zoo3 entry (mappings merge key by key):
+#     python -m agents.train --algo ppo --scenario mixed --seed 0
+#   rl-zoo3 ignores this section; agents.train reads policy_kwargs' string without evaluating it.
 #
 # The shipped policies under agents/trained/ were trained with an earlier version of this entry (8 DummyVecEnv
 # copies, 512-step rollouts, 10 epochs of 256-sample minibatches, no plant randomization, the old human force
@@ -26,16 +35,17 @@
 # * base: paper-smc (the residual adds to the paper's SMC); --base tuned-smc or bl-smc for the tuned ones.
 # * 1e7 steps: about 5 minutes on this 2-core machine (32-38k steps/s measured, docs/learning.md).
 
-PneumaticTeleop-v0/mixed/residual: &residual
+PneumaticTeleop-v0:
   n_timesteps: !!float 1e7
   policy: MlpPolicy
   n_envs: 256
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
-  zero_init: true
-  base: paper-smc
   env_kwargs:
+    scenario: mixed
+    action_mode: residual
     plant_randomization: {mass: 0.1, lugre: 0.15, viscous: 0.15, discharge: 0.1, valve_gain: 0.1, valve_tau: 0.15,
                           dead_volume: 0.1, supply_pressure: 0.05, temperature: 0.03}
+  callback: agents.residual.ZeroInitCallback
   n_steps: 64
   batch_size: 4096
   n_epochs: 5
@@ -46,16 +56,22 @@ PneumaticTeleop-v0/mixed/residual: &residual
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.2, ortho_init: true}
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-1.2, ortho_init=True)"
 
-# The same settings for studies on one preset (soft/stiff spring, human force).
-PneumaticTeleop-v0/soft-spring/residual: *residual
-PneumaticTeleop-v0/stiff-spring/residual: *residual
-PneumaticTeleop-v0/human-force/residual: *residual
+pneutele:
+  PneumaticTeleop-v0/mixed/residual: &residual
+    zero_init: true
+    base: paper-smc
+    vec_env: native
 
-# Pure PPO, no SMC underneath (baselines/): the action is the valve command itself, so the policy starts from
-# SB3's default initialization (a near-neutral valve) with wider exploration (std 0.37, about 1.8 V).
-PneumaticTeleop-v0/mixed/direct:
-  <<: *residual
-  zero_init: false
-  policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.0, ortho_init: true}
+  # The same settings for studies on one preset (soft/stiff spring, human force).
+  PneumaticTeleop-v0/soft-spring/residual: *residual
+  PneumaticTeleop-v0/stiff-spring/residual: *residual
+  PneumaticTeleop-v0/human-force/residual: *residual
+
+  # Pure PPO, no SMC underneath (baselines/): the action is the valve command itself, so the policy starts from
+  # SB3's default initialization (a near-neutral valve) with wider exploration (std 0.37, about 1.8 V).
+  PneumaticTeleop-v0/mixed/direct:
+    zero_init: false
+    vec_env: native
+    policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-1.0, ortho_init=True)"

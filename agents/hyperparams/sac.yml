@@ -1,5 +1,5 @@
-# SAC hyperparameters for PneumaticTeleop-v0, in a layout modelled on rl-zoo3's (it does not load in rl-zoo3 itself;
-# agents/config.py documents every key). Key: PneumaticTeleop-v0/<scenario>/<action_mode>.
+# SAC hyperparameters for PneumaticTeleop-v0, in rl-zoo3's format (see ppo.yml: the entry `PneumaticTeleop-v0` is
+# rl-zoo3's, the section `pneutele` the project's; agents/config.py documents every key).
 #   python -m agents.train --algo sac --seed 0            # the residual on the tuned SMC (agents/trained/sac-residual-mixed)
 #
 # Reasoning for the residual entry (the runs behind it are in docs/learning.md, "SAC and TD3"):
@@ -22,15 +22,15 @@
 #   samples with the current statistics), rewards not (the off-policy convention of rl-zoo3).
 # * learning rate 1e-3 (SB3's SAC default is 3e-4, for budgets of 1M steps and more), tau 0.01.
 
-PneumaticTeleop-v0/mixed/residual: &residual
+PneumaticTeleop-v0:
   n_timesteps: !!float 3e5
   policy: MlpPolicy
   n_envs: 16
   normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
-  zero_init: true
-  base: tuned-smc
-  reward_log_scale: 0.01
+  callback: agents.residual.ZeroInitCallback
   env_kwargs:
+    scenario: mixed
+    action_mode: residual
     plant_randomization: {mass: 0.1, lugre: 0.15, viscous: 0.15, discharge: 0.1, valve_gain: 0.1, valve_tau: 0.15,
                           dead_volume: 0.1, supply_pressure: 0.05, temperature: 0.03}
   learning_rate: !!float 1e-3
@@ -42,12 +42,21 @@ PneumaticTeleop-v0/mixed/residual: &residual
   train_freq: 1
   gradient_steps: 2
   ent_coef: auto_0.01
-  policy_kwargs: {net_arch: [64, 64], activation_fn: relu, log_std_init: -2.3}
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU, log_std_init=-2.3)"
 
-# Pure SAC, no SMC underneath: the action is the valve command itself (SB3's default initialization, the paper's
-# gains irrelevant), on the same training mix.
-PneumaticTeleop-v0/mixed/direct:
-  <<: *residual
-  zero_init: false
-  base: paper-smc
-  policy_kwargs: {net_arch: [64, 64], activation_fn: relu}
+# rl-zoo3's entry above is the residual on the paper's SMC with the plain reward (rl-zoo3 has neither a base
+# controller nor the reward transform); the project's entries below add them.
+pneutele:
+  PneumaticTeleop-v0/mixed/residual: &residual
+    zero_init: true
+    base: tuned-smc
+    reward_log_scale: 0.01
+    vec_env: native
+
+  # Pure SAC, no SMC underneath: the action is the valve command itself (SB3's default initialization, the
+  # paper's gains irrelevant), on the same training mix.
+  PneumaticTeleop-v0/mixed/direct:
+    <<: *residual
+    zero_init: false
+    base: paper-smc
+    policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
