@@ -403,7 +403,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         num_envs, threads, kwargs = pickled["init_args"]
         self.__init__(num_envs, None, threads=threads, **kwargs)  # type: ignore[misc]
         for name, saved in pickled["state"].items():
-            fresh = self.__dict__.get(name)
+            fresh: Any = self.__dict__.get(name)
             if isinstance(saved, np.ndarray) and isinstance(fresh, np.ndarray) and saved.shape == fresh.shape:
                 np.copyto(fresh, saved)  # into the fresh array: the views of it (info rows, flags) stay views
             elif (isinstance(saved, tuple) and hasattr(saved, "_fields") and type(saved) is type(fresh)
