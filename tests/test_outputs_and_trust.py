@@ -314,3 +314,41 @@ def test_plant_randomization_errors_name_the_entry():
     with pytest.raises(ValueError, match=r"plant_randomization\.discharge"):
         PneumaticTeleopVectorEnv(num_envs=2, plant_randomization={"discharge": 0.5})
     gym.make("PneumaticTeleop-v0", plant_randomization={"discharge": 0.4}).close()  # up to 0.98: allowed
+
+
+# ------------------------------------------------------------------------------- progress and what it says
+def test_the_benchmark_says_not_computed_instead_of_nan_under_no_lyapunov():
+    from baselines.benchmark import make_policy, run
+    from baselines.suite import BenchScenario
+    from pneutele_gym.scenarios import make_scenario
+
+    lines: list[str] = []
+    policy = make_policy("smc")
+    assert policy is not None
+    run((BenchScenario("tiny", make_scenario("soft-spring"), "-", seconds=0.05),), [policy], [900000],
+        lyapunov_seeds=0, log=lines.append)
+    assert len(lines) == 1 and "LE not computed" in lines[0] and "nan" not in lines[0], lines
+
+
+def test_a_budget_is_rounded_to_whole_rollouts_and_said_so():
+    from agents.config import load_config
+    from agents.train import collection_size, whole_collections
+
+    cfg = load_config("ppo")  # 256 copies x 64 steps
+    assert collection_size(cfg) == 16384
+    assert whole_collections(cfg, 20000) == 32768 and whole_collections(cfg, 32768) == 32768
+    off = load_config("sac")  # 16 copies, one step each per collection
+    assert collection_size(off) == 16 and whole_collections(off, 100) == 112
+
+
+@pytest.mark.heavy
+def test_a_training_budget_ends_where_the_note_and_the_bar_say(tmp_path, capsys):
+    from agents.train import main as train_main
+
+    assert train_main(["--seed", "0", "--run-dir", str(tmp_path / "run"), "--no-progress-bar", "--no-tensorboard",
+                       "--eval-freq", "0", "--hyperparams", "n_timesteps=200", "n_envs=2", "n_steps=64",
+                       "batch_size=64", "n_epochs=1", "env_kwargs={episode_seconds: 0.1}"]) == 0
+    err = capsys.readouterr().err
+    assert "200 steps round up to whole collections of 128 samples" in err and "trains 256 steps" in err
+    timing = json.loads((tmp_path / "run" / "timing.json").read_text())
+    assert timing["total"]["timesteps"] == 256
