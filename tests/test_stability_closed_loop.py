@@ -175,8 +175,9 @@ def test_cli_closed_loop_writes_table_plot_and_json(tmp_path, capsys, paper_env)
     assert len(data["twin"]["ci95"]) == 2
     assert main(["closed-loop", "--seconds", "0.2", "-k", "0", "--no-twin", "--out", "", "--json", str(out)]) == 0
     assert len(json.loads(out.read_text())["exponents"]) == 10
-    with pytest.raises(SystemExit, match="resolution"):
+    with pytest.raises(SystemExit) as exc:
         main(["closed-loop", "--resolution", "-1", "--out", ""])
+    assert exc.value.code == 2 and "argument --resolution" in capsys.readouterr().err  # a usage error
 
 
 def test_cli_without_target_prints_help(capsys):
