@@ -1,7 +1,12 @@
-"""Hyperparameters in rl-zoo3's YAML layout: one file per algorithm, one entry per environment configuration.
+"""Hyperparameters in rl-zoo3's YAML format: one file per algorithm, rl-zoo3's entry plus the project's section.
 
-``agents/hyperparams/<algo>.yml`` maps a key ``PneumaticTeleop-v0/<scenario>/<action_mode>`` to the settings of
-that run. The keys rl-zoo3 uses keep their meaning:
+``agents/hyperparams/<algo>.yml`` holds rl-zoo3's entry ``PneumaticTeleop-v0`` (rl-zoo3's keys only, so that
+``python -m rl_zoo3.train --algo <algo> --env PneumaticTeleop-v0 --gym-packages pneutele_gym --conf-file
+agents/hyperparams/<algo>.yml`` reads it) and a section ``pneutele`` that maps a key
+``PneumaticTeleop-v0/<scenario>/<action_mode>`` to the project's own settings of that run, on top of rl-zoo3's
+entry (the project entry's keys replace the entry's; ``env_kwargs`` adds to it; rl-zoo3's ``scenario`` and
+``action_mode`` in ``env_kwargs`` give way to the key's). A file without that section (``--hyperparams-dir``) may
+map the keys directly, as before. The keys rl-zoo3 uses keep their meaning:
 
 =================  ============================================================================================
 ``n_timesteps``    training budget (environment steps over all sub-environments)
@@ -15,7 +20,8 @@ that run. The keys rl-zoo3 uses keep their meaning:
                    ``clip_obs``, ...); its ``gamma`` defaults to the algorithm's
 ``env_kwargs``     keyword arguments of ``gym.make("PneumaticTeleop-v0", ...)`` (scenario and action mode come
                    from the key)
-``policy_kwargs``  SB3 policy keyword arguments; ``activation_fn`` is a name (``tanh``, ``relu``, ``elu``)
+``policy_kwargs``  SB3 policy keyword arguments: rl-zoo3's ``"dict(...)"`` string or a mapping; ``activation_fn`` is
+                   ``nn.Tanh`` in the string, a name (``tanh``, ``relu``, ``elu``) in a mapping
 ``noise_type``     ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy algorithms), with ``noise_std``
 everything else    keyword arguments of the algorithm's constructor; ``lin_<x>`` is a linear schedule from x to 0
 =================  ============================================================================================
@@ -31,10 +37,10 @@ given together with ``env_kwargs: {gains: ...}``).
 ``policy_kwargs``, ``normalize``) updates that mapping key by key (``policy_kwargs={net_arch: [32, 32]}`` keeps the
 entry's ``log_std_init``); any other value replaces the entry's.
 
-This is rl-zoo3's *layout* (file per algorithm, entry per environment, its key names), not a file rl-zoo3 loads as
-is: rl-zoo3 expects the environment id as the key, evaluates ``policy_kwargs`` and ``normalize`` from Python
-strings and knows neither ``zero_init``, ``base`` nor activation names. Here they are plain YAML mappings, and
-nothing read from a file is ever evaluated.
+rl-zoo3 writes ``policy_kwargs`` as a Python string (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``) that it
+``eval``-s; this module reads it with :func:`parse_kwargs_string`, which accepts literals and ``nn.<Module>`` names
+only: nothing read from a file is ever evaluated. rl-zoo3's ``callback``, ``env_wrapper`` and similar keys
+(:data:`ZOO_ONLY_KEYS`) are rl-zoo3's alone; ``agents.train`` builds its environment and zero-initializes itself.
 """
 
 from __future__ import annotations
