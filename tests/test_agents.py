@@ -185,9 +185,11 @@ def test_episode_metrics_from_definitions():
 def test_config_layout_and_errors():
     cfg = load_config("ppo")
     assert cfg.key == "PneumaticTeleop-v0/mixed/residual" and cfg.action_mode == "residual"
-    assert isinstance(cfg.algo_kwargs["learning_rate"], LinearSchedule)
+    schedule = cfg.algo_kwargs["learning_rate"]
+    # stable-baselines3's own schedule (a checkpoint pickles it: it must load where only SB3 is installed)
+    assert schedule.__module__.startswith("stable_baselines3") and not isinstance(schedule, LinearSchedule)
     lr0 = float(str(cfg.raw["learning_rate"]).removeprefix("lin_"))
-    assert cfg.algo_kwargs["learning_rate"](1.0) == lr0 and cfg.algo_kwargs["learning_rate"](0.5) == 0.5 * lr0
+    assert schedule(1.0) == lr0 and schedule(0.5) == pytest.approx(0.5 * lr0) and schedule(0.0) == 0.0
     assert load_config("ppo", action_mode="direct").zero_init is False
     for algo in ("sac", "td3"):
         assert load_config(algo).zero_init
