@@ -49,3 +49,27 @@ def test_the_committed_figure_numbers_are_what_the_code_computes(monkeypatch):
     data = json.loads((FIGURES / "paper_figures.json").read_text())
     fresh = mod.figure_numbers(Path(data["residual"]) if data["residual"] else None)
     assert mod.compare_numbers(data["figures"], fresh) == []
+
+
+def test_the_default_output_is_a_new_folder_under_runs_never_docs(tmp_path, monkeypatch, capsys):
+    mod = _script()
+    calls = []
+
+    def fake_fig23(out):
+        calls.append(out)
+        return []
+
+    def fake_experiment(out, number, scenario, title, policies):
+        path = out / f"fig{number}_{scenario}.png"
+        path.write_bytes(b"png")
+        return path, {label: {"rms_error_mm": 0.1, "total_variation_V": 1.0} for label in policies}
+
+    monkeypatch.setattr(mod, "fig23", fake_fig23)
+    monkeypatch.setattr(mod, "fig_experiment", fake_experiment)
+    monkeypatch.chdir(tmp_path)
+    assert mod.main(["--residual", str(tmp_path / "none")]) == 0
+    assert mod.main(["--residual", str(tmp_path / "none")]) == 0
+    first, second = calls
+    assert first != second and first.parent == Path("runs") == second.parent  # two runs, two new folders
+    assert first.name.startswith("paper-figures-") and (tmp_path / first / "paper_figures.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]  # nothing else written, no docs/ made
