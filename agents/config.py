@@ -1,7 +1,12 @@
-"""Hyperparameters in rl-zoo3's YAML layout: one file per algorithm, one entry per environment configuration.
+"""Hyperparameters in rl-zoo3's YAML format: one file per algorithm, rl-zoo3's entry plus the project's section.
 
-``agents/hyperparams/<algo>.yml`` maps a key ``PneumaticTeleop-v0/<scenario>/<action_mode>`` to the settings of
-that run. The keys rl-zoo3 uses keep their meaning:
+``agents/hyperparams/<algo>.yml`` holds rl-zoo3's entry ``PneumaticTeleop-v0`` (rl-zoo3's keys only, so that
+``python -m rl_zoo3.train --algo <algo> --env PneumaticTeleop-v0 --gym-packages pneutele_gym --conf-file
+agents/hyperparams/<algo>.yml`` reads it) and a section ``pneutele`` that maps a key
+``PneumaticTeleop-v0/<scenario>/<action_mode>`` to the project's own settings of that run, on top of rl-zoo3's
+entry (the project entry's keys replace the entry's; ``env_kwargs`` adds to it; rl-zoo3's ``scenario`` and
+``action_mode`` in ``env_kwargs`` give way to the key's). A file without that section (``--hyperparams-dir``) may
+map the keys directly, as before. The keys rl-zoo3 uses keep their meaning:
 
 =================  ============================================================================================
 ``n_timesteps``    training budget (environment steps over all sub-environments)
@@ -15,7 +20,8 @@ that run. The keys rl-zoo3 uses keep their meaning:
                    ``clip_obs``, ...); its ``gamma`` defaults to the algorithm's
 ``env_kwargs``     keyword arguments of ``gym.make("PneumaticTeleop-v0", ...)`` (scenario and action mode come
                    from the key)
-``policy_kwargs``  SB3 policy keyword arguments; ``activation_fn`` is a name (``tanh``, ``relu``, ``elu``)
+``policy_kwargs``  SB3 policy keyword arguments: rl-zoo3's ``"dict(...)"`` string or a mapping; ``activation_fn`` is
+                   ``nn.Tanh`` in the string, a name (``tanh``, ``relu``, ``elu``) in a mapping
 ``noise_type``     ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy algorithms), with ``noise_std``
 everything else    keyword arguments of the algorithm's constructor; ``lin_<x>`` is a linear schedule from x to 0
 =================  ============================================================================================
@@ -31,15 +37,16 @@ given together with ``env_kwargs: {gains: ...}``).
 ``policy_kwargs``, ``normalize``) updates that mapping key by key (``policy_kwargs={net_arch: [32, 32]}`` keeps the
 entry's ``log_std_init``); any other value replaces the entry's.
 
-This is rl-zoo3's *layout* (file per algorithm, entry per environment, its key names), not a file rl-zoo3 loads as
-is: rl-zoo3 expects the environment id as the key, evaluates ``policy_kwargs`` and ``normalize`` from Python
-strings and knows neither ``zero_init``, ``base`` nor activation names. Here they are plain YAML mappings, and
-nothing read from a file is ever evaluated.
+rl-zoo3 writes ``policy_kwargs`` as a Python string (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``) that it
+``eval``-s; this module reads it with :func:`parse_kwargs_string`, which accepts literals and ``nn.<Module>`` names
+only: nothing read from a file is ever evaluated. rl-zoo3's ``callback``, ``env_wrapper`` and similar keys
+(:data:`ZOO_ONLY_KEYS`) are rl-zoo3's alone; ``agents.train`` builds its environment and zero-initializes itself.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,12 +62,27 @@ _OURS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "policy_k
 DEFAULT_BASE = "paper-smc"
 
 
-class LinearSchedule:
-    """rl-zoo3's ``lin_<x>``: a value that falls linearly from ``initial`` to 0 over training.
+def linear_schedule(initial: float) -> Any:
+    """rl-zoo3's ``lin_<x>``: a value that falls linearly from ``initial`` to 0 over training, as stable-baselines3's
+    own schedule object (``stable_baselines3.common.utils.LinearSchedule(initial, 0, 1)``, or ``get_linear_fn``
+    on SB3 releases before that class), so that a saved model (which pickles its schedules) loads wherever SB3 is
+    installed, without this repository on ``sys.path``.
 
     SB3 calls schedules with ``progress_remaining``, 1 at the start of training and 0 at the end; with
     ``reset_num_timesteps=False`` (resuming) the progress continues from where the checkpoint stopped.
     """
+    try:
+        from stable_baselines3.common.utils import LinearSchedule as SB3LinearSchedule
+    except ImportError:  # SB3 < 2.6: the function form (its closure pickles by value, as SB3's own code)
+        from stable_baselines3.common.utils import get_linear_fn
+
+        return get_linear_fn(float(initial), 0.0, 1.0)
+    return SB3LinearSchedule(float(initial), 0.0, 1.0)
+
+
+class LinearSchedule:
+    """The schedule of checkpoints written before :func:`linear_schedule` (kept so that ``--resume`` still
+    unpickles them; new runs never pickle it: a model holding it loads only where ``agents`` is importable)."""
 
     def __init__(self, initial: float) -> None:
         self.initial = float(initial)
@@ -148,12 +170,89 @@ def load_config(
     path = hyperparams_path(algo, directory)
     with path.open() as fh:
         table = yaml.safe_load(fh) or {}
+    if not isinstance(table, dict):
+        raise ValueError(f"{path} must hold a mapping of entries, got {type(table).__name__}")
     key = config_key(scenario, action_mode)
-    if key not in table:
-        known = sorted(k for k in table if not str(k).startswith("."))
-        raise KeyError(f"{path} has no entry {key!r}; entries: {known}")
-    entry = merge_overrides(dict(table[key]), overrides or {})
+    if PROJECT_SECTION in table:  # rl-zoo3's entry (keyed by the env id) under the project's own entries
+        project = table[PROJECT_SECTION] or {}
+        if key not in project:
+            raise KeyError(f"{path} has no entry {key!r} in its {PROJECT_SECTION!r} section; entries: "
+                           f"{sorted(project)}")
+        zoo = normalize_entry(dict(table.get(ENV_ID) or {}), f"{path}: {ENV_ID}")
+        zoo_env = {k: v for k, v in (zoo.get("env_kwargs") or {}).items() if k not in ("scenario", "action_mode")}
+        zoo = {k: v for k, v in zoo.items() if k not in ZOO_ONLY_KEYS} | ({"env_kwargs": zoo_env} if zoo_env else {})
+        own = normalize_entry(dict(project[key] or {}), f"{path}: {key}")
+        # the project's entry replaces the keys it gives (a policy_kwargs of its own is the whole mapping), except
+        # env_kwargs, which adds to rl-zoo3's
+        env = {**(zoo.get("env_kwargs") or {}), **(own.get("env_kwargs") or {})}
+        entry = {**zoo, **own} | ({"env_kwargs": env} if env else {})
+    else:  # a file in the layout of one entry per configuration (--hyperparams-dir)
+        if key not in table:
+            known = sorted(k for k in table if not str(k).startswith("."))
+            raise KeyError(f"{path} has no entry {key!r}; entries: {known}")
+        entry = normalize_entry(dict(table[key]), f"{path}: {key}")
+    entry = merge_overrides(entry, overrides or {})
     return resolve(algo, key, entry, scenario, action_mode)
+
+
+#: The top-level section of a hyperparameter file that holds the project's own entries (rl-zoo3 reads only the
+#: entry named by the environment id).
+PROJECT_SECTION = "pneutele"
+#: Keys of the rl-zoo3 entry that only rl-zoo3 uses (how it builds the environment); agents.train builds its own.
+ZOO_ONLY_KEYS = ("env_wrapper", "vec_env_wrapper", "callback", "frame_stack", "monitor_kwargs")
+
+
+def normalize_entry(entry: dict[str, Any], where: str) -> dict[str, Any]:
+    """``entry`` with rl-zoo3's string form of ``policy_kwargs`` (``"dict(net_arch=[64, 64],
+    activation_fn=nn.Tanh)"``) read into a mapping, safely (:func:`parse_kwargs_string`: literals and
+    ``nn.<Name>`` only, nothing evaluated)."""
+    if isinstance(entry.get("policy_kwargs"), str):
+        entry["policy_kwargs"] = parse_kwargs_string(entry["policy_kwargs"], f"{where}: policy_kwargs")
+    return entry
+
+
+def parse_kwargs_string(text: str, where: str = "policy_kwargs") -> dict[str, Any]:
+    """rl-zoo3's ``"dict(key=value, ...)"`` (or ``"{'key': value}"``) as a mapping, read without evaluating it.
+
+    Values may be literals (numbers, strings, booleans, None, lists, tuples, dicts of literals) or a torch module
+    name ``nn.Tanh`` / ``th.nn.ReLU`` / ``torch.nn.ELU``, which becomes the lower-case name (``"tanh"``) that
+    :func:`build_policy_kwargs` maps back to the class; anything else (calls, names, arithmetic) raises
+    ``ValueError``.
+    """
+    import ast
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError as exc:
+        raise ValueError(f"{where}: not a dict(...) expression: {text!r} ({exc.msg})") from None
+
+    def value(node: ast.AST) -> Any:
+        if isinstance(node, ast.Attribute):
+            base = node.value
+            names = []
+            while isinstance(base, ast.Attribute):
+                names.append(base.attr)
+                base = base.value
+            if isinstance(base, ast.Name):
+                names.append(base.id)
+            if ".".join(reversed(names)) in ("nn", "th.nn", "torch.nn"):
+                return node.attr.lower()
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+            return {kw.arg: value(kw.value) for kw in node.keywords if kw.arg is not None}
+        if isinstance(node, (ast.List, ast.Tuple)):
+            return [value(v) for v in node.elts]
+        if isinstance(node, ast.Dict):
+            return {value(k): value(v) for k, v in zip(node.keys, node.values, strict=True) if k is not None}
+        try:
+            return ast.literal_eval(node)
+        except ValueError:
+            raise ValueError(f"{where}: only literals and nn.<Module> names are read, not "
+                             f"{ast.unparse(node)!r} (in {text!r})") from None
+
+    out = value(tree)
+    if not isinstance(out, dict):
+        raise ValueError(f"{where}: expected dict(...) or a mapping, got {text!r}")
+    return out
 
 
 def merge_overrides(entry: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -204,6 +303,9 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
     noise_type = entry.get("noise_type")
     if noise_type not in (None, "normal", "ornstein-uhlenbeck"):
         raise ValueError(f"noise_type must be 'normal' or 'ornstein-uhlenbeck', got {noise_type!r}")
+    policy_kwargs = dict(entry.get("policy_kwargs") or {})
+    if "net_arch" in policy_kwargs:
+        check_net_arch(policy_kwargs["net_arch"])
     algo_kwargs = {k: _schedule(v) for k, v in entry.items() if k not in _OURS}
     return RunConfig(
         algo=algo,
@@ -213,7 +315,7 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
         n_envs=n_envs,
         normalize=normalize,
         env_kwargs=env_kwargs,
-        policy_kwargs=dict(entry.get("policy_kwargs") or {}),
+        policy_kwargs=policy_kwargs,
         zero_init=bool(entry.get("zero_init", False)),
         noise_type=noise_type,
         noise_std=float(entry.get("noise_std", 0.1)),
@@ -225,9 +327,34 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
     )
 
 
+def check_net_arch(net_arch: Any) -> None:
+    """``policy_kwargs.net_arch``: a list of layer widths (integers >= 1), or a mapping of such lists (``pi``,
+    ``vf``, ``qf``); anything else raises ``ValueError`` naming it (torch would fail later, or build nothing)."""
+
+    def widths(value: Any, where: str) -> None:
+        if not isinstance(value, list) or not all(isinstance(w, int) and not isinstance(w, bool) and w >= 1
+                                                  for w in value):
+            raise ValueError(f"policy_kwargs.{where} must be a list of layer widths (integers >= 1), got {value!r}")
+
+    if isinstance(net_arch, dict):
+        unknown = set(net_arch) - {"pi", "vf", "qf"}
+        if unknown:
+            raise ValueError(f"policy_kwargs.net_arch: unknown key(s) {sorted(unknown)}; known: pi, vf, qf")
+        for k, v in net_arch.items():
+            widths(v, f"net_arch.{k}")
+    else:
+        widths(net_arch, "net_arch")
+
+
 def _schedule(value: Any) -> Any:
     if isinstance(value, str) and value.startswith("lin_"):
-        return LinearSchedule(float(value[4:]))
+        try:
+            initial = float(value[4:])
+        except ValueError:
+            raise ValueError(f"a linear schedule is lin_<number>, got {value!r}") from None
+        if not math.isfinite(initial):
+            raise ValueError(f"a linear schedule starts at a finite number, got {value!r}")
+        return linear_schedule(initial)
     return value
 
 

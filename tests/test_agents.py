@@ -121,9 +121,9 @@ def test_resume_continues_timesteps_and_vecnormalize(tmp_path: Path):
     cfg = load_config("ppo", overrides=dict(TINY))
     run_dir = train(cfg, seed=1, run_dir=tmp_path / "run", save_every=128, progress_bar=False, tensorboard=False)
     ckpt = run_dir / "checkpoints" / "ppo_128_steps.zip"
-    saved = load_vecnormalize(run_dir / "checkpoints" / "ppo_vecnormalize_128_steps.pkl")
+    saved = load_vecnormalize(run_dir / "checkpoints" / "ppo_vecnormalize_128_steps.pkl", trusted=True)
     (run_dir / "policy.pt").unlink()
-    train(cfg, seed=1, resume=ckpt, save_every=128, progress_bar=False, tensorboard=False)
+    train(cfg, seed=1, resume=ckpt, save_every=128, progress_bar=False, tensorboard=False, trusted=True)
     assert load_policy(run_dir).normalization is not None
     timing = json.loads((run_dir / "timing.json").read_text())
     assert timing["segments"][-1]["start_timesteps"] == 128  # continued from 128, stopped at the budget
@@ -185,9 +185,11 @@ def test_episode_metrics_from_definitions():
 def test_config_layout_and_errors():
     cfg = load_config("ppo")
     assert cfg.key == "PneumaticTeleop-v0/mixed/residual" and cfg.action_mode == "residual"
-    assert isinstance(cfg.algo_kwargs["learning_rate"], LinearSchedule)
+    schedule = cfg.algo_kwargs["learning_rate"]
+    # stable-baselines3's own schedule (a checkpoint pickles it: it must load where only SB3 is installed)
+    assert schedule.__module__.startswith("stable_baselines3") and not isinstance(schedule, LinearSchedule)
     lr0 = float(str(cfg.raw["learning_rate"]).removeprefix("lin_"))
-    assert cfg.algo_kwargs["learning_rate"](1.0) == lr0 and cfg.algo_kwargs["learning_rate"](0.5) == 0.5 * lr0
+    assert schedule(1.0) == lr0 and schedule(0.5) == pytest.approx(0.5 * lr0) and schedule(0.0) == 0.0
     assert load_config("ppo", action_mode="direct").zero_init is False
     for algo in ("sac", "td3"):
         assert load_config(algo).zero_init
@@ -290,8 +292,8 @@ def test_resume_extends_the_budget_and_warns_about_ignored_overrides(tmp_path: P
     run_dir = tmp_path / "run"
     assert train_main(["--seed", "0", "--run-dir", str(run_dir), "--no-tensorboard", *TINY_ARGS]) == 0
     ckpt = run_dir / "checkpoints" / "ppo_256_steps.zip"
-    assert train_main(["--resume", str(ckpt), "--no-progress-bar", "--no-tensorboard", "--eval-freq", "0",
-                       "--seed", "3", "--hyperparams", "n_timesteps=512", "n_epochs=7"]) == 0
+    assert train_main(["--resume", str(ckpt), "--trusted", "--no-progress-bar", "--no-tensorboard",
+                       "--eval-freq", "0", "--seed", "3", "--hyperparams", "n_timesteps=512", "n_epochs=7"]) == 0
     err = capsys.readouterr().err
     assert "ignoring" in err and "--seed" in err and "n_epochs" in err and "n_timesteps" not in err.split("ignoring")[1]
     from stable_baselines3 import PPO  # our own checkpoint: SB3's loader is fine here
