@@ -2,6 +2,7 @@
 
     python -m agents.train --algo ppo --scenario mixed --seed 0            # the shipped residual policy
     python -m agents.train --algo ppo --scenario mixed --seed 0 1 2        # several seeds, one after another
+    python -m agents.train --algo ppo --scenario mixed --seed 0 1 2 --ray  # the seeds as parallel Ray tasks
     python -m agents.train --algo ppo --action-mode direct --seed 0        # pure PPO, no SMC underneath
     python -m agents.train --algo sac --seed 0 --hyperparams n_timesteps=20000
     python -m agents.train --resume runs/ppo/mixed-residual/seed0/checkpoints/ppo_200000_steps.zip
@@ -533,6 +534,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-progress-bar", action="store_true")
     parser.add_argument("--no-tensorboard", action="store_true")
     parser.add_argument("-v", "--verbose", type=int, default=0)
+    parser.add_argument("--ray", action="store_true", help="train the seeds as parallel Ray tasks (local instance)")
+    parser.add_argument("--ray-address", default=None, help="train the seeds on this Ray cluster (ray://host:port)")
     args = parser.parse_args(argv)
     if args.save_freq <= 0:
         parser.error(f"--save-freq must be > 0 environment steps, got {args.save_freq}")
@@ -609,6 +612,14 @@ def main(argv: list[str] | None = None) -> int:
         if found and not args.overwrite:
             parser.error(f"{run_dir} already holds a run ({', '.join(found)}); pass --overwrite to replace it or "
                          "--resume CHECKPOINT to continue it")
+    if args.ray or args.ray_address:  # the same runs as Ray tasks (agents/ray_runner.py)
+        from agents.ray_runner import train_seeds
+
+        for out in train_seeds(cfg, seeds, {"log_folder": args.log_folder, "run_dir": args.run_dir,
+                                            "overwrite": args.overwrite, "init_from": args.init_from, **common},
+                               address=args.ray_address, threads=args.threads):
+            _report(out)
+        return 0
     for seed in seeds:
         out = train(cfg, seed, log_folder=args.log_folder, run_dir=args.run_dir, overwrite=args.overwrite,
                     init_from=args.init_from, **common)  # type: ignore[arg-type]

@@ -5,6 +5,8 @@
     python -m baselines.benchmark --policy smc --policy pid    # a subset
     python -m baselines.benchmark --model mine=runs/ppo/mixed-residual/seed0   # add your own model(s)
     python -m baselines.benchmark --out docs/benchmark --figures docs/figures   # regenerate docs/results.md's
+    python -m baselines.benchmark --ray                        # every (scenario, member) a task on local Ray
+    python -m baselines.benchmark --ray-address ray://head:10001               # ... on a Ray cluster
 
 Policies (``--policy``, default all that exist):
 
@@ -36,9 +38,18 @@ config.yml; nothing in the files is executed).
 
 Outputs (``--out``, default ``runs/benchmark``): ``episodes.csv`` (one row per episode), ``summary.csv`` (mean,
 standard deviation and count per policy and scenario), ``summary.md`` (the table of docs/results.md),
-``spectra.json`` (every Lyapunov result in full: exponents, standard errors, intervals, verdicts, twins);
+``spectra.json`` (every Lyapunov result in full: exponents, standard errors, intervals, verdicts, twins),
+``score.md`` and ``score.csv`` (:mod:`baselines.score`: per scenario every policy's mean reward with its 95 %
+interval, ratios to the paper's and the best tuned classical baseline, rank, and the suite score; skipped with
+``--no-score``, recomputed from ``episodes.csv`` alone by ``python -m baselines.score``);
 ``--figures`` (default ``<out>/figures``): ``benchmark-<scenario>.png``, one typical episode (the first seed) of
-every policy: master and slave positions, tracking error, contact force, valve command (full and a zoom).
+every policy: master and slave positions, tracking error, contact force, valve command (full and a zoom), and
+the score's ``pareto-<scenario>.png`` and ``pareto.png`` (RMS error against chattering, one point per member).
+
+``--ray`` (a local Ray instance, ``--ray-cpus`` CPUs) or ``--ray-address`` (a cluster) runs every (scenario,
+policy member) as a Ray task (:mod:`agents.ray_runner`); each task runs :func:`run` on its share, and the results
+are put back in the serial order, so the tables are those of the serial run (tests/test_parallel.py) except where
+a spectrum's wall-time budget (``max_seconds``) cut it, which depends on the machine's speed in either case.
 """
 
 from __future__ import annotations
@@ -60,6 +71,7 @@ import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
 from agents.config import ENV_ID
 from agents.metrics import METRICS, Policy, Trace, episode_metrics, rollout
 from agents.policy import is_run
+from baselines import score
 from baselines.pid import PIDPolicy
 from baselines.smc import base_gains, smc_policy
 from baselines.suite import EVAL_SEED_BASE, BenchScenario, suite
@@ -224,6 +236,48 @@ def run(
     return rows, traces
 
 
+def _run_unit(bs: BenchScenario, bp: BenchPolicy, seeds: list[int], lyapunov_seeds: int,
+              lyapunov_settings: dict[str, Any] | None, verbose: bool
+              ) -> tuple[list[dict[str, Any]], dict[str, dict[str, Trace]], list[dict[str, Any]]]:
+    """One (scenario, policy member) of :func:`run`, as a Ray task runs it: its rows, traces and spectra."""
+    import torch
+
+    torch.set_num_threads(1)
+    rows, traces = run((bs,), [bp], seeds, lyapunov_seeds, lyapunov_settings,
+                       log=print if verbose else (lambda s: None))
+    return rows, traces, list(SPECTRA)
+
+
+def run_ray(
+    scenarios: tuple[BenchScenario, ...],
+    policies: list[BenchPolicy],
+    seeds: list[int],
+    lyapunov_seeds: int = 1,
+    lyapunov_settings: dict[str, Any] | None = None,
+    verbose: bool = True,
+    lyapunov_members: int | None = None,
+    address: str | None = None,
+    num_cpus: int | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, Trace]]]:
+    """:func:`run` with every (scenario, policy member) a Ray task (agents/ray_runner.py): the same rows, traces
+    and :data:`SPECTRA`, in the same order (each task runs :func:`run` on its share)."""
+    from agents.ray_runner import ray_map
+
+    units = [(bs, BenchPolicy(bp.name, [member], bp.env_kwargs), seeds,
+              lyapunov_seeds if lyapunov_members is None or j < lyapunov_members else 0, lyapunov_settings, verbose)
+             for bs in scenarios for bp in policies for j, member in enumerate(bp.members)]
+    rows: list[dict[str, Any]] = []
+    traces: dict[str, dict[str, Trace]] = {bs.name: {} for bs in scenarios}
+    SPECTRA.clear()
+    for (bs, bp, *_), (r, tr, spectra) in zip(units, ray_map(_run_unit, units, address=address, num_cpus=num_cpus),
+                                              strict=True):
+        rows += r
+        SPECTRA.extend(spectra)
+        if bp.name not in traces[bs.name] and bp.name in tr[bs.name]:
+            traces[bs.name][bp.name] = tr[bs.name][bp.name]
+    return rows, traces
+
+
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Mean, standard deviation (over all members and seeds) and count per (policy, scenario), in row order."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -351,8 +405,15 @@ def main(argv: list[str] | None = None) -> int:
                         help="folder of the tables (default: runs/benchmark)")
     parser.add_argument("--figures", type=Path, default=None, help="folder of the plots (default: <out>/figures)")
     parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--no-score", action="store_true", help="skip score.md / score.csv and the Pareto plots")
+    parser.add_argument("--ray", action="store_true",
+                        help="run every (scenario, policy member) as a Ray task on a local instance")
+    parser.add_argument("--ray-address", default=None, help="run the tasks on this Ray cluster (ray://host:port)")
+    parser.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     parser.add_argument("-q", "--quiet", action="store_true")
     args = parser.parse_args(argv)
+    if args.ray_cpus is not None and args.ray_cpus < 1:
+        parser.error("--ray-cpus must be >= 1")
     if args.seeds < 1:
         parser.error("--seeds must be >= 1")
     if args.lyapunov_members is not None and args.lyapunov_members < 1:
@@ -399,8 +460,13 @@ def main(argv: list[str] | None = None) -> int:
     settings = dict(LYAPUNOV_SETTINGS[args.suite])
     if args.lyapunov_max_seconds is not None:
         settings["max_seconds"] = args.lyapunov_max_seconds
-    rows, traces = run(scenarios, policies, seeds, 0 if args.no_lyapunov else args.lyapunov_seeds, settings,
-                       log=(lambda s: None) if args.quiet else print, lyapunov_members=args.lyapunov_members)
+    if args.ray or args.ray_address:
+        rows, traces = run_ray(scenarios, policies, seeds, 0 if args.no_lyapunov else args.lyapunov_seeds, settings,
+                               verbose=not args.quiet, lyapunov_members=args.lyapunov_members,
+                               address=args.ray_address, num_cpus=args.ray_cpus)
+    else:
+        rows, traces = run(scenarios, policies, seeds, 0 if args.no_lyapunov else args.lyapunov_seeds, settings,
+                           log=(lambda s: None) if args.quiet else print, lyapunov_members=args.lyapunov_members)
     summary = summarize(rows)
     write_csv(args.out / "episodes.csv", rows)
     write_csv(args.out / "summary.csv", summary)
@@ -411,6 +477,11 @@ def main(argv: list[str] | None = None) -> int:
         for bs in scenarios:
             plot(traces[bs.name], f"{bs.name}: {bs.held_out}", figures / f"benchmark-{bs.name}.png")
     print(table)
+    if not args.no_score:
+        try:
+            print(score.write_score(rows, args.out, None if args.no_plots else figures, str(args.out / "episodes.csv")))
+        except ValueError as exc:  # a subset without the paper's SMC or a tuned baseline has no score
+            print(f"no score: {exc}")
     print(f"{len(rows)} episodes in {time.perf_counter() - t0:.1f} s -> {args.out}")
     return 0
 

@@ -72,7 +72,7 @@ def t975(df: int) -> float:
                  + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * df**3))
 
 
-def mean_interval(values: Sequence[float]) -> tuple[float, float, float]:
+def mean_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
     """(mean, low, high): the mean and its two-sided 95 % Student-t interval (NaN ends for a single value)."""
     x = np.asarray(values, dtype=float)
     if x.size == 0:

@@ -1,30 +1,40 @@
-"""One tuner for every classical baseline: the same objective, budget, search and training-mix episodes for each.
+"""One tuner for every classical baseline, an Optuna study: the same objective, budget and episodes for each.
 
     python -m baselines.tune --controller smc                  # the SMC's gains (delta, K_rb, a)
     python -m baselines.tune --controller bl-smc               # the boundary-layer SMC's (delta, K_rb, phi)
     python -m baselines.tune --controller pid                  # the PID + feedforward's (k_p, k_d, k_i, k_v)
+    python -m baselines.tune --controller smc --workers 2      # two worker processes on the same study
+    python -m baselines.tune --controller smc --sampler cmaes  # CMA-ES instead of TPE
     python -m baselines.tune --controller smc --out baselines/smc_gains.yml    # ship the result
 
-Writes ``runs/tune/<controller>.yml`` unless ``--out`` says otherwise (the shipped gains, ``baselines/
-smc_gains.yml``, ``bl_smc_gains.yml`` and ``pid_gains.yml``, were written with ``--out``; docs/learning.md has the
-commands, budget and timing).
+Needs Optuna (``pip install -e '.[tune]'``; CMA-ES also needs ``cmaes``, in the same extra). The study lives in
+an SQLite database, ``runs/tune/<name>.db`` (``--name``, default the controller's name; ``--storage URL`` for
+any other Optuna storage, e.g. a PostgreSQL server the workers of a cluster share); running the same name again
+continues the study until it holds ``--budget`` trials (so an interrupted tuning resumes where it stopped), and
+``optuna-dashboard sqlite:///runs/tune/smc.db`` shows it. The best gains are written to ``runs/tune/<name>.yml``
+unless ``--out`` says otherwise (the shipped gains, ``baselines/smc_gains.yml``, ``bl_smc_gains.yml`` and
+``pid_gains.yml``, were written with ``--out``; docs/learning.md has the commands, budget and timing).
 
 Objective: the mean per-step reward of ``PneumaticTeleop-v0`` with its default weights (the objective the learned
-policies are trained on) over ``--episodes`` episodes of the training mix (:func:`baselines.suite.
-training_env_kwargs`: the ``mixed`` preset with the plant randomized by ``TRAINING_SPREADS`` while the controller
-keeps the nominal model), reset with seeds ``TUNE_SEED_BASE``, ``TUNE_SEED_BASE + 1``, ... (never the benchmark's
-held-out suite or its seeds). The episodes run as copies of the native vector environment, which equals single
-environments with those seeds (tests/test_vector_env.py). An episode that leaves the physical range scores -inf.
+policies are trained on) over ``--episodes`` episodes (default 16) of ``--seconds`` (default 5 s) of the training
+mix (:func:`baselines.suite.training_env_kwargs`: the ``mixed`` preset with the plant randomized by
+``TRAINING_SPREADS`` while the controller keeps the nominal model), reset with seeds ``TUNE_SEED_BASE``,
+``TUNE_SEED_BASE + 1``, ... (never the benchmark's held-out suite or its seeds). The episodes run in blocks of
+``--block`` copies of the native vector environment (equal to single environments with those seeds,
+tests/test_vector_env.py); after each block the running mean is reported to Optuna, and the median pruner stops a
+trial whose running mean is below the median of the earlier trials' at the same point (every trial runs the same
+episodes in the same order, so the running means compare like with like). An episode that leaves the physical
+range scores -inf (the trial's ``failure`` attribute says why), so the sampler learns to avoid its region.
 
-Search (identical for every controller; ``--budget`` evaluations in all, the starting point included):
+Search: ``--budget`` trials in all (default 100, the starting point included, pruned and failed trials counted):
+first the starting point (the paper's gains for both SMCs, with phi = 1 / a for the boundary layer; the PID's
+physically reasoned defaults), then Optuna's multivariate TPE sampler (``--sampler cmaes``: CMA-ES) over each
+gain's bounds on a log scale, seeded by ``--search-seed`` (worker ``i`` of ``--workers`` uses ``search seed +
+i``; parallel workers make the order of trials, and so the search, depend on timing). ``--ray`` (or
+``--ray-address``) runs the workers as Ray tasks instead of local processes; they must all reach the storage (an
+SQLite file: one machine).
 
-1. the starting point (the paper's gains for both SMCs, with phi = 1 / a for the boundary layer; the PID's
-   physically reasoned defaults);
-2. half the budget in log-uniform random points within each gain's bounds (seeded);
-3. the rest in a coordinate search from the best point: each gain in turn times {0.5, 0.7, 1.4, 2} (clipped to its
-   bounds), keeping any improvement, then the finer {0.85, 1.18} once the coarse factors improve nothing.
-
-Every evaluated point and its objective are written to the output, so the tuning can be checked and rerun.
+Every trial's gains, state and objective are written to the output, so the tuning can be checked and rerun.
 """
 
 from __future__ import annotations
@@ -35,12 +45,11 @@ import os
 import shlex
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from baselines.pid import PIDGains, PIDPolicy
@@ -50,9 +59,14 @@ from pneutele_gym.envs.vector_env import PneumaticTeleopVectorEnv
 from pneutele_gym.params import SMCGains
 
 TUNE_SEED_BASE = 500  #: seeds of the tuning episodes (draws of the training mix)
-COARSE = (0.5, 0.7, 1.4, 2.0)
-FINE = (0.85, 1.18)
 DEFAULT_OUT = Path("runs") / "tune"
+#: The documented tuning (docs/learning.md): 100 trials of 16 episodes of 5 s.
+BUDGET, EPISODES, SECONDS, BLOCK = 100, 16, 5.0, 4
+SAMPLERS = ("tpe", "cmaes")
+#: Median pruner: no pruning during the first trials, nor in a trial's first blocks: the default 16 episodes
+#: hold the two step sequences that weigh most in the objective at seeds 511 and 512 (docs/learning.md), so a
+#: trial is judged from its third block (12 episodes, one of them included) on.
+PRUNE_STARTUP_TRIALS, PRUNE_WARMUP_BLOCKS = 10, 2
 
 
 @dataclass(frozen=True)
@@ -94,93 +108,232 @@ TUNABLES: dict[str, Tunable] = {
 }
 
 
-def objective(tunable: Tunable, gains: dict[str, float], episodes: int, seconds: float,
-              seed_base: int = TUNE_SEED_BASE) -> float:
-    """Mean reward per step of ``tunable`` with ``gains`` over the tuning episodes (-inf if a run fails)."""
+class EpisodeFailed(RuntimeError):
+    """An episode of the tuning left the physical range (the simulation raised FloatingPointError)."""
+
+
+def running_means(tunable: Tunable, gains: dict[str, float], episodes: int, seconds: float,
+                  seed_base: int = TUNE_SEED_BASE, block: int = BLOCK) -> Iterator[tuple[int, float]]:
+    """After each block of episodes: (episodes done, mean per-step reward over them). Raises EpisodeFailed."""
+    if episodes < 1 or block < 1:
+        raise ValueError(f"episodes and block must be >= 1, got {episodes}, {block}")
     env_kwargs, policy = tunable.build(gains)
-    venv = PneumaticTeleopVectorEnv(num_envs=episodes, episode_seconds=seconds,
-                                    **{**training_env_kwargs(), **env_kwargs})
+    total, done, steps = 0.0, 0, 0
+    while done < episodes:
+        n = min(block, episodes - done)
+        venv = PneumaticTeleopVectorEnv(num_envs=n, episode_seconds=seconds,
+                                        **{**training_env_kwargs(), **env_kwargs})
+        try:
+            obs, _ = venv.reset(seed=[seed_base + done + k for k in range(n)])
+            for _ in range(venv.max_steps):
+                action, _ = policy.predict(obs)
+                obs, rew, _, _, _ = venv.step(action)
+                total += float(rew.sum())
+            steps += n * venv.max_steps
+        except FloatingPointError as exc:
+            raise EpisodeFailed(f"an episode of seeds {seed_base + done}..{seed_base + done + n - 1} left the "
+                                f"physical range with {gains}: {exc}") from exc
+        finally:
+            venv.close()
+        done += n
+        yield done, total / steps
+
+
+def objective(tunable: Tunable, gains: dict[str, float], episodes: int = EPISODES, seconds: float = SECONDS,
+              seed_base: int = TUNE_SEED_BASE, block: int = BLOCK) -> float:
+    """Mean reward per step of ``tunable`` with ``gains`` over the tuning episodes (-inf if an episode fails)."""
+    means = [-math.inf]
     try:
-        obs, _ = venv.reset(seed=[seed_base + k for k in range(episodes)])
-        total = 0.0
-        for _ in range(venv.max_steps):
-            action, _ = policy.predict(obs)
-            obs, rew, _, _, _ = venv.step(action)
-            total += float(rew.sum())
-    except FloatingPointError:
+        means += [m for _, m in running_means(tunable, gains, episodes, seconds, seed_base, block)]
+    except EpisodeFailed:
         return -math.inf
-    finally:
-        venv.close()
-    return total / (episodes * venv.max_steps)
+    return means[-1]
 
 
-def _clip(tunable: Tunable, name: str, value: float) -> float:
-    lo, hi = tunable.bounds[name]
-    return float(min(max(value, lo), hi))
+def _optuna() -> Any:
+    try:
+        import optuna
+    except ImportError as exc:  # an optional extra
+        raise SystemExit("baselines.tune needs Optuna: pip install -e '.[tune]' (or pip install optuna)") from exc
+    return optuna
 
 
-def tune(tunable: Tunable, budget: int = 80, episodes: int = 8, seconds: float = 4.0, seed: int = 0,
-         log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Search ``tunable``'s gains with ``budget`` evaluations; returns the record written to the output YAML."""
-    if budget < 2:
-        raise ValueError(f"budget must be >= 2 evaluations, got {budget!r}")
+def storage_url(name: str, storage: str | None = None, folder: Path = DEFAULT_OUT) -> str:
+    """``storage``, or the SQLite file ``<folder>/<name>.db`` (its folder created)."""
+    if storage:
+        return storage
+    folder.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{(folder / f'{name}.db').resolve()}"
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What a study is: checked against a stored study before it is continued."""
+
+    controller: str
+    episodes: int
+    seconds: float
+    seed_base: int
+    block: int
+    sampler: str
+
+    def attrs(self) -> dict[str, Any]:
+        return {"controller": self.controller, "episodes": self.episodes, "seconds": self.seconds,
+                "seed_base": self.seed_base, "block": self.block, "sampler": self.sampler}
+
+
+def _sampler(optuna: Any, kind: str, seed: int) -> Any:
+    if kind == "tpe":
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True)  # the gains interact (K_rb with a, phi)
+    if kind == "cmaes":
+        try:
+            import cmaes  # noqa: F401
+        except ImportError as exc:
+            raise SystemExit("--sampler cmaes needs the cmaes package: pip install -e '.[tune]'") from exc
+        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
+    raise ValueError(f"unknown sampler {kind!r}; known: {SAMPLERS}")
+
+
+def _pruner(optuna: Any, prune: bool, startup: int, warmup: int) -> Any:
+    if not prune:
+        return optuna.pruners.NopPruner()
+    return optuna.pruners.MedianPruner(n_startup_trials=startup, n_warmup_steps=warmup)
+
+
+def open_study(spec: StudySpec, name: str, url: str, seed: int = 0, prune: bool = True,
+               prune_startup: int = PRUNE_STARTUP_TRIALS, prune_warmup: int = PRUNE_WARMUP_BLOCKS) -> Any:
+    """Create or continue the study ``name`` at ``url``; refuses a stored study of other settings."""
+    optuna = _optuna()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(study_name=name, storage=url, direction="maximize", load_if_exists=True,
+                                sampler=_sampler(optuna, spec.sampler, seed),
+                                pruner=_pruner(optuna, prune, prune_startup, prune_warmup))
+    stored = study.user_attrs.get("spec")
+    if stored is None:
+        study.set_user_attr("spec", spec.attrs())
+        if not study.trials:
+            study.enqueue_trial(TUNABLES[spec.controller].start, user_attrs={"stage": "start"})
+    elif stored != spec.attrs():
+        raise ValueError(f"study {name!r} in {url} was made with {stored}, not {spec.attrs()}: continue it with "
+                         "the same settings or give another --name")
+    return study
+
+
+def _trial_objective(spec: StudySpec) -> Callable[[Any], float]:
+    optuna = _optuna()
+    tunable = TUNABLES[spec.controller]
+
+    def run(trial: Any) -> float:
+        gains = {n: trial.suggest_float(n, lo, hi, log=True) for n, (lo, hi) in tunable.bounds.items()}
+        value = -math.inf
+        try:
+            for k, (done, value) in enumerate(running_means(tunable, gains, spec.episodes, spec.seconds,
+                                                            spec.seed_base, spec.block)):
+                trial.report(value, k)
+                if done < spec.episodes and trial.should_prune():
+                    raise optuna.TrialPruned(f"running mean {value:.5f} after {done} episodes")
+        except EpisodeFailed as exc:  # scored -inf (not a failed trial), so the sampler learns to avoid it
+            trial.set_user_attr("failure", str(exc))
+            return -math.inf
+        return value
+
+    return run
+
+
+def _count(study: Any) -> int:
+    return len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
+
+
+def _progress(budget: int, log: Callable[[str], None], t0: float) -> Callable[[Any, Any], None]:
+    def callback(study: Any, trial: Any) -> None:
+        state = trial.state.name.lower()
+        value = trial.value if trial.value is not None else (
+            trial.intermediate_values[max(trial.intermediate_values)] if trial.intermediate_values else math.nan)
+        try:
+            best = f"{study.best_value:.5f}"
+        except ValueError:
+            best = "none yet"
+        gains = ", ".join(f"{n}={v:.4g}" for n, v in trial.params.items())
+        log(f"{study.study_name} trial {trial.number + 1:3d} ({_count(study)}/{budget}) {state}: {gains} -> "
+            f"{value:.5f}; best {best} ({time.perf_counter() - t0:.0f} s)")
+
+    return callback
+
+
+def optimize(spec: StudySpec, name: str, url: str, budget: int, seed: int = 0, prune: bool = True,
+             log: Callable[[str], None] = print, prune_startup: int = PRUNE_STARTUP_TRIALS,
+             prune_warmup: int = PRUNE_WARMUP_BLOCKS) -> int:
+    """Run trials of the study until it holds ``budget`` finished trials; returns how many this call ran."""
+    optuna = _optuna()
+    study = open_study(spec, name, url, seed, prune, prune_startup, prune_warmup)
+    before = _count(study)
+    if before >= budget:
+        return 0
     t0 = time.perf_counter()
-    cache: dict[tuple[float, ...], float] = {}
-    points: list[dict[str, Any]] = []
-    names = list(tunable.bounds)
+    states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED, optuna.trial.TrialState.FAIL)
+    study.optimize(_trial_objective(spec), n_trials=budget - before,
+                   callbacks=[optuna.study.MaxTrialsCallback(budget, states=states), _progress(budget, log, t0)])
+    return _count(study) - before
 
-    def score(g: dict[str, float], stage: str) -> float:
-        key = tuple(round(g[n], 12) for n in names)
-        if key not in cache:
-            cache[key] = objective(tunable, g, episodes, seconds)
-            points.append({"stage": stage, **{n: float(g[n]) for n in names}, "objective": cache[key]})
-            log(f"{tunable.name} {stage} {len(cache):3d}/{budget}: "
-                + ", ".join(f"{n}={g[n]:.4g}" for n in names) + f" -> {cache[key]:.5f}")
-        return cache[key]
 
-    best = dict(tunable.start)
-    best_j = score(best, "start")
-    rng = np.random.default_rng(seed)
-    n_random = budget // 2
-    while len(cache) < n_random:
-        g = {n: float(math.exp(rng.uniform(math.log(lo), math.log(hi)))) for n, (lo, hi) in tunable.bounds.items()}
-        j = score(g, "random")
-        if j > best_j:
-            best, best_j = g, j
-    for factors in (COARSE, FINE):
-        improved = True
-        while improved and len(cache) < budget:
-            improved = False
-            for n in names:
-                for f in factors:
-                    if len(cache) >= budget:
-                        break
-                    g = dict(best)
-                    g[n] = _clip(tunable, n, best[n] * f)
-                    before = len(cache)
-                    j = score(g, f"coordinate x{f:g}")
-                    if len(cache) == before and j <= best_j:
-                        continue  # already evaluated
-                    if j > best_j:
-                        best, best_j, improved = g, j, True
+def _worker(spec: StudySpec, name: str, url: str, budget: int, seed: int, prune: bool, quiet: bool,
+            prune_startup: int, prune_warmup: int) -> int:
+    """One worker process (or Ray task) of a parallel study."""
+    import torch
+
+    torch.set_num_threads(1)
+    log = (lambda s: None) if quiet else (lambda s: print(f"[worker {seed}] {s}", flush=True))
+    return optimize(spec, name, url, budget, seed, prune, log, prune_startup, prune_warmup)
+
+
+def record(spec: StudySpec, name: str, url: str, budget: int, wall: float) -> dict[str, Any]:
+    """The output YAML's record of the study: best gains and every trial."""
+    optuna = _optuna()
+    study = optuna.load_study(study_name=name, storage=url)
+    tunable = TUNABLES[spec.controller]
+    trials = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
+    points = []
+    for t in trials:
+        if not t.state.is_finished():
+            continue
+        value = t.value if t.value is not None else (
+            t.intermediate_values[max(t.intermediate_values)] if t.intermediate_values else None)
+        points.append({"trial": t.number, "stage": t.user_attrs.get("stage", spec.sampler),
+                       "state": t.state.name.lower(),
+                       **{n: float(t.params[n]) for n in tunable.bounds if n in t.params},
+                       "objective": None if value is None else float(value),
+                       "episodes_run": min(spec.episodes, (t.last_step + 1) * spec.block)
+                       if t.last_step is not None else 0})
+    complete = [p for p in points if p["state"] == "complete"]
+    if not complete:
+        raise RuntimeError(f"study {name!r} has no complete trial (all {len(points)} pruned or failed)")
+    best = max(complete, key=lambda p: p["objective"])
+    start = next((p for p in points if p["stage"] == "start"), None)
     return {
         "controller": tunable.name,
         "description": tunable.description,
-        "gains": {n: float(best[n]) for n in names},
-        "best_objective": float(best_j),
+        "gains": {n: best[n] for n in tunable.bounds},
+        "best_objective": best["objective"],
+        "best_trial": best["trial"],
         "start": dict(tunable.start),
-        "start_objective": float(points[0]["objective"]),
+        "start_objective": None if start is None else start["objective"],
         "objective": "mean per-step reward, default weights, training mix (mixed preset, plant randomized by "
                      "baselines.suite.TRAINING_SPREADS, nominal controller model)",
         "training_env_kwargs": training_env_kwargs(),
-        "episodes": episodes,
-        "episode_seconds": seconds,
-        "seeds_from": TUNE_SEED_BASE,
+        "episodes": spec.episodes,
+        "episode_seconds": spec.seconds,
+        "seeds_from": spec.seed_base,
+        "block": spec.block,
         "budget": budget,
-        "evaluations": len(cache),
-        "search_seed": seed,
+        "evaluations": len(points),
+        "complete": len(complete),
+        "pruned": sum(p["state"] == "pruned" for p in points),
+        "failed": sum(p["state"] == "fail" for p in points),
+        "sampler": spec.sampler,
+        "study": name,
+        "storage": url,
         "bounds": {n: list(b) for n, b in tunable.bounds.items()},
-        "wall_seconds": time.perf_counter() - t0,
+        "wall_seconds": wall,
         "loadavg_end": list(os.getloadavg()),
         "points": points,
     }
@@ -189,30 +342,72 @@ def tune(tunable: Tunable, budget: int = 80, episodes: int = 8, seconds: float =
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.tune", description=__doc__.split("\n\n")[0])
     parser.add_argument("--controller", choices=sorted(TUNABLES), required=True)
-    parser.add_argument("--budget", type=int, default=80, help="evaluations in all (default 80)")
-    parser.add_argument("--episodes", type=int, default=8, help="training-mix episodes per evaluation")
-    parser.add_argument("--seconds", type=float, default=4.0, help="episode length [s]")
-    parser.add_argument("--search-seed", type=int, default=0, help="seed of the random stage")
-    parser.add_argument("--out", type=Path, default=None, help="output YAML (default runs/tune/<controller>.yml)")
+    parser.add_argument("--budget", type=int, default=BUDGET, help=f"trials in the study (default {BUDGET})")
+    parser.add_argument("--episodes", type=int, default=EPISODES,
+                        help=f"training-mix episodes per trial (default {EPISODES})")
+    parser.add_argument("--seconds", type=float, default=SECONDS, help=f"episode length [s] (default {SECONDS:g})")
+    parser.add_argument("--block", type=int, default=BLOCK,
+                        help=f"episodes per vector env, the pruner's step (default {BLOCK})")
+    parser.add_argument("--sampler", choices=SAMPLERS, default="tpe")
+    parser.add_argument("--search-seed", type=int, default=0, help="the sampler's seed")
+    parser.add_argument("--no-prune", action="store_true", help="run every trial to the end")
+    parser.add_argument("--prune-startup", type=int, default=PRUNE_STARTUP_TRIALS,
+                        help=f"trials before any pruning (default {PRUNE_STARTUP_TRIALS})")
+    parser.add_argument("--name", default=None, help="the study's name (default: the controller's)")
+    parser.add_argument("--storage", default=None, help="an Optuna storage URL (default sqlite:///runs/tune/NAME.db)")
+    parser.add_argument("--workers", type=int, default=1, help="parallel workers on the study (default 1)")
+    parser.add_argument("--ray", action="store_true", help="run the workers as Ray tasks (a local Ray instance)")
+    parser.add_argument("--ray-address", default=None, help="run the workers on this Ray cluster (ray://host:port)")
+    parser.add_argument("--out", type=Path, default=None, help="output YAML (default runs/tune/<name>.yml)")
     parser.add_argument("-q", "--quiet", action="store_true")
     args = parser.parse_args(argv)
-    if args.budget < 2:
-        parser.error(f"--budget must be >= 2, got {args.budget}")
-    if args.episodes < 1:
-        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.budget < 1:
+        parser.error(f"--budget must be >= 1, got {args.budget}")
+    for flag in ("episodes", "block", "workers"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} must be >= 1, got {getattr(args, flag)}")
+    if args.prune_startup < 0:
+        parser.error(f"--prune-startup must be >= 0, got {args.prune_startup}")
     if not (args.seconds > 0 and math.isfinite(args.seconds)):
         parser.error(f"--seconds must be > 0, got {args.seconds}")
-    out = args.out or DEFAULT_OUT / f"{args.controller}.yml"
-    record = tune(TUNABLES[args.controller], args.budget, args.episodes, args.seconds, args.search_seed,
-                  log=(lambda s: None) if args.quiet else (lambda s: print(s, flush=True)))
+    name = args.name or args.controller
+    if not name or "/" in name or name.startswith("."):
+        parser.error(f"--name must be a plain file name, got {name!r}")
+    spec = StudySpec(args.controller, args.episodes, float(args.seconds), TUNE_SEED_BASE, args.block, args.sampler)
+    url = storage_url(name, args.storage)
+    prune = not args.no_prune
+    t0 = time.perf_counter()
+    try:
+        open_study(spec, name, url, args.search_seed, prune, args.prune_startup)  # refuse a mismatch up front
+    except ValueError as exc:
+        parser.error(str(exc))
+    common = (spec, name, url, args.budget)
+    extra = (prune, args.quiet, args.prune_startup, PRUNE_WARMUP_BLOCKS)
+    if args.ray or args.ray_address:
+        from baselines.parallel import ray_map
+
+        ray_map(_worker, [(*common, args.search_seed + i, *extra) for i in range(args.workers)],
+                address=args.ray_address)
+    elif args.workers > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            pool.starmap(_worker, [(*common, args.search_seed + i, *extra) for i in range(args.workers)])
+    else:
+        optimize(*common, args.search_seed, prune, (lambda s: None) if args.quiet else (lambda s: print(s, flush=True)),
+                 args.prune_startup, PRUNE_WARMUP_BLOCKS)
+    rec = record(spec, name, url, args.budget, time.perf_counter() - t0)
     command = "python -m baselines.tune " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                                else sys.argv[1:]))
+    out = args.out or DEFAULT_OUT / f"{name}.yml"
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w") as fh:
-        fh.write(f"# {record['description']}, written by `{command}` (see baselines/tune.py).\n")
-        yaml.safe_dump({"gains": record.pop("gains"), "command": command, **record}, fh, sort_keys=False)
-    print(f"{args.controller}: best {record['best_objective']:.5f} (start {record['start_objective']:.5f}) "
-          f"in {record['evaluations']} evaluations, {record['wall_seconds']:.0f} s -> {out}")
+        fh.write(f"# {rec['description']}, written by `{command}` (see baselines/tune.py).\n")
+        yaml.safe_dump({"gains": rec.pop("gains"), "command": command, **rec}, fh, sort_keys=False)
+    start = rec["start_objective"]
+    print(f"{args.controller}: best {rec['best_objective']:.5f} (start "
+          f"{'n/a' if start is None else f'{start:.5f}'}) in {rec['evaluations']} trials ({rec['complete']} complete, "
+          f"{rec['pruned']} pruned, {rec['failed']} failed), {rec['wall_seconds']:.0f} s -> {out}; study {url}")
     return 0
 
 

@@ -58,13 +58,17 @@ def test_pid_holds_rest_at_rest(make_env):
 
 
 @pytest.mark.parametrize("controller", sorted(tune.TUNABLES))
-def test_tuning_writes_loadable_gains_of_its_best_point(tmp_path: Path, controller):
+def test_tuning_writes_loadable_gains_of_its_best_point(tmp_path: Path, monkeypatch, controller):
+    pytest.importorskip("optuna")
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "gains.yml"
-    assert tune.main(["--controller", controller, "--budget", "4", "--episodes", "2", "--seconds", "0.05",
-                      "--out", str(out), "-q"]) == 0
+    assert tune.main(["--controller", controller, "--budget", "3", "--episodes", "1", "--seconds", "0.05",
+                      "--no-prune", "--out", str(out), "-q"]) == 0
+    assert (tmp_path / "runs" / "tune" / f"{controller}.db").is_file()  # the study's SQLite file, by default
     record = yaml.safe_load(out.read_text())
     points = record["points"]
-    assert len(points) == record["evaluations"] == 4
+    assert len(points) == record["evaluations"] == record["complete"] == 3
+    assert points[0]["stage"] == "start" and {k: points[0][k] for k in record["start"]} == record["start"]
     best = max(points, key=lambda p: p["objective"])
     assert record["best_objective"] == best["objective"] >= record["start_objective"]
     assert record["gains"] == {k: best[k] for k in record["gains"]}
@@ -76,6 +80,44 @@ def test_tuning_writes_loadable_gains_of_its_best_point(tmp_path: Path, controll
     else:
         g = load_smc_gains(out)
         assert g.boundary_layer == (controller == "bl-smc")
+
+
+def test_study_resumes_and_its_trials_are_direct_evaluations(tmp_path: Path, capsys):
+    """The same name continues the stored study; each trial's value is the objective of its gains."""
+    pytest.importorskip("optuna")
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    common = ["--controller", "smc", "--episodes", "2", "--seconds", "0.05", "--block", "1", "--no-prune",
+              "--storage", url, "--name", "s"]
+    assert tune.main([*common, "--budget", "2", "--out", str(tmp_path / "a.yml")]) == 0
+    assert capsys.readouterr().out.count("s trial ") == 2  # a progress line per trial
+    first = yaml.safe_load((tmp_path / "a.yml").read_text())["points"]
+    assert tune.main([*common, "--budget", "3", "--out", str(tmp_path / "b.yml"), "-q"]) == 0
+    second = yaml.safe_load((tmp_path / "b.yml").read_text())["points"]
+    assert len(second) == 3 and second[:2] == first  # continued, not restarted
+    for p in second:
+        gains = {n: p[n] for n in tune.TUNABLES["smc"].bounds}
+        assert p["objective"] == pytest.approx(tune.objective(tune.TUNABLES["smc"], gains, 2, 0.05), rel=1e-12)
+    with pytest.raises(SystemExit):  # other settings under the same name are refused, not mixed in
+        tune.main([*common[:2], "--episodes", "3", *common[4:], "--budget", "4"])
+    assert "was made with" in capsys.readouterr().err
+
+
+def test_median_pruner_stops_a_worse_trial_early(tmp_path: Path):
+    """Episode by episode: a PID at its smallest gains falls below the starting point's running mean after
+    its first episode and is pruned there; its recorded value is that partial mean."""
+    pytest.importorskip("optuna")
+    url = f"sqlite:///{tmp_path / 'p.db'}"
+    spec = tune.StudySpec("pid", 2, 0.1, tune.TUNE_SEED_BASE, 1, "tpe")
+    study = tune.open_study(spec, "p", url, prune_startup=1, prune_warmup=0)
+    weak = {n: lo for n, (lo, _) in tune.TUNABLES["pid"].bounds.items()}
+    study.enqueue_trial(weak)
+    assert tune.optimize(spec, "p", url, budget=2, log=lambda s: None, prune_startup=1, prune_warmup=0) == 2
+    rec = tune.record(spec, "p", url, 2, 0.0)
+    start, pruned = rec["points"]
+    assert start["state"] == "complete" and pruned["state"] == "pruned" and pruned["episodes_run"] == 1
+    first = next(tune.running_means(tune.TUNABLES["pid"], weak, 1, 0.1, block=1))[1]
+    assert pruned["objective"] == pytest.approx(first, rel=1e-12)
+    assert rec["gains"] == {n: start[n] for n in weak} and rec["pruned"] == 1
 
 
 def test_tuning_objective_is_the_mean_reward_of_single_env_episodes():
@@ -90,7 +132,7 @@ def test_tuning_objective_is_the_mean_reward_of_single_env_episodes():
 
 
 def test_tune_refuses_bad_arguments(tmp_path: Path):
-    for bad in (["--budget", "1"], ["--episodes", "0"], ["--seconds", "0"]):
+    for bad in (["--budget", "0"], ["--episodes", "0"], ["--seconds", "0"], ["--workers", "0"], ["--block", "0"]):
         with pytest.raises(SystemExit):
             tune.main(["--controller", "smc", *bad, "--out", str(tmp_path / "x.yml")])
     assert not (tmp_path / "x.yml").exists()
@@ -177,6 +219,9 @@ def test_benchmark_tiny_suite(tmp_path: Path):
     assert "| stiff-10k | smc | 2 |" in table and "λ_max" in table
     assert (figs / "benchmark-stiff-10k.png").stat().st_size > 10_000
     assert (out / "spectra.json").exists()
+    scored = (out / "score.md").read_text()  # the score beside the tables: pid is the one classical baseline here
+    assert "Best classical baseline: `pid`." in scored and "| zero | 2 |" in scored
+    assert (figs / "pareto-stiff-10k.png").exists() and (figs / "pareto.png").exists()
 
 
 def test_benchmark_rows_match_a_direct_rollout(make_env):

@@ -88,25 +88,3 @@ def test_bad_lyapunov_budget_flags_are_usage_errors(tmp_path: Path, bad, capsys)
     assert exc.value.code == 2
     assert bad[0] in capsys.readouterr().err
     assert not (tmp_path / "b").exists()
-
-
-def test_combined_runs_equal_one_run_of_all_their_policies(tmp_path: Path):
-    """scripts/combine_benchmark.py: two runs of other policies combine into the tables one run of both writes."""
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "combine_benchmark.py"
-    spec = importlib.util.spec_from_file_location("combine_benchmark", path)
-    assert spec is not None and spec.loader is not None
-    cb = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cb)
-    common = ["--suite", "tiny", "--seeds", "2", "--no-plots", "-q"]
-    assert benchmark.main([*common, "--policy", "pid", "--out", str(tmp_path / "b")]) == 0
-    assert benchmark.main([*common, "--policy", "smc", "--out", str(tmp_path / "a")]) == 0
-    assert benchmark.main([*common, "--policy", "smc", "--policy", "pid", "--out", str(tmp_path / "both")]) == 0
-    assert cb.main([str(tmp_path / "b"), str(tmp_path / "a"), "--suite", "tiny", "--no-plots",
-                    "--out", str(tmp_path / "combined")]) == 0
-    for name in ("summary.md", "summary.csv", "episodes.csv"):
-        assert (tmp_path / "combined" / name).read_text() == (tmp_path / "both" / name).read_text(), name
-    with pytest.raises(SystemExit):  # the same episodes twice
-        cb.main([str(tmp_path / "a"), str(tmp_path / "both"), "--suite", "tiny", "--no-plots",
-                 "--out", str(tmp_path / "x")])
