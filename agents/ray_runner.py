@@ -69,5 +69,8 @@ def train_seeds(cfg: Any, seeds: Sequence[int], kwargs: dict[str, Any], address:
     node shares (a network file system), or the runs stay on the nodes that trained them.
     """
     kwargs = {**kwargs, "progress_bar": False}  # tasks' bars would interleave
+    if address is None:  # a local instance: the folders are the driver's, whatever the workers' directory
+        kwargs.update({k: Path(v).resolve() for k, v in kwargs.items()
+                       if k in ("log_folder", "run_dir", "init_from") and v is not None})
     return [Path(p) for p in ray_map(_train_one, [(cfg, s, kwargs, threads) for s in seeds], address=address,
                                      cpus_per_task=max(1, threads))]

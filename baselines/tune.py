@@ -21,10 +21,12 @@ mix (:func:`baselines.suite.training_env_kwargs`: the ``mixed`` preset with the 
 ``TRAINING_SPREADS`` while the controller keeps the nominal model), reset with seeds ``TUNE_SEED_BASE``,
 ``TUNE_SEED_BASE + 1``, ... (never the benchmark's held-out suite or its seeds). The episodes run in blocks of
 ``--block`` copies of the native vector environment (equal to single environments with those seeds,
-tests/test_vector_env.py); after each block the running mean is reported to Optuna, and the median pruner stops a
-trial whose running mean is below the median of the earlier trials' at the same point (every trial runs the same
-episodes in the same order, so the running means compare like with like). An episode that leaves the physical
-range scores -inf (the trial's ``failure`` attribute says why), so the sampler learns to avoid its region.
+tests/test_vector_env.py); after each block the running mean is reported to Optuna, and the pruner stops a
+trial whose latest running mean is below the median of the complete trials' at the same block (every trial runs
+the same episodes in the same order, so the running means compare like with like; Optuna's own MedianPruner
+compares a trial's best value over its blocks instead, which a non-monotone running mean defeats). An episode
+that leaves the physical range scores -inf (the trial's ``failure`` attribute says why), so the sampler learns to
+avoid its region.
 
 Search: ``--budget`` trials in all (default 100, the starting point included, pruned and failed trials counted):
 first the starting point (the paper's gains for both SMCs, with phi = 1 / a for the boundary layer; the PID's
@@ -50,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from baselines.pid import PIDGains, PIDPolicy
@@ -197,7 +200,25 @@ def _sampler(optuna: Any, kind: str, seed: int) -> Any:
 def _pruner(optuna: Any, prune: bool, startup: int, warmup: int) -> Any:
     if not prune:
         return optuna.pruners.NopPruner()
-    return optuna.pruners.MedianPruner(n_startup_trials=startup, n_warmup_steps=warmup)
+
+    class RunningMedianPruner(optuna.pruners.BasePruner):
+        """Prune when the trial's latest running mean is below the median of the complete trials' at that step.
+
+        Optuna's MedianPruner compares a trial's *best* value over its steps, which suits learning curves; a
+        running mean over episodes is not monotone (smooth episodes first, the costly step sequences later), so
+        its best value would hide a trial that falls behind at the episodes that matter."""
+
+        def prune(self, study: Any, trial: Any) -> bool:
+            step = trial.last_step
+            if step is None or step < warmup:
+                return False
+            done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+            others = [t.intermediate_values[step] for t in done if step in t.intermediate_values]
+            if len(others) < max(1, startup):
+                return False
+            return bool(trial.intermediate_values[step] < float(np.median(others)))
+
+    return RunningMedianPruner()
 
 
 def open_study(spec: StudySpec, name: str, url: str, seed: int = 0, prune: bool = True,

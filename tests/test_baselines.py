@@ -281,3 +281,24 @@ def test_steps_bound_lies_below_what_real_controllers_pay_in_the_same_window():
             assert share <= paid, (gains, share, paid)
     finally:
         sys.modules.pop("steps_bound", None)
+
+
+def test_pruner_judges_the_latest_running_mean_not_the_best():
+    """A trial ahead on the smooth first episodes but behind once a step sequence is in its running mean is pruned
+    (Optuna's MedianPruner would keep it: its best value, the first block's, is above the median)."""
+    optuna = pytest.importorskip("optuna")
+    pruner = tune._pruner(optuna, True, startup=3, warmup=1)
+    study = optuna.create_study(direction="maximize", pruner=pruner)
+    for first, second in ((-1.0, -20.0), (-1.2, -19.0), (-0.9, -21.0)):
+        study.add_trial(optuna.trial.create_trial(value=second, intermediate_values={0: first, 1: second}))
+    trial = study.ask()
+    trial.report(-0.5, 0)
+    assert not trial.should_prune()  # step 0 is inside the warm-up
+    trial.report(-30.0, 1)
+    assert trial.should_prune()
+    kept = study.ask()
+    kept.report(-0.5, 0)
+    kept.report(-19.5, 1)
+    assert not kept.should_prune()
+    median = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1)
+    assert not median.prune(study, study.trials[3])  # what the stock pruner misses
