@@ -94,10 +94,11 @@ UNITS = {**{m[0]: m[1] for m in METRICS}, **{c: "1/s" for c in LYAP_COLUMNS}}
 #: Keyword options of ``closed_loop_spectrum`` per suite (``seed`` is the episode's): the three largest
 #: exponents, the evaluator's default steps and resolution; ``t_final`` the longest horizon [s] (the run stops
 #: earlier once its verdict is decided), ``max_seconds`` its wall-time budget. ``twin``: whether the twin runs.
-#: The tiny suite runs a fixed horizon of one episode (no wall-clock dependence: its numbers are reproducible).
+#: The tiny suite runs a fixed horizon of one episode with no wall-time budget (no wall-clock dependence: its
+#: numbers are reproducible, even when the first spectrum of a fresh checkout compiles the evaluator's kernels).
 LYAPUNOV_SETTINGS: dict[str, dict[str, Any]] = {
     "held-out": {"k": 3, "t_final": 300.0, "max_seconds": 60.0, "twin": True},
-    "tiny": {"k": 1, "sequential": False, "twin": False},
+    "tiny": {"k": 1, "sequential": False, "twin": False, "max_seconds": math.inf},
 }
 
 

@@ -21,12 +21,12 @@ mix (:func:`baselines.suite.training_env_kwargs`: the ``mixed`` preset with the 
 ``TRAINING_SPREADS`` while the controller keeps the nominal model), reset with seeds ``TUNE_SEED_BASE``,
 ``TUNE_SEED_BASE + 1``, ... (never the benchmark's held-out suite or its seeds). The episodes run in blocks of
 ``--block`` copies of the native vector environment (equal to single environments with those seeds,
-tests/test_vector_env.py); after each block the running mean is reported to Optuna, and the pruner stops a
-trial whose latest running mean is below the median of the complete trials' at the same block (every trial runs
-the same episodes in the same order, so the running means compare like with like; Optuna's own MedianPruner
-compares a trial's best value over its blocks instead, which a non-monotone running mean defeats). An episode
-that leaves the physical range scores -inf (the trial's ``failure`` attribute says why), so the sampler learns to
-avoid its region.
+tests/test_vector_env.py); after each block the running mean is reported to Optuna, and with ``--prune`` the
+pruner stops a trial whose latest running mean is below the median of the complete trials' at the same block
+(every trial runs the same episodes in the same order, so the running means compare like with like; Optuna's own
+MedianPruner compares a trial's best value over its blocks instead, which a non-monotone running mean defeats).
+An episode that leaves the physical range scores -inf (the trial's ``failure`` attribute says why), so the
+sampler learns to avoid its region.
 
 Search: ``--budget`` trials in all (default 100, the starting point included, pruned and failed trials counted):
 first the starting point (the paper's gains for both SMCs, with phi = 1 / a for the boundary layer; the PID's
@@ -371,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"episodes per vector env, the pruner's step (default {BLOCK})")
     parser.add_argument("--sampler", choices=SAMPLERS, default="tpe")
     parser.add_argument("--search-seed", type=int, default=0, help="the sampler's seed")
-    parser.add_argument("--no-prune", action="store_true", help="run every trial to the end")
+    parser.add_argument("--prune", action="store_true",
+                        help="stop trials whose running mean falls below the median (off by default: docs/learning.md)")
     parser.add_argument("--prune-startup", type=int, default=PRUNE_STARTUP_TRIALS,
                         help=f"trials before any pruning (default {PRUNE_STARTUP_TRIALS})")
     parser.add_argument("--name", default=None, help="the study's name (default: the controller's)")
@@ -396,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--name must be a plain file name, got {name!r}")
     spec = StudySpec(args.controller, args.episodes, float(args.seconds), TUNE_SEED_BASE, args.block, args.sampler)
     url = storage_url(name, args.storage)
-    prune = not args.no_prune
+    prune = args.prune
     t0 = time.perf_counter()
     try:
         open_study(spec, name, url, args.search_seed, prune, args.prune_startup)  # refuse a mismatch up front

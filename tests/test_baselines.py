@@ -63,7 +63,7 @@ def test_tuning_writes_loadable_gains_of_its_best_point(tmp_path: Path, monkeypa
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "gains.yml"
     assert tune.main(["--controller", controller, "--budget", "3", "--episodes", "1", "--seconds", "0.05",
-                      "--no-prune", "--out", str(out), "-q"]) == 0
+                      "--out", str(out), "-q"]) == 0
     assert (tmp_path / "runs" / "tune" / f"{controller}.db").is_file()  # the study's SQLite file, by default
     record = yaml.safe_load(out.read_text())
     points = record["points"]
@@ -86,7 +86,7 @@ def test_study_resumes_and_its_trials_are_direct_evaluations(tmp_path: Path, cap
     """The same name continues the stored study; each trial's value is the objective of its gains."""
     pytest.importorskip("optuna")
     url = f"sqlite:///{tmp_path / 's.db'}"
-    common = ["--controller", "smc", "--episodes", "2", "--seconds", "0.05", "--block", "1", "--no-prune",
+    common = ["--controller", "smc", "--episodes", "2", "--seconds", "0.05", "--block", "1",
               "--storage", url, "--name", "s"]
     assert tune.main([*common, "--budget", "2", "--out", str(tmp_path / "a.yml")]) == 0
     assert capsys.readouterr().out.count("s trial ") == 2  # a progress line per trial
