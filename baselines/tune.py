@@ -406,7 +406,7 @@ def main(argv: list[str] | None = None) -> int:
     common = (spec, name, url, args.budget)
     extra = (prune, args.quiet, args.prune_startup, PRUNE_WARMUP_BLOCKS)
     if args.ray or args.ray_address:
-        from baselines.parallel import ray_map
+        from agents.ray_runner import ray_map
 
         ray_map(_worker, [(*common, args.search_seed + i, *extra) for i in range(args.workers)],
                 address=args.ray_address)

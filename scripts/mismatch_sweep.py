@@ -105,6 +105,9 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
                 ax.fill_between(f, np.maximum(lo, 1e-12), hi, color=f"C{i}", alpha=0.15)
         ax.axvline(1.0, color="k", lw=0.6, ls=":")
         ax.set_yscale("log")
+        costs = [-r["mean_reward"] for r in rows if r["axis"] == name and r["mean_reward"] < 0]
+        if costs:  # the intervals' lower ends may reach 0 cost: keep the means in view
+            ax.set_ylim(min(costs) / 10, max(costs) * 10)
         ax.set_xlabel(f"{name} (x nominal)")
         ax.grid(alpha=0.3, which="both")
     axes[0][0].set_ylabel("cost = -mean reward (log)")

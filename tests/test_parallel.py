@@ -6,6 +6,7 @@ part of the default run.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -40,8 +41,16 @@ def test_benchmark_on_ray_equals_the_serial_run(tmp_path: Path, ray_instance):
               "--no-plots", "-q"]
     assert benchmark.main([*common, "--out", str(tmp_path / "serial")]) == 0
     assert benchmark.main([*common, "--ray", "--out", str(tmp_path / "ray")]) == 0
-    for name in ("episodes.csv", "summary.csv", "summary.md", "spectra.json", "score.csv"):
+    for name in ("episodes.csv", "summary.csv", "summary.md", "score.csv"):
         assert (tmp_path / "ray" / name).read_text() == (tmp_path / "serial" / name).read_text(), name
+    spectra = [json.loads((tmp_path / run / "spectra.json").read_text()) for run in ("serial", "ray")]
+    assert spectra[0] and _no_wall_time(spectra[0]) == _no_wall_time(spectra[1])  # all but the time each took
+
+
+def _no_wall_time(o):
+    if isinstance(o, dict):
+        return {k: _no_wall_time(v) for k, v in o.items() if k != "wall_time"}
+    return [_no_wall_time(v) for v in o] if isinstance(o, list) else o
 
 
 @pytest.mark.heavy
