@@ -32,7 +32,8 @@ Search: ``--budget`` trials in all (default 100, the starting point included, pr
 first the starting point (the paper's gains for both SMCs, with phi = 1 / a for the boundary layer; the PID's
 physically reasoned defaults), then Optuna's multivariate TPE sampler (``--sampler cmaes``: CMA-ES) over each
 gain's bounds on a log scale, seeded by ``--search-seed`` (worker ``i`` of ``--workers`` uses ``search seed +
-i``; parallel workers make the order of trials, and so the search, depend on timing). ``--ray`` (or
+i``; parallel workers make the order of trials, and so the search, depend on timing, and may end up to
+``workers - 1`` trials past the budget, each stopping only after its running trial). ``--ray`` (or
 ``--ray-address``) runs the workers as Ray tasks instead of local processes; they must all reach the storage (an
 SQLite file: one machine).
 
