@@ -20,6 +20,7 @@ gym = pytest.importorskip("gymnasium")
 
 import pneutele_gym.envs  # noqa: E402,F401  (registers the environment)
 from pneutele_gym.control import SMCPolicy  # noqa: E402
+from pneutele_gym.physics.jit import compile_seconds  # noqa: E402
 from pneutele_gym.stability import closed_loop_spectrum, twin_divergence  # noqa: E402
 
 #: A hang would block inside a compiled kernel, where no Python-level timeout reaches: a watchdog thread ends the
@@ -66,11 +67,12 @@ def test_closed_loop_endless_fixed_horizon_stops_on_its_budget(watchdog):
     """``t_final=1e12, sequential=False, max_seconds=2`` used to hang (the budget was checked only between records
     whose length grows with the horizon): it stops on the budget, resolution check included."""
     env = paper()
+    c0 = compile_seconds()
     t0 = time.perf_counter()
     res = closed_loop_spectrum(env, SMCPolicy("direct"), t_final=1e12, sequential=False, max_seconds=2.0)
     wall = time.perf_counter() - t0
-    compile_s = sum(r["wall_time"] for r in res.resolutions)  # each count's wall time, its kernel loading included
-    assert wall < 2.0 + compile_s + 10.0
+    compile_s = compile_seconds() - c0  # numba's own compile time in this call (cold caches), outside the budget
+    assert wall - compile_s < 2.0 + 15.0  # the budget, plus loading cached kernels and a loaded machine's slack
     assert res.resolutions[0]["stop_reason"] == "max_seconds"
     assert res.stop_reason in ("max_seconds", "resolution") and res.verdict == "inconclusive"
     once = closed_loop_spectrum(env, SMCPolicy("direct"), t_final=1e12, sequential=False, max_seconds=1.0,
