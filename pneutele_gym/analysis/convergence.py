@@ -63,3 +63,132 @@ def convergence_rows(
         prs = max(np.max(np.abs(traj[:, X_P1] - ref[:, X_P1])), np.max(np.abs(traj[:, X_P2] - ref[:, X_P2])))
         rows.append(ConvergenceRow(scenario, n, float(pos), float(prs)))
     return rows
+
+
+# --- the order of the one-period map ----------------------------------------------------------------------------
+
+ORDER_REFERENCE_SUBSTEPS = 960  #: substeps per period of the reference map of the order study (h = 2.08 us)
+#: Scales of the state's groups in the order study's combined error: the convergence study's tolerances for
+#: positions (1e-6 m) and pressures (10 Pa), and 1e-5 m/s (1e-6 m over 0.1 s) for velocities.
+ORDER_SCALES = {"position": 1e-6, "velocity": 1e-5, "pressure": 10.0}
+
+
+@dataclass(frozen=True)
+class MapErrorRow:
+    """The error of the sampled map over ``periods`` control periods at ``substeps``, from every start state of a
+    reference trajectory, against the reference map (:data:`ORDER_REFERENCE_SUBSTEPS`)."""
+
+    scenario: str
+    substeps: int
+    periods: int
+    position: float  #: max over the starts of |x_s - x_s,ref| and |x_m - x_m,ref| [m]
+    velocity: float  #: the same of the velocities [m/s]
+    pressure: float  #: the same of P1, P2 [Pa]
+    worst_start: int  #: index of the start (period) with the largest combined error (:data:`ORDER_SCALES`)
+    rk4_steps: float  #: RK4 steps per period (pieces, a piece redone at a reversal counting twice)
+
+
+def reference_trajectory(scenario: str, seconds: float, seed: int = 0,
+                         ref_substeps: int = ORDER_REFERENCE_SUBSTEPS):
+    """SMC's commands on ``scenario`` (:func:`record_commands`) replayed at ``ref_substeps``: (env, realization,
+    reference states (len(cmds) + 1, NX), commands [V])."""
+    env, real, x0, cmds = record_commands(scenario, seconds, seed)
+    if real.has_python_forces:
+        raise ValueError("the order study replays compiled scenarios only")
+    ref = simulate_commands(x0, cmds, env.params.as_array(), real.packed, env.dt, ref_substeps, True)
+    return env, real, ref, cmds
+
+
+def map_errors(env, real, ref, cmds, counts, periods: int = 1) -> tuple[list[MapErrorRow], dict[int, np.ndarray]]:
+    """The ``periods``-period map's error at each substep count from the reference states ``ref[k]``, k a multiple
+    of ``periods``, against ``ref[k + periods]`` (the reference map from the same state), under the recorded
+    commands. Returns the rows and, per count, the combined error of every start (scaled by :data:`ORDER_SCALES`,
+    the largest group)."""
+    from pneutele_gym.physics.integrator import EXT_COLS, ROW_COUNTS, WORK_ROWS, rk4_period
+    from pneutele_gym.physics.state import NX, X_VM, X_VS
+
+    par = env.params.as_array()
+    scen = real.packed
+    dt = env.dt
+    starts = range(0, len(cmds) - periods + 1, periods)
+    rows = []
+    per_start = {}
+    for n in counts:
+        ext = np.zeros((2 * n + 1, EXT_COLS))
+        work = np.zeros((WORK_ROWS, NX))
+        err = np.empty((len(starts), NX))
+        for i, k in enumerate(starts):
+            x = ref[k].copy()
+            for j in range(k, k + periods):
+                rk4_period(j * dt, x, float(cmds[j]), par, scen, dt, n, ext, True, work)
+            err[i] = np.abs(x - ref[k + periods])
+        pos = np.maximum(err[:, X_XS], err[:, X_XM])
+        vel = np.maximum(err[:, X_VS], err[:, X_VM])
+        prs = np.maximum(err[:, X_P1], err[:, X_P2])
+        comb = np.maximum.reduce([pos / ORDER_SCALES["position"], vel / ORDER_SCALES["velocity"],
+                                  prs / ORDER_SCALES["pressure"]])
+        per_start[n] = comb
+        rows.append(MapErrorRow(real.scenario.name, n, periods, float(pos.max()), float(vel.max()),
+                                float(prs.max()), int(list(starts)[int(np.argmax(comb))]),
+                                float(work[ROW_COUNTS, 1]) / (len(starts) * periods)))
+    return rows, per_start
+
+
+def fitted_order(counts, errors) -> float:
+    """-slope of the least-squares line through (log n, log error)."""
+    return float(-np.polyfit(np.log(np.asarray(counts, float)), np.log(np.asarray(errors, float)), 1)[0])
+
+
+EVENT_NAMES = ("spool", "reversal", "source", "choke", "contact", "stop", "profile step")
+
+
+def period_events(env, real, x0, u_volts: float, t0: float, fine: int = 480) -> set[str]:
+    """The non-smooth points of the right-hand side that the solution meets over one period from ``x0`` under
+    ``u_volts``, from a fine solution sampled ``fine`` times: the spool's zero crossing, a velocity reversal, a
+    chamber's pressure crossing (or resting at) the pressure it is fed from or vents to (ratio 1), an orifice
+    switching between choked and subsonic flow (ratio b), contact onset or release of a one-sided spring, the
+    piston on an end stop, a step of a time profile."""
+    from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period
+    from pneutele_gym.physics.loads import S_K_ENV, S_ONE_SIDED, S_X_C, next_step_time
+    from pneutele_gym.physics.state import NX, X_VS, X_XV
+
+    p = env.params
+    par = p.as_array()
+    scen = real.packed
+    dt = env.dt
+    h = dt / fine
+    ext = np.zeros((5, EXT_COLS))
+    work = np.zeros((WORK_ROWS, NX))
+    xs = np.empty((fine + 1, NX))
+    x = np.asarray(x0, float).copy()
+    xs[0] = x
+    for i in range(fine):
+        rk4_period(t0 + i * h, x, u_volts, par, scen, h, 2, ext, True, work)
+        xs[i + 1] = x
+    ev: set[str] = set()
+
+    def changes(s: np.ndarray) -> bool:
+        return bool(np.any(s[:-1] * s[1:] < 0.0))
+
+    if changes(xs[:, X_XV]):
+        ev.add("spool")
+    if changes(xs[:, X_VS]):
+        ev.add("reversal")
+    fwd = xs[:, X_XV] >= 0.0
+    src1 = np.where(fwd, p.P_s, p.P_a)
+    src2 = np.where(fwd, p.P_a, p.P_s)
+    d1 = xs[:, X_P1] - src1
+    d2 = xs[:, X_P2] - src2
+    if changes(d1) or changes(d2) or np.min(np.abs(d1)) < 1.0 or np.min(np.abs(d2)) < 1.0:
+        ev.add("source")
+    for pa, pb in ((src1, xs[:, X_P1]), (src2, xs[:, X_P2])):
+        up, down = np.maximum(pa, pb), np.minimum(pa, pb)
+        if changes(down - p.b * up):
+            ev.add("choke")
+    if scen[S_K_ENV] > 0.0 and scen[S_ONE_SIDED] != 0.0 and changes(xs[:, X_XS] - scen[S_X_C]):
+        ev.add("contact")
+    if np.any(xs[:, X_XS] <= 0.0) or np.any(xs[:, X_XS] >= p.L):
+        ev.add("stop")
+    if next_step_time(scen, t0, t0 + dt) < np.inf:
+        ev.add("profile step")
+    return ev
