@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--fit-from", type=int, default=4, help="smallest count in the fitted slope")
     ap.add_argument("--periods", type=int, nargs="+", default=[1, 50], help="map horizons [periods]")
     ap.add_argument("--reference", type=int, default=None, help="substeps per period of the reference map")
+    ap.add_argument("--skip", type=float, default=None,
+                    help="take the reference states from the SMC closed loop itself (run at the reference count), "
+                    "from this many seconds into the episode on, instead of replaying recorded commands")
     ap.add_argument("--diagnose", type=int, default=10, help="worst starts whose events are listed (1-period map)")
     ap.add_argument("--diagnose-count", type=int, default=8, help="substep count at which the worst are ranked")
     ap.add_argument("--out", type=Path, default=Path("runs/order_study"))
@@ -55,6 +58,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     from pneutele_gym.analysis.convergence import (
         ORDER_REFERENCE_SUBSTEPS,
+        closed_loop_reference,
         fitted_order,
         map_errors,
         period_events,
@@ -65,14 +69,21 @@ def main(argv: list[str] | None = None) -> dict:
     counts = sorted(set(args.counts))
     fit_counts = [n for n in counts if n >= args.fit_from]
     out: dict = {"reference_substeps": ref_n, "seconds": args.seconds, "seed": args.seed, "counts": counts,
+                 "skip": args.skip,
                  "fit_from": args.fit_from, "results": []}
-    print(f"reference map: {ref_n} substeps per 2 ms; SMC (direct) commands of a {args.seconds:g} s episode, "
-          f"seed {args.seed}; slopes fitted over counts >= {args.fit_from}")
+    source = (f"SMC (direct) commands of a {args.seconds:g} s episode replayed" if args.skip is None else
+              f"the SMC (direct) closed loop at the reference count, {args.skip:g} s to {args.skip + args.seconds:g} s")
+    print(f"reference map: {ref_n} substeps per 2 ms; {source}; seed {args.seed}; slopes fitted over counts >= "
+          f"{args.fit_from}")
     for name in args.scenarios:
         t0 = time.perf_counter()
-        env, real, ref, cmds = reference_trajectory(name, args.seconds, args.seed, ref_n)
+        if args.skip is None:
+            env, real, ref, cmds = reference_trajectory(name, args.seconds, args.seed, ref_n)
+        else:
+            env, real, ref, cmds = closed_loop_reference(name, args.seconds, args.skip, args.seed, ref_n)
         for periods in args.periods:
-            rows, per_start = map_errors(env, real, ref, cmds, counts, periods)
+            t_start = 0.0 if args.skip is None else round(args.skip / env.dt) * env.dt
+            rows, per_start = map_errors(env, real, ref, cmds, counts, periods, t_start)
             slopes = {g: fitted_order(fit_counts, [getattr(r, g) for r in rows if r.substeps in fit_counts])
                       for g in GROUPS}
             print(f"\n{name}, {periods}-period map ({periods * env.dt * 1e3:g} ms), "
@@ -92,7 +103,8 @@ def main(argv: list[str] | None = None) -> dict:
                 tally: Counter[str] = Counter()
                 worst = []
                 for k in order[: args.diagnose]:
-                    ev = period_events(env, real, ref[k], float(cmds[k]), k * env.dt)
+                    t_k = (k + (0 if args.skip is None else round(args.skip / env.dt))) * env.dt
+                    ev = period_events(env, real, ref[k], float(cmds[k]), t_k)
                     tally.update(ev or {"none"})
                     worst.append({"period": int(k), "combined_error": float(comb[k]), "events": sorted(ev)})
                 # how often each event occurs among all periods (sampled) and the error there

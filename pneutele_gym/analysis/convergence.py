@@ -99,11 +99,12 @@ def reference_trajectory(scenario: str, seconds: float, seed: int = 0,
     return env, real, ref, cmds
 
 
-def map_errors(env, real, ref, cmds, counts, periods: int = 1) -> tuple[list[MapErrorRow], dict[int, np.ndarray]]:
+def map_errors(env, real, ref, cmds, counts, periods: int = 1,
+               t_start: float = 0.0) -> tuple[list[MapErrorRow], dict[int, np.ndarray]]:
     """The ``periods``-period map's error at each substep count from the reference states ``ref[k]``, k a multiple
     of ``periods``, against ``ref[k + periods]`` (the reference map from the same state), under the recorded
-    commands. Returns the rows and, per count, the combined error of every start (scaled by :data:`ORDER_SCALES`,
-    the largest group)."""
+    commands (``ref[0]`` at the time ``t_start``). Returns the rows and, per count, the combined error of every
+    start (scaled by :data:`ORDER_SCALES`, the largest group)."""
     from pneutele_gym.physics.integrator import EXT_COLS, ROW_COUNTS, WORK_ROWS, rk4_period
     from pneutele_gym.physics.state import NX, X_VM, X_VS
 
@@ -120,7 +121,7 @@ def map_errors(env, real, ref, cmds, counts, periods: int = 1) -> tuple[list[Map
         for i, k in enumerate(starts):
             x = ref[k].copy()
             for j in range(k, k + periods):
-                rk4_period(j * dt, x, float(cmds[j]), par, scen, dt, n, ext, True, work)
+                rk4_period(t_start + j * dt, x, float(cmds[j]), par, scen, dt, n, ext, True, work)
             err[i] = np.abs(x - ref[k + periods])
         pos = np.maximum(err[:, X_XS], err[:, X_XM])
         vel = np.maximum(err[:, X_VS], err[:, X_VM])
@@ -192,3 +193,38 @@ def period_events(env, real, x0, u_volts: float, t0: float, fine: int = 480) -> 
     if next_step_time(scen, t0, t0 + dt) < np.inf:
         ev.add("profile step")
     return ev
+
+
+def closed_loop_reference(scenario: str, seconds: float, skip: float = 0.0, seed: int = 0,
+                          ref_substeps: int = ORDER_REFERENCE_SUBSTEPS):
+    """The SMC (direct) closed loop itself at ``ref_substeps``: (env, realization, states at the samples from
+    ``skip`` on (len(cmds) + 1, NX), the commands held over the periods [V]), for the order study of the loop's own
+    map late in an episode (a replay of recorded commands drifts away from the loop without its feedback)."""
+    import gymnasium as gym
+
+    import pneutele_gym  # noqa: F401  (registers the env)
+    from pneutele_gym.control.smc import SMCPolicy
+
+    env = gym.make("PneumaticTeleop-v0", scenario=scenario, episode_seconds=skip + seconds, action_mode="direct",
+                   substeps=ref_substeps)
+    policy = SMCPolicy("direct")
+    obs, _ = env.reset(seed=seed)
+    base: Any = env.unwrapped
+    if base.realization.has_python_forces:
+        raise ValueError("the order study replays compiled scenarios only")
+    umax = base.params.u_max
+    k0 = int(round(skip / base.dt))
+    xs = [base._x.copy()] if k0 == 0 else []
+    us = []
+    k = 0
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        k += 1
+        if k > k0:
+            us.append(float(info["u_applied"]) - umax)
+        if k >= k0:
+            xs.append(base._x.copy())
+        if terminated or truncated:
+            break
+    return base, base.realization, np.array(xs), np.array(us)

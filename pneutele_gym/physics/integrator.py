@@ -2,8 +2,10 @@
 
 ``n_sub`` classical RK4 substeps of ``dt / n_sub`` advance the plant; the end stops are projected after
 every substep (see :mod:`pneutele_gym.physics.plant`). A substep that contains the spool's zero crossing (known in
-closed form under the held command), a step of the scenario's time profiles or a reversal of the piston's velocity
-is split there, so that every RK4 step integrates a smooth piece (:func:`rk4_period`). After every RK4 step the
+closed form under the held command), a step of the scenario's time profiles, a reversal of the piston's velocity, an
+impact on an end stop or the release from one, or a one-sided spring's contact onset or release is split there (the
+last four located from a local model after an RK4 step across them), so that every RK4 step integrates a smooth piece
+(:func:`rk4_period`). After every RK4 step the
 chamber pressures are kept within bounds that the exact solution obeys (:func:`limit_pressures`), which removes
 RK4's excursions at the flux's square root where a chamber reaches the pressure it is fed from or vents to. The
 default ``n_sub`` comes from the convergence study and the physical invariants in docs/numerics.md
@@ -19,7 +21,14 @@ from numba import njit
 
 from pneutele_gym.params import N_PARAMS, P_A, P_L, P_V0, P_alpha, P_gamma, P_K_v, P_P_a, P_P_s, P_tau
 from pneutele_gym.physics.jit import compiled
-from pneutele_gym.physics.loads import next_step_time, stage_loads, time_loads_side
+from pneutele_gym.physics.loads import (
+    S_K_ENV,
+    S_ONE_SIDED,
+    S_X_C,
+    next_step_time,
+    stage_loads,
+    time_loads_side,
+)
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS, X_XV
 
@@ -267,6 +276,72 @@ def limit_pressures(x, xs0, vs0, p10, p20, hp, forward, par) -> bool:
     return moved
 
 
+#: Kinds of the non-smooth points :func:`_first_event` locates inside an RK4 piece.
+EV_NONE, EV_REVERSAL, EV_STOP, EV_CONTACT, EV_RELEASE = 0, 1, 2, 3, 4
+#: The most pieces a substep is split into at located points (beyond the spool's crossing and profile steps).
+MAX_EVENT_SPLITS = 4
+
+
+@njit(cache=True, inline="always")
+def _first_event(s, x, k1, hp, par, scen, stops, skip):
+    """(fraction in (0, 1) or inf, kind) of the earliest zero of a switching function over an RK4 piece of length
+    ``hp`` from the state ``s`` to ``x`` (before the stops are projected), ``k1`` the slope at its start: the
+    piston's velocity (a reversal: LuGre's |v|), its position against a stop it crosses (an impact, ``stops``
+    only) and against a one-sided spring's contact point (onset or release). Each zero is that of the quadratic
+    through the function's start value, start slope and end value (:func:`_reversal_fraction`). A piston that
+    starts the piece at rest on a stop and ends it away from it was released where its clipped acceleration's
+    kink is: from the end's distance d and velocity v, 3 d / v before the end (``stops`` only). The function of
+    kind ``skip`` is not checked: the piece starts at its located zero, where rounding can leave it on either side."""
+    best = math.inf
+    kind = EV_NONE
+    v0 = s[X_VS]
+    v1 = x[X_VS]
+    if v0 * v1 < 0.0 and skip != EV_REVERSAL:
+        best = _reversal_fraction(v0, hp * k1[X_VS], v1)
+        kind = EV_REVERSAL
+    x0 = s[X_XS]
+    x1 = x[X_XS]
+    d0 = hp * k1[X_XS]
+    if stops:
+        length = par[P_L]
+        if x0 > 0.0 and x1 < 0.0:
+            f = _reversal_fraction(x0, d0, x1)
+            if f < best:
+                best, kind = f, EV_STOP
+        elif x0 < length and x1 > length:
+            f = _reversal_fraction(x0 - length, d0, x1 - length)
+            if f < best:
+                best, kind = f, EV_STOP
+        elif v0 == 0.0 and (x0 == 0.0 and x1 > 0.0 and v1 > 0.0 or x0 == length and x1 < length and v1 < 0.0):
+            # released from rest on a stop: the acceleration, clipped to zero while the net force pushes into the
+            # stop, grows from zero like c (t - t_r) after the release at t_r, so v = c s^2 / 2 and the distance
+            # from the stop c s^3 / 6 at the piece's end (s = its time since t_r): s = 3 (distance) / v
+            f = 1.0 - 3.0 * (x1 - x0) / (v1 * hp)
+            if 0.0 < f < best:
+                best, kind = f, EV_RELEASE
+    if scen[S_K_ENV] > 0.0 and scen[S_ONE_SIDED] != 0.0 and skip != EV_CONTACT:
+        xc = scen[S_X_C]
+        if (x0 - xc) * (x1 - xc) < 0.0:
+            f = _reversal_fraction(x0 - xc, d0, x1 - xc)
+            if f < best:
+                best, kind = f, EV_CONTACT
+    return best, kind
+
+
+@njit(cache=True, inline="always")
+def _impact(x, par) -> None:
+    """The end stop's perfectly inelastic impact at a located crossing: the piston on the stop it reached, its
+    velocity into the stop removed."""
+    if x[X_XS] < 0.5 * par[P_L]:
+        x[X_XS] = 0.0
+        if x[X_VS] < 0.0:
+            x[X_VS] = 0.0
+    else:
+        x[X_XS] = par[P_L]
+        if x[X_VS] > 0.0:
+            x[X_VS] = 0.0
+
+
 @compiled
 def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
@@ -287,17 +362,25 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     * the steps of the scenario's time profiles (a step operator's jumps): the piece that ends on a step sees the
       profile's limit from the left at its end, the next one the value after the step.
 
-    A third is found after the fact: where the piston's velocity changes sign over an RK4 piece (a whole substep,
-    or a piece of one split as above; LuGre's |v| puts a kink into eqs. 2 and 4 there), the piece is integrated
-    again from its start in two pieces, split where the quadratic through the velocity's start value, its start
-    slope (the first stage's acceleration) and its end value is zero (:func:`_reversal_fraction`). The piece from
-    a reversal to the next break is not split again.
+    Others are found after the fact, as zeros of switching functions over an RK4 piece (a whole substep, or a
+    piece of one split as above; :func:`_first_event`): the piston's velocity (a reversal, where LuGre's |v| puts a
+    kink into eqs. 2 and 4), its position against an end stop it crosses (an impact, with ``stops``) and against a
+    one-sided spring's contact point (onset or release: the spring's stiffness and damping switch on or off), and
+    the release of a piston resting on a stop (where the net force stops pushing it into the stop). Where
+    one changes sign, the piece is integrated again from its start up to the zero of the quadratic through the
+    function's start value, its start slope (the first stage's) and its end value (:func:`_reversal_fraction`),
+    then on from there; a zero that the shorter piece still shows inside is located again from it, and a piece
+    from a located zero to the next break is checked the same way (at most :data:`MAX_EVENT_SPLITS` located splits
+    per substep). At a located impact the piston is put on the stop and its velocity into it removed (the
+    inelastic impact of :func:`pneutele_gym.physics.plant.project_stops`, at its instant instead of at the
+    substep's end).
 
     After every piece the chamber pressures are kept within the bounds the exact solution obeys
     (:func:`limit_pressures`; the pieces where one was moved are counted in ``work[ROW_COUNTS, 0]``, which this
-    function adds to and never resets), then the end stops are projected. Nothing else is split: contact onset,
-    a second reversal after a reversal inside one piece, and the flux's square root at equal pressures stay inside
-    the substeps. Every RK4 step taken (with the first attempt of a piece redone at a reversal) is counted in
+    function adds to and never resets), then the end stops are projected. Not located: the flux's square root where
+    a chamber's pressure reaches the pressure it is fed from or vents to (bounded by the projection), the
+    choked/subsonic switch at the ratio b.
+    Every RK4 step taken (with the first attempt of a piece redone at a located point) is counted in
     ``work[ROW_COUNTS, 1]``.
     """
     h = dt / n_sub
@@ -319,61 +402,81 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
         hi = t0 + (j + 2) * half
         brk = t_c if lo + cut < t_c < hi - cut else math.inf
         step = next_step_time(scen, lo, hi) if has_steps else math.inf
-        t_rev = math.inf
+        t_ev = math.inf
+        kind = EV_NONE
         if brk == math.inf and step == math.inf:  # a smooth substep: the stage rows of the table
             forward = fwd0 if t_c >= hi - cut else not fwd0
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
             for q in range(NX):
                 saved[q] = x[q]
             _rk4_piece(x, h, u_volts, par, scen, ext, j, ext, j + 1, ext, j + 2, stops, forward, work)
-            vs1 = x[X_VS]
-            if not vs0 * vs1 < 0.0:
+            frac, kind = _first_event(saved, x, work[0], h, par, scen, stops, EV_NONE)
+            t_ev = lo + h * frac
+            if not lo + cut < t_ev < hi - cut:
                 if limit_pressures(x, xs0, vs0, p10, p20, h, forward, par):
                     work[ROW_COUNTS, 0] += 1.0
                 if stops and project_stops(x, par):
                     hits += 1
                 continue
-            # the piston's velocity changed sign: LuGre's |v| has a kink there. Redo the substep in two pieces,
-            # split where the velocity's quadratic through its start value and slope and its end value is zero
-            t_rev = lo + h * _reversal_fraction(vs0, h * work[0, X_VS], vs1)
+            # the substep met a non-smooth point that no formula gives in advance (a velocity reversal, an end
+            # stop, contact onset or release): redo it in pieces, split where the point's local model puts it
             for q in range(NX):
                 x[q] = saved[q]
         # pieces between the breaks; rows: 5 the piece's start (off-grid), 6 its middle, 7 its end. A piece between
-        # two known breaks (the spool's crossing, a profile step, the substep's ends) over which the velocity
-        # changes sign is integrated again, split at the reversal as above (once per such piece)
+        # two breaks over which a switching function (_first_event) changes sign is integrated again up to its
+        # located zero (at most MAX_EVENT_SPLITS times per substep; a located zero that an integration across it
+        # still shows inside the piece is located again from the shorter piece)
         a = lo
         hit = False
-        may_split = t_rev == math.inf
+        splits = 0
+        skip = EV_NONE  # the kind of the located point the piece starts at
         while True:
             b = min(t_c if a + cut < t_c < hi - cut else math.inf, next_step_time(scen, a, hi),
-                    t_rev if a + cut < t_rev < hi - cut else math.inf)
+                    t_ev if a + cut < t_ev < hi - cut else math.inf)
             on_step = b < math.inf and next_step_time(scen, a, b) == b
+            at_event = b == t_ev and not on_step
             if b >= hi - cut:
                 b = hi
+                at_event = False
             forward = _spool_forward(x_v0, u_volts, par, 0.5 * (a + b) - t0)
             xs0, vs0, p10, p20 = x[X_XS], x[X_VS], x[X_P1], x[X_P2]
-            if may_split:
-                for q in range(NX):
-                    saved[q] = x[q]
+            for q in range(NX):
+                saved[q] = x[q]
             _piece_between(x, lo, h, a, b, b == hi and not on_step, u_volts, par, scen, ext, j, stops, forward, work)
-            if may_split and vs0 * x[X_VS] < 0.0:
-                t_rev = a + (b - a) * _reversal_fraction(vs0, (b - a) * work[0, X_VS], x[X_VS])
-                if a + cut < t_rev < b - cut:
-                    for q in range(NX):
-                        x[q] = saved[q]
-                    b = t_rev
-                    on_step = False
-                    _piece_between(x, lo, h, a, b, False, u_volts, par, scen, ext, j, stops, forward, work)
-            may_split = b != t_rev  # the piece after a reversal runs to the next known break unsplit
+            while splits < MAX_EVENT_SPLITS:
+                frac, k_new = _first_event(saved, x, work[0], b - a, par, scen, stops, skip)
+                te = a + (b - a) * frac
+                if not a + cut < te < b - cut:
+                    break
+                for q in range(NX):
+                    x[q] = saved[q]
+                b = te
+                t_ev = te
+                kind = k_new
+                on_step = False
+                at_event = True
+                splits += 1
+                _piece_between(x, lo, h, a, b, False, u_volts, par, scen, ext, j, stops, forward, work)
+            if at_event and kind == EV_STOP and stops:
+                lower = x[X_XS] < 0.5 * par[P_L]
+                gap = x[X_XS] if lower else par[P_L] - x[X_XS]
+                v_in = -x[X_VS] if lower else x[X_VS]
+                if gap > 0.0 and v_in > 0.0 and splits < MAX_EVENT_SPLITS and b + cut < b + gap / v_in < hi - cut:
+                    t_ev = b + gap / v_in  # short of the stop: the next piece ends where the velocity reaches it
+                    splits += 1
+                else:  # the impact: on the stop, the velocity into it removed
+                    _impact(x, par)
+                    hit = True
             if limit_pressures(x, xs0, vs0, p10, p20, b - a, forward, par):
                 work[ROW_COUNTS, 0] += 1.0
             if stops and project_stops(x, par):
                 hit = True
             if b == hi:
                 break
+            skip = kind if at_event else EV_NONE
             if on_step:  # the next piece starts after the step
                 _off_grid_row(lo, h, b, False, scen, ext, j, work[5])
-            else:  # at the spool's crossing or a velocity reversal the profiles are continuous
+            else:  # at the spool's crossing or a located point the profiles are continuous
                 for c in range(EXT_COLS):
                     work[5, c] = work[7, c]
             a = b
