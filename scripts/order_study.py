@@ -50,7 +50,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--diagnose-count", type=int, default=8, help="substep count at which the worst are ranked")
     ap.add_argument("--out", type=Path, default=Path("runs/order_study"))
     ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--replot", type=Path, default=None, help="only redraw the plot of a written order_study.json")
     args = ap.parse_args(argv)
+    if args.replot is not None:
+        data = json.loads(args.replot.read_text())
+        plot(data, args.replot.with_suffix(".png"))
+        return data
     if any(n < 1 for n in args.counts) or any(p < 1 for p in args.periods):
         ap.error("--counts and --periods must be positive integers")
     if not args.seconds > 0:
@@ -129,6 +134,7 @@ def plot(out: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     periods = sorted({r["periods"] for r in out["results"]})
     fig, axes = plt.subplots(len(periods), len(GROUPS), figsize=(4.2 * len(GROUPS), 3.4 * len(periods)),
@@ -141,7 +147,11 @@ def plot(out: dict, path: Path) -> None:
                 e = [row[g] for row in res["rows"]]
                 ax.loglog(n, e, "o-", label=f"{res['scenario']} (slope -{res['slopes'][g]:.2f})")
             n0 = out["counts"]
-            ax.loglog(n0, [e[0] * (n0[0] / m) ** 4 for m in n0], "k:", lw=0.8, label="slope -4")
+            first = next(r for r in out["results"] if r["periods"] == p)["rows"][0][g]
+            ax.loglog(n0, [first * (n0[0] / m) ** 4 for m in n0], "k:", lw=0.8, label="slope -4")
+            ax.set_xticks(n0)
+            ax.set_xticklabels([str(m) for m in n0], fontsize=7)
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel("RK4 substeps per 2 ms")
             ax.set_ylabel(f"max {g} error [{UNITS[g]}]")
             ax.set_title(f"{p}-period map, {g}", fontsize=9)
