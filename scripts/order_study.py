@@ -241,7 +241,8 @@ def lyapunov_study(argv: list[str] | None = None) -> None:
           f"{args.tol:g} 1/s: " + "; ".join(f"{k}: {v}" for k, v in smallest.items()))
     found = [v for v in smallest.values() if v is not None]
     if len(found) == len(smallest):
-        print(f"starting count for all four loops: {max(found)}")
+        which = "all four loops" if len(smallest) == len(LOOPS) else "the loops run (" + ", ".join(smallest) + ")"
+        print(f"starting count for {which}: {max(found)}")
     else:
         print("no count among --counts agrees for every loop")
 
