@@ -321,7 +321,7 @@ def lyapunov_spectrum(
     if tail is not None:
         settings.update(tail.info())
     return acc.result(stop_reason=stop, final_state=x, settings=settings, wall_time=_time.perf_counter() - wall0,
-                      state_names=state_names)
+                      state_names=state_names, frame=q, scale=sc)
 
 
 class _StepCeiling(Exception):

@@ -31,6 +31,8 @@ import numpy as np
 import numpy.typing as npt
 
 from pneutele_gym.stability._common import resolve_resolution
+from pneutele_gym.stability.estimators import RateEstimate, half_window_drift, offset_free_rates
+from pneutele_gym.stability.neutral import neutral_report
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -232,6 +234,7 @@ def decide(
     growth: float = 0.0,
     horizon: float = math.inf,
     roundoff: float = 0.0,
+    bias: Any = None,
 ) -> Decision:
     """The verdict for exponents (largest first) with standard errors, at ``resolution``.
 
@@ -247,6 +250,9 @@ def decide(
     ``roundoff`` (>= 0) is the size below which an exponent cannot be told from zero in floating point (the
     drivers pass ``16 n eps / QR interval``: each re-orthonormalisation changes ``ln R_ii`` by a few ``eps``);
     the resolution used is ``max(resolution, roundoff)``.
+
+    ``bias`` (optional, (k,) >= 0, same order as ``exponents``) is a deterministic error bound added to each
+    half-width (the transient left after the warm-up, :mod:`.estimators`).
     """
     lam = np.asarray(exponents, dtype=np.float64)
     se = np.asarray(stderr, dtype=np.float64)
@@ -257,10 +263,11 @@ def decide(
     if not math.isfinite(float(lam[0])):  # every direction annihilated: -inf
         return Decision(VERDICT_EXP_STABLE, True, np.array([-np.inf, -np.inf]), math.nan, 1, "all exponents -inf")
     se_f = np.where(np.isfinite(lam), se, 0.0)
+    b = np.zeros(lam.size) if bias is None else np.where(np.isfinite(lam), np.asarray(bias, dtype=np.float64), 0.0)
     if not math.isfinite(float(se_f[0])):
         return Decision(VERDICT_INCONCLUSIVE, False, nan2, math.nan, 0, "too few chunks for a standard error")
-    lo95 = lam - Z95 * se_f
-    hi95 = lam + Z95 * se_f
+    lo95 = lam - Z95 * se_f - b
+    hi95 = lam + Z95 * se_f + b
     with np.errstate(invalid="ignore"):
         comp = np.isfinite(lam) & (hi95 >= lo95[0])
     comp[0] = True
@@ -268,8 +275,8 @@ def decide(
         return Decision(VERDICT_INCONCLUSIVE, False, nan2, math.nan, 0, "standard error missing")
     m = int(comp.sum())
     z = NormalDist().inv_cdf(1.0 - alpha / (2.0 * m))
-    lo = float(np.max(lam[comp] - z * se_f[comp]))
-    hi = float(np.max(lam[comp] + z * se_f[comp]))
+    lo = float(np.max(lam[comp] - z * se_f[comp] - b[comp]))
+    hi = float(np.max(lam[comp] + z * se_f[comp] + b[comp]))
     interval = np.array([lo, hi])
     if hi < -res:
         return Decision(VERDICT_EXP_STABLE, True, interval, z, m, f"interval below -{res:g}")
@@ -350,6 +357,11 @@ class LyapunovResult:
     settings: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
     state_names: tuple[str, ...] | None = None
+    warmup: float = 0.0
+    neutral_direction: FloatArray | None = None
+    transverse_exponent: float = math.nan
+    transverse_ci95: FloatArray | None = None
+    neutral_summary: str = ""
 
     @property
     def decided(self) -> bool:
@@ -387,8 +399,15 @@ class LyapunovResult:
         lines.append(f"verdict: {self.verdict} at resolution {self.resolution:g} {self.units} "
                      f"(largest exponent in [{di[0]:.4g}, {di[1]:.4g}], z = {self.decision_z:.3g}, "
                      f"{self.n_looks} look(s); {self.decision_reason})")
-        lines.append(f"stopped: {self.stop_reason} after a horizon of {self.horizon:.6g}"
-                     + (" s" if self.units == "1/s" else (" steps" if self.units == "1/step" else "")))
+        unit_t = " s" if self.units == "1/s" else (" steps" if self.units == "1/step" else "")
+        lines.append(f"stopped: {self.stop_reason} after a horizon of {self.horizon:.6g}{unit_t}")
+        if self.neutral_summary:
+            lines.append(self.neutral_summary)
+        if self.warmup > 0:
+            lines.append(f"rates after a warm-up of {self.warmup:.4g}{unit_t} (offset of the frame's alignment "
+                         "removed; see docs/stability.md)")
+        else:
+            lines.append("rates over the whole horizon (no significant warm-up offset)")
         keys = ("dt", "substeps", "t_final", "t_transient", "qr_interval", "n_steps", "jacobian", "backend")
         shown = ", ".join(f"{k}={self.settings[k]}" for k in keys if k in self.settings)
         lines.append(f"settings: {shown}; wall time {self.wall_time:.2f} s")
@@ -404,6 +423,11 @@ class LyapunovResult:
             "resolution": self.resolution,
             "stop_reason": self.stop_reason,
             "horizon": self.horizon,
+            "warmup": self.warmup,
+            "neutral_direction": None if self.neutral_direction is None else self.neutral_direction.tolist(),
+            "transverse_exponent": self.transverse_exponent,
+            "transverse_ci95": None if self.transverse_ci95 is None else self.transverse_ci95.tolist(),
+            "neutral_summary": self.neutral_summary,
             "decision_interval": self.decision_interval.tolist(),
             "decision_z": self.decision_z,
             "n_looks": self.n_looks,
@@ -441,6 +465,8 @@ class SpectrumAccumulator:
         min_horizon: no look before this accumulation time.
         roundoff: exponents within ``+-roundoff`` cannot be told from zero in floating point (see
             :func:`decide`); default 0.
+        warmup: estimate the rates after an automatic warm-up (default; see :mod:`.estimators`); False
+            keeps the plain time average over every chunk.
     """
 
     def __init__(
@@ -457,6 +483,7 @@ class SpectrumAccumulator:
         look_factor: float = 1.5,
         min_horizon: float = 0.0,
         roundoff: float = 0.0,
+        warmup: bool = True,
     ) -> None:
         if not (isinstance(k, int | np.integer) and int(k) >= 1):
             raise ValueError(f"k must be a positive integer, got {k!r}")
@@ -483,6 +510,7 @@ class SpectrumAccumulator:
         self._logs = np.zeros((self.max_chunks, self.k))
         self._times = np.zeros(self.max_chunks)
         self._lognorm = np.zeros(self.max_chunks)
+        self._trace = np.zeros(self.max_chunks)
         self._m = 0
         self.chunk_factor = 1
         self.n_added = 0
@@ -491,6 +519,9 @@ class SpectrumAccumulator:
         self.n_looks = 0
         self._last_look = 0.0
         self.last_decision: Decision | None = None
+        self.warmup = bool(warmup)
+        self._rates: RateEstimate | None = None
+        self._rates_key: tuple[int, int] | None = None
 
     # ------------------------------------------------------------------------------------------ feeding
     @property
@@ -522,6 +553,7 @@ class SpectrumAccumulator:
         self._logs[i] = lg
         self._times[i] = d
         self._lognorm[i] = float(lognorm)
+        self._trace[i] = float(trace)
         self._m += 1
         self.n_added += 1
         self.horizon += d
@@ -532,27 +564,46 @@ class SpectrumAccumulator:
         self._logs[:h] = self._logs[0:2 * h:2] + self._logs[1:2 * h:2]
         self._times[:h] = self._times[0:2 * h:2] + self._times[1:2 * h:2]
         self._lognorm[:h] = np.maximum(self._lognorm[0:2 * h:2], self._lognorm[1:2 * h:2])
+        self._trace[:h] = self._trace[0:2 * h:2] + self._trace[1:2 * h:2]
         self._m = h
         self._logs[h:] = 0.0
+        self._trace[h:] = 0.0
         self.chunk_factor *= 2
 
     # --------------------------------------------------------------------------------------- estimates
     def _arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         return self._logs[: self._m], self._times[: self._m], self._lognorm[: self._m]
 
-    def estimate(self) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.intp]]:
-        """``(exponents, stderr, ci95, order)``: sorted largest first; ``order`` maps to QR columns."""
-        logs, times, _ = self._arrays()
+    def rates(self) -> RateEstimate:
+        """The offset-free rates of the QR columns now (:func:`~.estimators.offset_free_rates`), cached."""
         if self._m == 0:
             raise ValueError("no chunk added yet")
-        total = float(times.sum())
-        raw = logs.sum(axis=0) / total
-        order = np.argsort(-raw, kind="stable")
-        lam = raw[order]
+        key = (self.n_added, self._m)
+        if self._rates is None or self._rates_key != key:
+            logs, times, _ = self._arrays()
+            self._rates = offset_free_rates(logs, times, roundoff=self.roundoff, warmup=self.warmup)
+            self._rates_key = key
+        return self._rates
+
+    def bias(self) -> FloatArray:
+        """(k,) deterministic error bound of each rate (QR column order): the transient left after the
+        warm-up (:attr:`~.estimators.RateEstimate.remnant`), added to the intervals' half-widths."""
+        rem = self.rates().remnant
+        return np.zeros(self.k) if rem is None else rem
+
+    def estimate(self) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.intp]]:
+        """``(exponents, stderr, ci95, order)``: sorted largest first; ``order`` maps to QR columns.
+
+        The exponents are the slopes of the cumulative log-stretch after the warm-up
+        (:func:`~.estimators.offset_free_rates`); ``ci95`` is ``exponent +- (1.96 stderr + roundoff)``.
+        """
+        est = self.rates()
+        order = np.argsort(-est.rates, kind="stable")
+        lam = est.rates[order]
         finite = np.isfinite(lam)
-        se_raw, _, _ = variogram_stderr(np.where(np.isfinite(logs), logs, 0.0)[:, order], times)
-        se = np.where(finite, se_raw, 0.0)
-        ci = np.column_stack([lam - Z95 * se, lam + Z95 * se])
+        se = np.where(finite, est.stderr[order], 0.0)
+        half = Z95 * se + np.where(finite, self.roundoff + self.bias()[order], 0.0)
+        ci = np.column_stack([lam - half, lam + half])
         return lam, se, ci, order
 
     def state_growth(self) -> float:
@@ -565,10 +616,18 @@ class SpectrumAccumulator:
 
     def decision(self, alpha: float | None = None) -> Decision:
         """The verdict on the data so far (without counting a look)."""
-        lam, se, _, _ = self.estimate()
+        lam, se, _, order = self.estimate()
         a = look_alpha(max(self.n_looks, 1), self.sequential) if alpha is None else alpha
-        return decide(lam, se, resolution=self.resolution, alpha=a, growth=self.state_growth(),
-                      horizon=self.horizon, roundoff=self.roundoff)
+        return self._unless_converging(decide(lam, se, resolution=self.resolution, alpha=a,
+                                              growth=self.state_growth(), horizon=self.horizon,
+                                              roundoff=self.roundoff, bias=self.bias()[order]))
+
+    def _unless_converging(self, dec: Decision) -> Decision:
+        """No decided verdict while the frame is still converging (warm-up at its cap, offset left)."""
+        if dec.decided and not self.rates().converged:
+            return Decision(VERDICT_INCONCLUSIVE, False, dec.interval, dec.z, dec.n_competing,
+                            "the tangent frame is still converging (warm-up at half the run, offset left)")
+        return dec
 
     def should_look(self) -> bool:
         """Whether enough data came in since the last look (``min_chunks``, ``min_horizon``, ``look_factor``)."""
@@ -580,9 +639,11 @@ class SpectrumAccumulator:
         """Take a decision look (counted; error rate :func:`look_alpha`) and return its decision."""
         self.n_looks += 1
         self._last_look = self.horizon
-        d = decide(*self.estimate()[:2], resolution=self.resolution,
-                   alpha=look_alpha(self.n_looks, self.sequential), growth=self.state_growth(),
-                   horizon=self.horizon, roundoff=self.roundoff)
+        lam, se, _, order = self.estimate()
+        d = self._unless_converging(decide(lam, se, resolution=self.resolution,
+                                           alpha=look_alpha(self.n_looks, self.sequential),
+                                           growth=self.state_growth(), horizon=self.horizon,
+                                           roundoff=self.roundoff, bias=self.bias()[order]))
         self.last_decision = d
         return d
 
@@ -596,6 +657,8 @@ class SpectrumAccumulator:
         wall_time: float = 0.0,
         state_names: tuple[str, ...] | None = None,
         final_look: bool = True,
+        frame: Any = None,
+        scale: Any = None,
     ) -> LyapunovResult:
         """Build the :class:`LyapunovResult`.
 
@@ -607,6 +670,10 @@ class SpectrumAccumulator:
             state_names: names of the state entries.
             final_look: take one more look at the end unless the last look was at this horizon (a run that
                 stopped on a budget between looks is judged on all its data).
+            frame: the final orthonormal tangent frame ``Q`` (n x k, QR column order), optional. When given and
+                the leading exponent is zero at the resolution, the result names the neutral directions and
+                the largest exponent transverse to them (:func:`~.neutral.neutral_report`).
+            scale: typical magnitudes of the state entries (for naming the neutral directions).
         """
         if self._m == 0:
             raise ValueError("no chunk added: the run accumulated nothing")
@@ -618,25 +685,33 @@ class SpectrumAccumulator:
             dec = self.last_decision if self.last_decision is not None else self.look()
         logs, times, _ = self._arrays()
         lam, se, ci, order = self.estimate()
-        _, s2, off = variogram_stderr(np.where(np.isfinite(logs), logs, 0.0)[:, order], times)
+        est = self.rates()
+        s2, off = est.long_run_variance[order], est.end_variance[order]
+        d = est.warmup_chunks
         t_end = np.cumsum(times)
         cum = np.cumsum(logs[:, order], axis=0)
         with np.errstate(invalid="ignore"):
             running = cum / t_end[:, None]
         finite = np.isfinite(lam)
-        half = 0.5 * self.horizon
-        if t_end.size >= 2 and t_end[0] <= half:
-            lam_half = np.array([np.interp(half, t_end, running[:, i]) if finite[i] else 0.0
-                                 for i in range(lam.size)])
-            drift = np.abs(np.where(finite, lam, 0.0) - lam_half)
-        else:
-            drift = np.full(lam.size, np.nan)
+        drift = half_window_drift(logs[d:, order], times[d:], lam) if self._m - d >= 2 else np.full(lam.size, np.nan)
+        trace_window = float(self._trace[d: self._m].sum())
         with np.errstate(invalid="ignore"):
             contains_zero = (ci[:, 0] <= 0.0) & (ci[:, 1] >= 0.0)
         ky = kaplan_yorke(np.where(contains_zero, 0.0, lam))
         st = dict(settings or {})
         st["resolution"] = self.resolution
         st["se_method"] = "variogram of the cumulative log-stretch (sigma^2 T + c), lags T/32..T/4"
+        st["estimator"] = ("slope of the cumulative log-stretch after the warm-up" if self.warmup
+                           else "time average over the whole accumulation")
+        st["warmup"] = est.warmup
+        st["warmup_chunks"] = d
+        st["warmup_candidate_chunks"] = est.candidate_chunks
+        st["warmup_offset"] = est.offset[order].tolist()
+        st["warmup_converged"] = est.converged
+        report = None
+        if frame is not None:
+            report = neutral_report(lam, ci, frame, resolution=max(self.resolution, self.roundoff), scale=scale,
+                                    names=state_names)
         st["sequential"] = self.sequential
         st["roundoff"] = self.roundoff
         return LyapunovResult(
@@ -654,7 +729,7 @@ class SpectrumAccumulator:
             drift=drift,
             times=t_end,
             running=running,
-            trace_average=self.trace_integral / self.horizon if self.horizon > 0 else float("nan"),
+            trace_average=trace_window / est.retained_time if est.retained_time > 0 else float("nan"),
             kaplan_yorke_dimension=ky,
             full_spectrum=lam.size == self.n_state,
             kind=self.kind,
@@ -666,6 +741,11 @@ class SpectrumAccumulator:
             settings=st,
             wall_time=wall_time,
             state_names=state_names,
+            warmup=est.warmup,
+            neutral_direction=None if report is None else report.basis,
+            transverse_exponent=math.nan if report is None else report.transverse_exponent,
+            transverse_ci95=None if report is None else report.transverse_ci95,
+            neutral_summary="" if report is None else report.describe(self.units),
         )
 
 
@@ -722,7 +802,8 @@ def assemble_result(
                               units=units, n_state=n_state, max_chunks=max(2 * MIN_CHUNKS_SE, r + r % 2))
     norms = np.asarray(chunk_lognorm, dtype=np.float64)
     for i in range(r):
+        # the trace is known only as a total: spread it over the chunks in proportion to their durations
         acc.add(logs[i], float(times[i]), float(norms[i]) if norms.size == r else 0.0,
-                trace_integral if i == r - 1 else 0.0)
+                trace_integral * float(times[i]) / float(times.sum()))
     return acc.result(stop_reason=stop_reason, final_state=final_state, settings=settings, wall_time=wall_time,
                       state_names=state_names)
