@@ -51,9 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     scales = np.asarray(system.state_scales, dtype=np.float64)
     plane = plane_tangent(system.params.A, system.params.sigma_0)
     jac = fd_jacobian(system.rhs, res.final_state, scales, rel_step=t2.fd_steps, scheme="central")
-    u, sv, vt = np.linalg.svd(jac / scales[None, :] * scales[:, None])  # scaled J (dimensionless rows/cols)
-    null_scaled = vt[-2:].T
-    null = null_scaled * scales[:, None]
+    # J in scaled coordinates w = x / scale: D^-1 J D; its null vectors w map back to v = D w
+    _, sv, vt = np.linalg.svd(jac * scales[None, :] / scales[:, None])
+    null = vt[-2:].T * scales[:, None]
     out: dict[str, object] = {"dt": a.dt, "resolution": a.resolution, "exponents": res.exponents.tolist(),
                               "ci95": res.ci95.tolist(), "verdict": res.verdict, "warmup": res.warmup,
                               "neutral_summary": res.neutral_summary,
