@@ -64,7 +64,7 @@ def covers(res, truth: np.ndarray) -> bool:
 def flow_run(a: np.ndarray, seed: int, t_final: float | None):
     f, jac = S.linear_flow(a)
     return lyapunov_spectrum(f, [1.0, 0.5, -0.3], t_final, dt=0.01, jacobian=jac, q0=frame(seed),
-                             sequential=t_final is None)
+                             sequential=t_final is None, max_seconds=math.inf)
 
 
 # ------------------------------------------------------------------------------------------- pure functions

@@ -16,7 +16,7 @@ warm-up is chosen from the chunk rates, which is where a frame that has not yet 
 2. *Test*: the candidate is used only if the offset it removes is significant: ``Delta_i = S_i(t_d) -
    lambda_i t_d`` (``lambda_i`` from the chunks after ``d``) exceeds ``z`` times its standard deviation under
    stationarity, ``sqrt(sigma_i^2 t_d + c_i + (t_d se_i)^2)`` (``sigma^2``, ``c`` from the variogram of the
-   retained chunks, see :func:`~.result.variogram_stderr`), for some exponent, with ``z`` the normal quantile
+   retained chunks, see :func:`variogram_stderr`), for some exponent, with ``z`` the normal quantile
    of ``1 - 0.01 / (2 k)``, and exceeds the round-off floor ``roundoff * t_d``. A stationary run therefore
    keeps all its data (its intervals are those of the plain average) in all but ~1 % of runs.
 
@@ -38,12 +38,92 @@ import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Fewest chunks for a standard error (the same floor as :data:`.result.MIN_CHUNKS_SE`).
+#: Fewest chunks for a standard error (fewer: ``nan``, nothing decided).
 MIN_CHUNKS_SE = 16
 #: Largest share of the chunks a warm-up may remove.
 MAX_WARMUP_FRACTION = 0.5
 #: Two-sided error rate of the offset test (split over the exponents).
 OFFSET_TEST_ALPHA = 0.01
+
+
+def _wls_line(x: FloatArray, y: FloatArray, w: FloatArray) -> tuple[float, float]:
+    """Weighted least squares ``y = a x + c`` with ``a, c >= 0`` (a constrained coefficient is refitted)."""
+    sw = float(w.sum())
+    sx = float((w * x).sum())
+    sy = float((w * y).sum())
+    sxx = float((w * x * x).sum())
+    sxy = float((w * x * y).sum())
+    det = sw * sxx - sx * sx
+    if det > 0:
+        a = (sw * sxy - sx * sy) / det
+        c = (sy - a * sx) / sw
+    else:
+        a, c = -1.0, -1.0
+    if a < 0 or c < 0 or not (math.isfinite(a) and math.isfinite(c)):
+        # the better of the two one-parameter fits
+        c_only = sy / sw
+        a_only = sxy / sxx if sxx > 0 else 0.0
+        r_c = float((w * (y - c_only) ** 2).sum())
+        r_a = float((w * (y - a_only * x) ** 2).sum())
+        a, c = (0.0, max(c_only, 0.0)) if r_c <= r_a else (max(a_only, 0.0), 0.0)
+    return a, c
+
+
+def variogram_stderr(chunk_logs: FloatArray, chunk_times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Standard error of the time-averaged exponents from the variogram of the cumulative log-stretch.
+
+    With ``W(t)`` the cumulative ``ln R_ii`` minus ``lambda_hat t``, the variogram ``D(s) = <(W(t + s) -
+    W(t))^2>`` of a stationary run is, for lags beyond the correlation time, ``D(s) = sigma^2 s + c``:
+    ``sigma^2`` is the long-run (diffusive) variance of a genuine time average, ``c = 2 var(G)`` the
+    contribution of end terms ``G(x_T) - G(x_0)`` (for the zero exponent of a flow, ``G = ln |f(x)|`` plus
+    the frame's angle; for the logistic map, the log-derivative of its conjugacy to the tent map, which is
+    all of it). The variance of the whole sum over the run length ``T`` is then ``sigma^2 T + c``, and the
+    standard error of ``lambda_hat`` is ``sqrt(sigma^2 T + c) / T``.
+
+    ``D`` is measured with overlapping windows at about 12 lags spaced geometrically from ``T/32`` to
+    ``T/4`` (at least one chunk), the diffusive part scaled by the Brownian-bridge factor ``(1 - s/T)``
+    (``lambda_hat`` is estimated from the same run), and the line is fitted by weighted least squares with
+    ``a, c >= 0`` (weights: inverse variance of an overlapping-window estimate, ``~ (s/T) D(s)^2``).
+
+    Args:
+        chunk_logs: (M, k) finite sums of ``ln |R_ii|`` per chunk (nearly equal chunk durations).
+        chunk_times: (M,) chunk durations.
+
+    Returns:
+        ``(stderr, sigma2, offset)``, each of shape (k,); ``nan`` with fewer than :data:`MIN_CHUNKS_SE` chunks.
+    """
+    m, k = chunk_logs.shape
+    nan = np.full(k, np.nan)
+    if m < MIN_CHUNKS_SE:
+        return nan, nan.copy(), nan.copy()
+    total = float(chunk_times.sum())
+    mu = chunk_logs.sum(axis=0) / total
+    w = np.vstack([np.zeros((1, k)), np.cumsum(chunk_logs - chunk_times[:, None] * mu[None, :], axis=0)])
+    tau = total / m
+    lo = max(1, m // 32)
+    hi = max(lo + 1, m // 4)
+    lags = np.unique(np.round(np.geomspace(lo, hi, 12)).astype(int))
+    x = lags * tau * (1.0 - lags / m)
+    d = np.array([np.mean((w[lag:] - w[:-lag]) ** 2, axis=0) for lag in lags])  # (n_lags, k)
+    se = np.empty(k)
+    s2 = np.empty(k)
+    off = np.empty(k)
+    for i in range(k):
+        dmax = float(np.max(d[:, i]))
+        if not (math.isfinite(dmax) and dmax > 0):  # no fluctuation at all (e.g. a linear flow)
+            se[i] = 0.0 if dmax == 0 else np.nan
+            s2[i] = off[i] = se[i]
+            continue
+        di = d[:, i] / dmax  # fit in units of the largest value (no under- or overflow in the weights)
+        model = np.maximum(di, 1e-12)
+        a = c = 0.0
+        for _ in range(2):  # weights from the data first, then from the fitted line
+            wt = (m - lags + 1) / (lags * model**2)
+            a, c = _wls_line(x, di, wt / wt.max())
+            model = np.maximum(a * x + c, 1e-12)
+        s2[i], off[i] = a * dmax, c * dmax
+        se[i] = math.sqrt(max(s2[i] * total + off[i], 0.0)) / total
+    return se, s2, off
 
 
 @dataclass(frozen=True)
@@ -131,8 +211,6 @@ def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundo
         roundoff: the round-off floor of the rates (an offset below ``roundoff * t_d`` is not significant).
         warmup: whether to look for a warm-up at all.
     """
-    from pneutele_gym.stability.result import variogram_stderr  # the variogram lives with the result
-
     logs = np.asarray(chunk_logs, dtype=np.float64)
     times = np.asarray(chunk_times, dtype=np.float64)
     if logs.ndim != 2 or times.shape != (logs.shape[0],) or logs.shape[0] == 0:
@@ -210,8 +288,6 @@ def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundo
 def _remnant(logs: FloatArray, times: FloatArray, rates: FloatArray, finite_cols: npt.NDArray[np.bool_],
              z_crit: float) -> FloatArray:
     """``|rate - rate of the second half|`` where that drift is significant, else 0 (see the module doc)."""
-    from pneutele_gym.stability.result import variogram_stderr
-
     m, k = logs.shape
     h = m // 2
     if m - h < MIN_CHUNKS_SE:

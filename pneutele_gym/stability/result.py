@@ -2,9 +2,11 @@
 
 Every driver (flows, maps, the sampled closed loop) feeds the same :class:`SpectrumAccumulator` one chunk
 at a time: the chunk's sums of ``ln |R_ii|`` (one per tangent direction), its duration, the state's
-log-norm at its end and its contribution to the trace check. The accumulator estimates the exponents, their
-standard errors (:func:`variogram_stderr`) and 95 % intervals, decides the verdict at a resolution
-(:func:`decide`), and builds the final :class:`LyapunovResult`.
+log-norm at its end and its contribution to the trace check. The accumulator estimates the exponents (the
+slope of the cumulative log-stretch after an automatic warm-up, :mod:`.estimators`), their standard errors
+(:func:`variogram_stderr`) and 95 % intervals, decides the verdict at a resolution (:func:`decide`), and
+builds the final :class:`LyapunovResult` (with the neutral directions of a marginal result when the driver
+passes its final frame, :mod:`.neutral`).
 
 Verdicts (``resolution`` = delta > 0, in the exponents' units), decided on an interval ``[L, H]`` for the
 *largest* exponent (see :func:`decide` for how it accounts for several exponents and for repeated looks):
@@ -31,7 +33,14 @@ import numpy as np
 import numpy.typing as npt
 
 from pneutele_gym.stability._common import resolve_resolution
-from pneutele_gym.stability.estimators import RateEstimate, half_window_drift, offset_free_rates
+from pneutele_gym.stability.estimators import (  # variogram_stderr, _wls_line: kept importable from here
+    MIN_CHUNKS_SE,
+    RateEstimate,
+    _wls_line,  # noqa: F401
+    half_window_drift,
+    offset_free_rates,
+    variogram_stderr,  # noqa: F401
+)
 from pneutele_gym.stability.neutral import neutral_report
 
 FloatArray = npt.NDArray[np.float64]
@@ -60,8 +69,6 @@ def roundoff_floor(n: int, qr_time: float) -> float:
     return 16.0 * n * float(np.finfo(np.float64).eps) / qr_time
 
 
-#: Fewest chunks for a standard error (fewer: ``nan``, nothing decided).
-MIN_CHUNKS_SE = 16
 
 
 def batch_means(chunk_logs: FloatArray, chunk_times: FloatArray, n_batches: int) -> tuple[FloatArray, FloatArray]:
@@ -92,86 +99,6 @@ def batch_means(chunk_logs: FloatArray, chunk_times: FloatArray, n_batches: int)
     mean = (w[:, None] * lam).sum(axis=0)
     var = (w[:, None] * (lam - mean) ** 2).sum(axis=0) * b / (b - 1)
     return lam, np.sqrt(var / b)
-
-
-def _wls_line(x: FloatArray, y: FloatArray, w: FloatArray) -> tuple[float, float]:
-    """Weighted least squares ``y = a x + c`` with ``a, c >= 0`` (a constrained coefficient is refitted)."""
-    sw = float(w.sum())
-    sx = float((w * x).sum())
-    sy = float((w * y).sum())
-    sxx = float((w * x * x).sum())
-    sxy = float((w * x * y).sum())
-    det = sw * sxx - sx * sx
-    if det > 0:
-        a = (sw * sxy - sx * sy) / det
-        c = (sy - a * sx) / sw
-    else:
-        a, c = -1.0, -1.0
-    if a < 0 or c < 0 or not (math.isfinite(a) and math.isfinite(c)):
-        # the better of the two one-parameter fits
-        c_only = sy / sw
-        a_only = sxy / sxx if sxx > 0 else 0.0
-        r_c = float((w * (y - c_only) ** 2).sum())
-        r_a = float((w * (y - a_only * x) ** 2).sum())
-        a, c = (0.0, max(c_only, 0.0)) if r_c <= r_a else (max(a_only, 0.0), 0.0)
-    return a, c
-
-
-def variogram_stderr(chunk_logs: FloatArray, chunk_times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Standard error of the time-averaged exponents from the variogram of the cumulative log-stretch.
-
-    With ``W(t)`` the cumulative ``ln R_ii`` minus ``lambda_hat t``, the variogram ``D(s) = <(W(t + s) -
-    W(t))^2>`` of a stationary run is, for lags beyond the correlation time, ``D(s) = sigma^2 s + c``:
-    ``sigma^2`` is the long-run (diffusive) variance of a genuine time average, ``c = 2 var(G)`` the
-    contribution of end terms ``G(x_T) - G(x_0)`` (for the zero exponent of a flow, ``G = ln |f(x)|`` plus
-    the frame's angle; for the logistic map, the log-derivative of its conjugacy to the tent map, which is
-    all of it). The variance of the whole sum over the run length ``T`` is then ``sigma^2 T + c``, and the
-    standard error of ``lambda_hat`` is ``sqrt(sigma^2 T + c) / T``.
-
-    ``D`` is measured with overlapping windows at about 12 lags spaced geometrically from ``T/32`` to
-    ``T/4`` (at least one chunk), the diffusive part scaled by the Brownian-bridge factor ``(1 - s/T)``
-    (``lambda_hat`` is estimated from the same run), and the line is fitted by weighted least squares with
-    ``a, c >= 0`` (weights: inverse variance of an overlapping-window estimate, ``~ (s/T) D(s)^2``).
-
-    Args:
-        chunk_logs: (M, k) finite sums of ``ln |R_ii|`` per chunk (nearly equal chunk durations).
-        chunk_times: (M,) chunk durations.
-
-    Returns:
-        ``(stderr, sigma2, offset)``, each of shape (k,); ``nan`` with fewer than :data:`MIN_CHUNKS_SE` chunks.
-    """
-    m, k = chunk_logs.shape
-    nan = np.full(k, np.nan)
-    if m < MIN_CHUNKS_SE:
-        return nan, nan.copy(), nan.copy()
-    total = float(chunk_times.sum())
-    mu = chunk_logs.sum(axis=0) / total
-    w = np.vstack([np.zeros((1, k)), np.cumsum(chunk_logs - chunk_times[:, None] * mu[None, :], axis=0)])
-    tau = total / m
-    lo = max(1, m // 32)
-    hi = max(lo + 1, m // 4)
-    lags = np.unique(np.round(np.geomspace(lo, hi, 12)).astype(int))
-    x = lags * tau * (1.0 - lags / m)
-    d = np.array([np.mean((w[lag:] - w[:-lag]) ** 2, axis=0) for lag in lags])  # (n_lags, k)
-    se = np.empty(k)
-    s2 = np.empty(k)
-    off = np.empty(k)
-    for i in range(k):
-        dmax = float(np.max(d[:, i]))
-        if not (math.isfinite(dmax) and dmax > 0):  # no fluctuation at all (e.g. a linear flow)
-            se[i] = 0.0 if dmax == 0 else np.nan
-            s2[i] = off[i] = se[i]
-            continue
-        di = d[:, i] / dmax  # fit in units of the largest value (no under- or overflow in the weights)
-        model = np.maximum(di, 1e-12)
-        a = c = 0.0
-        for _ in range(2):  # weights from the data first, then from the fitted line
-            wt = (m - lags + 1) / (lags * model**2)
-            a, c = _wls_line(x, di, wt / wt.max())
-            model = np.maximum(a * x + c, 1e-12)
-        s2[i], off[i] = a * dmax, c * dmax
-        se[i] = math.sqrt(max(s2[i] * total + off[i], 0.0)) / total
-    return se, s2, off
 
 
 def kaplan_yorke(exponents: FloatArray) -> float:
