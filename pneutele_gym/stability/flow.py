@@ -12,7 +12,8 @@ every stage the Jacobian is evaluated at that stage's state,
 so ``Q+`` is exactly the derivative of the RK4 map applied to ``Q`` (the tangent integration is the
 linearisation of the state integration, never a Jacobian frozen over the step). Every ``qr_interval`` the
 frame is re-orthonormalised by a Householder QR and ``ln R_ii`` are accumulated; exponent ``i`` is the
-accumulated sum over the elapsed time. The integral of ``trace J`` is accumulated with the same RK4 weights.
+slope of the accumulated sum after an automatic warm-up (:mod:`.estimators`). The integral of
+``trace J`` is accumulated with the same RK4 weights.
 
 Two back ends: a numba kernel for compiled right-hand sides (a numba ``@njit`` function ``f(x) -> dx``, or a
 :class:`~.backend.NumbaSystem` in the in-place form ``rhs(x, *args, out)``), and a numpy loop for any Python
@@ -90,7 +91,8 @@ def lyapunov_spectrum(
 ) -> LyapunovResult:
     """Lyapunov spectrum of the flow ``dx/dt = f(x)`` by Benettin's method (RK4 + variational eq. + QR).
 
-    The run integrates from ``t = 0``; the exponents are the time averages after ``t_transient`` (during the
+    The run integrates from ``t = 0``; the exponents are the rates after ``t_transient`` and an automatic
+    warm-up (``res.warmup``, docs/stability.md) (during the
     transient the state and the tangent frame are evolved and re-orthonormalised, so that the frame aligns
     with the Oseledets directions, but nothing is accumulated). By default the run is *sequential*: it stops
     as soon as its verdict is decided at ``resolution`` (see :mod:`.result`), or when a budget ends:
