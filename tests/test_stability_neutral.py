@@ -86,3 +86,18 @@ def test_pure_functions():
     with pytest.raises(ValueError, match="scale"):
         name_components([1.0, 2.0], scale=[1.0, 0.0])
     assert subspace_angles(np.eye(3)[:, :1], np.array([1.0, 1.0, 0.0]))[0] == pytest.approx(math.pi / 4)
+
+
+def test_map_with_a_unit_eigenvalue_names_its_eigenvector():
+    """``x -> M x`` with eigenvalues 1, 0.5, 0.2 (M = S D S^-1): neutral direction S e1, transverse ln 0.5."""
+    m_mat = SKEW @ np.diag([1.0, 0.5, 0.2]) @ np.linalg.inv(SKEW)
+    from pneutele_gym.stability import lyapunov_spectrum_map
+
+    q0 = np.linalg.qr(np.random.default_rng(3).standard_normal((3, 3)))[0]
+    res = lyapunov_spectrum_map(lambda x: m_mat @ x, np.zeros(3), None, jacobian=lambda x: m_mat, q0=q0,
+                                chunk_steps=8)
+    assert res.verdict == "marginal"
+    assert res.neutral_direction is not None
+    assert subspace_angles(res.neutral_direction, SKEW[:, 0])[0] < 1e-6
+    assert res.transverse_ci95 is not None
+    assert res.transverse_ci95[0] <= math.log(0.5) <= res.transverse_ci95[1]

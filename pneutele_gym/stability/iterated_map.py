@@ -280,4 +280,4 @@ def lyapunov_spectrum_map(
         "wall_limited": wall_limited,
     }
     return acc.result(stop_reason=stop, final_state=x, settings=settings, wall_time=_time.perf_counter() - wall0,
-                      state_names=state_names)
+                      state_names=state_names, frame=q, scale=sc)
