@@ -234,19 +234,18 @@ def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundo
              ) -> tuple[bool, FloatArray, FloatArray]:
         """Is the offset of chunks ``d0:d1`` beyond the rate of the chunks after ``d1`` significant?
 
-        The scatter expected under stationarity is taken from the second half of the chunks after ``d1``
-        when it has enough of them: a transient that is still decaying inflates the variogram of the whole
-        window (and would hide itself), much less that of its later half.
+        The scatter expected under stationarity is the larger of the estimates from all the chunks after
+        ``d1`` and from their second half (a noisier estimate alone would cut stationary runs too often).
         """
-        tail = d1 + (m - d1) // 2
-        if m - tail >= MIN_CHUNKS_SE:
-            _, s2_t, off_t = variogram_stderr(clean[tail:], times[tail:])
-            s2 = np.where(np.isfinite(s2_t), s2_t, s2)
-            off = np.where(np.isfinite(off_t), off_t, off)
         t_d = float(times[d0:d1].sum())
         with np.errstate(invalid="ignore"):
+            var = s2 * t_d + off
+            tail = d1 + (m - d1) // 2
+            if m - tail >= MIN_CHUNKS_SE:
+                _, s2_t, off_t = variogram_stderr(clean[tail:], times[tail:])
+                var = np.fmax(var, s2_t * t_d + off_t)
             delta = np.where(finite_cols, clean[d0:d1].sum(axis=0) - np.where(finite_cols, rates, 0.0) * t_d, 0.0)
-            sd = np.sqrt(np.maximum(s2 * t_d + off + (t_d * se) ** 2, 0.0))
+            sd = np.sqrt(np.maximum(var + (t_d * se) ** 2, 0.0))
             zval = np.where(sd > 0, np.abs(delta) / np.where(sd > 0, sd, 1.0), np.where(delta != 0, np.inf, 0.0))
         zval = np.where(finite_cols & np.isfinite(se), zval, 0.0)
         return bool(np.any((zval > z_crit) & (np.abs(delta) > float(roundoff) * t_d))), delta, zval
