@@ -272,11 +272,17 @@ def test_short_run_is_inconclusive():
 
 
 def test_wall_clock_budget_stops_an_undecidable_run():
-    """The Hopf cycle at a resolution of 1e-18 (round-off is 1e-15): the run stops on max_seconds, undecided."""
-    f, jac = S.hopf_flow()
-    res = lyapunov_spectrum(f, [1.0, 0.0], None, dt=0.01, jacobian=jac, resolution=1e-18, max_seconds=1.0)
+    """Van der Pol's zero exponent at a resolution of 1e-9: its end-term fluctuation falls like 1/T, so deciding
+    needs T ~ 1e9 s; the run stops on max_seconds, undecided. (The exact Hopf cycle used before is decidable at
+    its round-off floor once the frame's alignment offset is removed: it carries no fluctuation at all.)"""
+
+    def vdp(x):
+        return np.array([x[1], (1 - x[0] ** 2) * x[1] - x[0]])
+
+    res = lyapunov_spectrum(vdp, [2.0, 0.0], None, dt=0.02, resolution=1e-9, max_seconds=1.0)
     assert res.stop_reason == "max_seconds" and res.verdict == "inconclusive"
     assert 1.0 <= res.wall_time < 3.0
+    f, jac = S.hopf_flow()
     with pytest.raises(ValueError, match="max_seconds"):
         lyapunov_spectrum(f, [1.0, 0.0], None, dt=0.01, jacobian=jac, t_transient=1e6, max_seconds=0.2)
 
