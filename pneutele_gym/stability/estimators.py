@@ -160,6 +160,7 @@ class RateEstimate:
     retained_time: float
     converged: bool = True
     remnant: FloatArray | None = None
+    unconverged_shift: FloatArray | None = None
 
 
 def mser_candidate(chunk_logs: FloatArray, chunk_times: FloatArray, *, min_keep: int = MIN_CHUNKS_SE,
@@ -256,6 +257,7 @@ def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundo
     delta_total = np.zeros(k)
     z_first = nan_k
     converged = True
+    shift = np.zeros(k)
     while warmup and d < d_cap:
         # the next candidate within the retained chunks (so that a slow transient is cut in steps)
         cand = mser_candidate(logs[d:], times[d:], max_fraction=1.0)
@@ -276,12 +278,13 @@ def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundo
         cand = mser_candidate(logs[d:], times[d:], max_fraction=MAX_WARMUP_FRACTION)
         if cand > 0:
             nxt = window(d + cand)
-            sig, _, _ = test(d, d + cand, nxt[0], nxt[1], nxt[2], nxt[3])
+            sig, left, _ = test(d, d + cand, nxt[0], nxt[1], nxt[2], nxt[3])
             converged = not sig
+            shift = np.abs(left) / max(float(times[d:].sum()), 1e-300)
     rates, se, s2, off, t_keep = cur
     remnant = _remnant(clean[d:], times[d:], rates, finite_cols, z_crit) if warmup else np.zeros(k)
     return RateEstimate(rates, se, d, float(times[:d].sum()), delta_total, z_first, first, s2, off, t_keep,
-                        converged, remnant)
+                        converged, remnant, shift)
 
 
 def _remnant(logs: FloatArray, times: FloatArray, rates: FloatArray, finite_cols: npt.NDArray[np.bool_],

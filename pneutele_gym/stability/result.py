@@ -551,7 +551,10 @@ class SpectrumAccumulator:
 
     def _unless_converging(self, dec: Decision) -> Decision:
         """No decided verdict while the frame is still converging (warm-up at its cap, offset left)."""
-        if dec.decided and not self.rates().converged:
+        est = self.rates()
+        shift = 0.0 if est.unconverged_shift is None else float(np.max(est.unconverged_shift, initial=0.0))
+        # an offset left that moves the rates by less than a tenth of the resolution cannot change the verdict
+        if dec.decided and not est.converged and shift > 0.1 * max(self.resolution, self.roundoff):
             return Decision(VERDICT_INCONCLUSIVE, False, dec.interval, dec.z, dec.n_competing,
                             "the tangent frame is still converging (warm-up at half the run, offset left)")
         return dec
