@@ -499,8 +499,15 @@ def spectrum_once(env: Any, policy: Any, opts: LoopOptions) -> LyapunovResult:
         left_env = _leave_env(base, stepper.driver.time, final)
     settings = _loop_settings(base, policy, opts, su, stepper, acc, t_start, n_tr, left_env)
     settings["compile_s"] = wall0 - start
+    # the final frame, for naming a marginal result's neutral directions: the compiled directional tangent keeps it
+    # in units of state_scales(), the Jacobian tangents in the state's own units
+    if su.use_compiled:
+        frame = stepper.driver.Q
+        frame_scale = None if opts.tangent == "directional" else su.scales
+    else:
+        frame, frame_scale = stepper.driver.q, su.scales
     return finish(acc, stop, final_state=final, settings=settings, wall0=start, state_names=su.state_names,
-                  empty_message="the run accumulated nothing")
+                  frame=frame, scale=frame_scale, empty_message="the run accumulated nothing")
 
 
 def _leave_env(base: Any, t_end: float, final: FloatArray) -> bool:

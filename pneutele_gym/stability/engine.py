@@ -172,8 +172,14 @@ def finish(
     wall0: float,
     state_names: tuple[str, ...] | None,
     empty_message: str,
+    frame: Any = None,
+    scale: Any = None,
 ) -> LyapunovResult:
-    """The result builder: the accumulator's :class:`LyapunovResult` (ValueError if nothing was accumulated)."""
+    """The result builder: the accumulator's :class:`LyapunovResult` (ValueError if nothing was accumulated).
+
+    ``frame`` is the final orthonormal tangent frame (n x k, QR column order) in coordinates where a state entry j
+    is measured in units of ``scale[j]``; with it a marginal result names its neutral directions
+    (:mod:`~.neutral`)."""
     if acc.n_chunks == 0:
         raise ValueError(empty_message)
     settings = dict(settings)
@@ -182,7 +188,8 @@ def finish(
     # exactly 0: the standard-error fit then divides by zero on its way to the correct answer 0.
     with np.errstate(divide="ignore", invalid="ignore"):
         return acc.result(stop_reason=stop, final_state=final_state, settings=settings,
-                          wall_time=_time.perf_counter() - wall0, state_names=state_names)
+                          wall_time=_time.perf_counter() - wall0, state_names=state_names, frame=frame,
+                          scale=scale)
 
 
 def run(

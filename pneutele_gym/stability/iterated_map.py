@@ -216,6 +216,7 @@ def lyapunov_spectrum_map(
         "fd_step": opts.rel_step.tolist() if stepper.jlabel.startswith("finite") else None,
     }
     return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
+                  frame=stepper.q, scale=stepper.sc,
                   empty_message=f"max_steps = {opts.max_steps} leaves no iteration to accumulate after the transient")
 
 
