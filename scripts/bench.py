@@ -459,6 +459,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     info = machine()
     print(f"machine: {info}")
 
+    t_start = time.perf_counter()
+
+    def progress(what: str) -> None:  # the results are printed at the end: say what is being measured meanwhile
+        print(f"[{time.perf_counter() - t_start:6.0f} s] {what} ...", file=sys.stderr, flush=True)
+
+    progress("fresh processes: import + first step (compiles on a cold cache)")
     cached = [] if args.quick else first_step_times()
 
     runners: dict[str, Callable[[], int]] = {
@@ -470,7 +476,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         runners[f"vector N={n}"] = vector_env_runner(n, args.seconds)
     rounds: dict[str, list[tuple[float, float, int]]] = {k: [] for k in runners}
     stat0 = cpu_times()
-    for _ in range(args.repeats):  # interleaved, so that a disturbance hits every entry alike
+    for rep in range(args.repeats):  # interleaved, so that a disturbance hits every entry alike
+        progress(f"steps/s, round {rep + 1} of {args.repeats} ({len(runners)} environments, {args.seconds:g} s each)")
         for name, run in runners.items():
             rounds[name].append(timed(run))
     load = busy_fractions(stat0, cpu_times())
@@ -479,17 +486,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     import numba
 
     info["numba_threading_layer"] = numba.threading_layer()
+    progress("SMC costs, vector-env resets, the step's breakdown")
     smc = smc_costs(0.5 if args.quick else 1.0)
     reset = reset_cost(RESET_COPIES, args.repeats)
     breakdown = step_breakdown(VECTOR_SIZES[-1], args.seconds)
     reset_us = reset["cpu_s"] / RESET_COPIES * 1e6
 
+    progress("unit costs, the cost model, two-thread scaling")
     units = unit_costs()
     model = cost_model(256, units)
     scaling = thread_scaling(args.seconds)
     ppo: list[dict[str, Any]] = []
     tangent: dict[str, Any] = {}
     if not args.no_training:  # last: torch is imported here
+        progress(f"the Lyapunov tangent path ({args.tangent_seconds:g} s simulated), then PPO end to end")
         tangent = tangent_rate(args.tangent_seconds)
         ppo = ppo_rates(args.ppo_steps, args.ppo_rollout)
 
