@@ -198,7 +198,7 @@ def _sampler(optuna: Any, kind: str, seed: int) -> Any:
     raise ValueError(f"unknown sampler {kind!r}; known: {SAMPLERS}")
 
 
-def _pruner(optuna: Any, prune: bool, startup: int, warmup: int) -> Any:
+def running_median_pruner(optuna: Any, prune: bool, startup: int, warmup: int) -> Any:
     if not prune:
         return optuna.pruners.NopPruner()
 
@@ -229,7 +229,7 @@ def open_study(spec: StudySpec, name: str, url: str, seed: int = 0, prune: bool 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=name, storage=url, direction="maximize", load_if_exists=True,
                                 sampler=_sampler(optuna, spec.sampler, seed),
-                                pruner=_pruner(optuna, prune, prune_startup, prune_warmup))
+                                pruner=running_median_pruner(optuna, prune, prune_startup, prune_warmup))
     stored = study.user_attrs.get("spec")
     if stored is None:
         study.set_user_attr("spec", spec.attrs())

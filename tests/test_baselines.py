@@ -287,7 +287,7 @@ def test_pruner_judges_the_latest_running_mean_not_the_best():
     """A trial ahead on the smooth first episodes but behind once a step sequence is in its running mean is pruned
     (Optuna's MedianPruner would keep it: its best value, the first block's, is above the median)."""
     optuna = pytest.importorskip("optuna")
-    pruner = tune._pruner(optuna, True, startup=3, warmup=1)
+    pruner = tune.running_median_pruner(optuna, True, startup=3, warmup=1)
     study = optuna.create_study(direction="maximize", pruner=pruner)
     for first, second in ((-1.0, -20.0), (-1.2, -19.0), (-0.9, -21.0)):
         study.add_trial(optuna.trial.create_trial(value=second, intermediate_values={0: first, 1: second}))

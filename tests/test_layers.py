@@ -8,7 +8,8 @@ names. ``from pkg import name`` is an edge to the submodule ``pkg.name`` when th
 
 Layers, lowest first (a module may import its own layer and the ones below):
 
-    params, layout, outputs -> physics -> scenarios -> control, estimation -> envs, policies -> analysis, stability -> cli
+    params, layout, outputs -> physics -> scenarios -> control, estimation -> envs, policies
+    -> analysis, stability -> cli
 
 ``pneutele_gym/__init__`` (which registers the environment by name and imports only ``params``) belongs to
 the bottom layer.
@@ -260,6 +261,8 @@ NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 ALLOWED_PRIVATE: set[tuple[str, str]] = {
     # agents.callbacks.LyapunovCallback keeps its evaluation environment private
     ("test_lyapunov_callback.py", "_env"),
+    # rl-zoo3's ExperimentManager has no public way to turn a read configuration into what it trains with
+    ("test_rl_zoo.py", "_preprocess_hyperparams"),
 }
 
 

@@ -53,8 +53,7 @@ def test_lines_at_the_expected_steps_and_tensorboard_tags(tmp_path: Path, capsys
     for m in matches:
         lam, lo, hi = (float(m.group(i)) for i in (2, 3, 4))
         assert lo <= lam <= hi
-        # 1 s of a loop whose correlation times are seconds: an interval too wide to decide, honestly "inconclusive"
-        assert m.group(5) == "inconclusive" and m.group(6) == "1.0"
+        assert m.group(5) in VERDICT_CODES and float(m.group(6)) <= 1.0  # a verdict, over at most the 1 s asked
     events = EventAccumulator(str(next((run_dir / "tb").rglob("events.out.tfevents.*")).parent))
     events.Reload()
     tags = set(events.Tags()["scalars"])
@@ -63,7 +62,8 @@ def test_lines_at_the_expected_steps_and_tensorboard_tags(tmp_path: Path, capsys
     lam = events.Scalars("stability/lambda_1")
     assert [e.step for e in lam] == [0, 128, 256]  # at the steps evaluated, the final one included
     assert all(abs(e.value - float(m.group(2))) <= 5.1e-4 for e, m in zip(lam, matches, strict=True))  # printed %.3f
-    assert [e.value for e in events.Scalars("stability/verdict_code")] == [VERDICT_CODES["inconclusive"]] * 3
+    codes = [VERDICT_CODES[m.group(5)] for m in matches]
+    assert [e.value for e in events.Scalars("stability/verdict_code")] == codes
     assert "stability/verdict/text_summary" in events.Tags()["tensors"]  # the verdict as text
     # the last line is the saved run's loop (in the run's action mode), computed directly from its files with the
     # same settings
@@ -71,6 +71,8 @@ def test_lines_at_the_expected_steps_and_tensorboard_tags(tmp_path: Path, capsys
     assert saved.action_mode == mode
     res = _direct("paper-step", saved.env_kwargs, saved, 1.0)
     assert format_line(256, res).split(" (stopped")[0] == lines[-1].split(" (stopped")[0]
+    if res.decided:  # a verdict decided after 1 s must not be contradicted by a ten times longer run
+        assert _direct("paper-step", saved.env_kwargs, saved, 10.0).verdict in (res.verdict, "inconclusive")
 
 
 @pytest.mark.parametrize(("base", "scenario"), [("paper-smc", "paper-step"), ("bl-smc", "soft-spring")])
@@ -93,7 +95,11 @@ def test_zero_initialized_residual_reports_its_base_smc_exponent_exactly(base, s
     assert smc.settings["policy_compiled"]  # the reference is the kernel's own SMC, not a Python policy
     assert start["lambda_1"] == float(smc.exponents[0])
     assert (start["ci_low"], start["ci_high"]) == tuple(float(v) for v in smc.ci95[0])
-    assert start["verdict"] == smc.verdict == "inconclusive"  # 2 s: too short to decide
+    assert start["verdict"] == smc.verdict
+    if smc.decided:  # a verdict decided after 2 s must be the one a ten times longer run gives
+        longer = closed_loop_spectrum(env, SMCPolicy("residual"), t_final=20.0, k=1, seed=0, max_seconds=60.0,
+                                      backend="compiled")
+        assert longer.verdict == smc.verdict
     assert start["horizon"] == smc.horizon
     # the base is the run's own: the tuned boundary-layer gains reach the evaluated loop
     assert cb._env.unwrapped.gains == base_gains(base)

@@ -97,17 +97,17 @@ def test_stability_default_plot_goes_to_a_new_file_under_runs(tmp_path, monkeypa
     paths = []
     for _ in range(2):
         args = parser.parse_args(["lorenz"])
-        stability_cli._outputs(parser, args)
+        stability_cli.prepare_outputs(parser, args)
         paths.append(Path(args.out))
         Path(args.out).write_bytes(b"plot")  # as the run would
     assert paths[0] != paths[1]
     assert all(p.parent == Path("runs/stability") and p.name.startswith("lorenz-") for p in paths)
     assert [p.name for p in tmp_path.iterdir()] == ["runs"]  # nothing in the working directory itself
     args = parser.parse_args(["lorenz", "--out", "figs/", "--json", "res"])
-    stability_cli._outputs(parser, args)
+    stability_cli.prepare_outputs(parser, args)
     assert (args.out, args.json) == ("figs/lorenz.png", "res.json")  # a folder gets the target's name
     args = parser.parse_args(["lorenz", "--out", ""])
-    stability_cli._outputs(parser, args)
+    stability_cli.prepare_outputs(parser, args)
     assert args.out == ""  # no plot
 
 

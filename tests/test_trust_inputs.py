@@ -166,7 +166,8 @@ def test_closed_loop_steps_below_float32_rounding_are_refused_before_anything_ru
     for bad in (1e-7, 3e-6, 1e-300):
         with pytest.raises(ValueError, match=match):
             closed_loop_spectrum(env, SMCPolicy("direct"), t_final=1.0, fd_step=bad)
-    assert env.unwrapped._real is None  # refused before the reset
+    with pytest.raises(RuntimeError, match="reset"):  # refused before the reset: the env was never reset
+        env.unwrapped.set_state(np.zeros(10))
     with pytest.raises(ValueError, match=match):  # one per entry
         closed_loop_spectrum(env, SMCPolicy("direct"), t_final=1.0, fd_step=[1e-5] * 9 + [1e-6],
                              tangent="jacobian")

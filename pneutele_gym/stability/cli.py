@@ -133,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+def prepare_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Resolve and check ``--out`` and ``--json`` before anything is computed (a usage error naming the flag)."""
     from pneutele_gym.outputs import IMAGE_SUFFIXES, fresh_path, prepare_file
 
@@ -210,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.target is None:
         parser.print_help()
         return 2
-    _outputs(parser, args)
+    prepare_outputs(parser, args)
     if args.target == "closed-loop":
         import gymnasium as gym
 
