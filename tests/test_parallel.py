@@ -7,6 +7,7 @@ part of the default run.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -48,8 +49,12 @@ def test_benchmark_on_ray_equals_the_serial_run(tmp_path: Path, ray_instance):
 
 
 def _no_wall_time(o):
+    """``o`` without what depends on the clock (each run's wall and compile seconds), NaN made comparable
+    (``nan != nan``: an absent transverse exponent would make two equal results unequal)."""
     if isinstance(o, dict):
-        return {k: _no_wall_time(v) for k, v in o.items() if k != "wall_time"}
+        return {k: _no_wall_time(v) for k, v in o.items() if k not in ("wall_time", "compile_s")}
+    if isinstance(o, float) and math.isnan(o):
+        return "nan"
     return [_no_wall_time(v) for v in o] if isinstance(o, list) else o
 
 
