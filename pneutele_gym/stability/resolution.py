@@ -150,19 +150,29 @@ def resolved_spectrum(env: Any, policy: Any, opts: LoopOptions, substeps: int | 
     if not can_resolve(base):
         res = spectrum_once(env, policy, opts)
         return dataclasses.replace(res, settings=dict(res.settings, resolution_check=NOT_APPLICABLE))
-    n = starting_count(base, substeps)
-    base = _prepare(env, opts.reset, opts.seed)
-    first = spectrum_once(loop_at_substeps(base, n), policy,
-                          opts.replace(reset=False, max_seconds=opts.max_seconds * FIRST_SHARE))
     # each refined run repeats the first run's horizon exactly, with one look
+    runs, agreed = count_runs(env, policy, opts, substeps, spectrum_once, intervals_agree,
+                              lambda o, total, left: o.replace(reset=False, t_final=total, sequential=False,
+                                                               max_seconds=left, callback=None))
+    return combine(runs, agreed, _time.perf_counter() - start)
+
+
+def count_runs(env: Any, policy: Any, opts: Any, substeps: int | None, once: Callable[[Any, Any, Any], Any],
+               agree: Callable[[Any, Any], bool], refined: Callable[[Any, float, float], Any]
+               ) -> tuple[list[tuple[int, Any]], bool]:
+    """The runs of a resolution check, for spectra and twins alike: ``once(env, policy, opts)`` on the loop rebuilt
+    at the starting count with a share of the budget, then :func:`refine` with ``refined(opts, horizon, seconds
+    left)`` as the options of each refined run (the first run's horizon repeated)."""
+    n = starting_count(env.unwrapped if hasattr(env, "unwrapped") else env, substeps)
+    base = _prepare(env, opts.reset, opts.seed)
+    first = once(loop_at_substeps(base, n), policy,
+                 opts.replace(reset=False, max_seconds=opts.max_seconds * FIRST_SHARE))
     total = first.settings["t_final"] - first.settings["t_start"]
 
-    def run_at(count: int, left: float) -> LyapunovResult:
-        return spectrum_once(loop_at_substeps(base, count), policy, opts.replace(
-            reset=False, t_final=total, sequential=False, max_seconds=left, callback=None))
+    def run_at(count: int, left: float) -> Any:
+        return once(loop_at_substeps(base, count), policy, refined(opts, total, left))
 
-    runs, agreed = refine((n, first), run_at, intervals_agree, opts.max_seconds)
-    return combine(runs, agreed, _time.perf_counter() - start)
+    return refine((n, first), run_at, agree, opts.max_seconds)
 
 
 NOT_APPLICABLE = "not applicable: the environment has no substep count to refine"
@@ -185,17 +195,9 @@ def resolved_twin(env: Any, policy: Any, opts: TwinOptions, substeps: int | None
     if not can_resolve(base):
         res = twin_once(env, policy, opts)
         return dataclasses.replace(res, settings=dict(res.settings, resolution_check=NOT_APPLICABLE))
-    n = starting_count(base, substeps)
-    base = _prepare(env, opts.reset, opts.seed)
-    first = twin_once(loop_at_substeps(base, n), policy,
-                      opts.replace(reset=False, max_seconds=opts.max_seconds * FIRST_SHARE))
-    total = first.settings["t_final"] - first.settings["t_start"]
-
-    def run_at(count: int, left: float) -> TwinResult:
-        return twin_once(loop_at_substeps(base, count), policy,
-                         opts.replace(reset=False, t_final=total, max_seconds=left))
-
-    runs, agreed = refine((n, first), run_at, twin_intervals_agree, opts.max_seconds)
+    runs, agreed = count_runs(env, policy, opts, substeps, twin_once, twin_intervals_agree,
+                              lambda o, total, left: o.replace(reset=False, t_final=total, max_seconds=left))
+    first = runs[0][1]
     counts = [c for c, _ in runs]
     last = runs[-1][1]
     recs = tuple({"substeps": c, "exponent": r.exponent, "ci95": r.ci95.tolist(), "stop_reason": r.stop_reason,
