@@ -1,7 +1,7 @@
 """The training vector environment: ``n_envs`` seeded copies of ``PneumaticTeleop-v0`` behind ``VecNormalize``.
 
 Two implementations, one trajectory (``SB3VecEnv`` follows ``DummyVecEnv`` of single environments step for step,
-tests/test_vector_env.py), chosen by the config's ``vec_env``:
+tests/envs/test_vector_env.py), chosen by the config's ``vec_env``:
 
 * ``native`` (the default): :class:`pneutele_gym.envs.sb3_vec.SB3VecEnv`, the copies stepped by one compiled
   parallel kernel, under ``VecMonitor`` (episode returns for the logs) and :class:`VecStepTimer`.

@@ -1,7 +1,7 @@
 """Residual learning on top of SMC: start the policy at exactly zero residual.
 
 In ``action_mode="residual"`` the environment applies u = clip(u_SMC + residual_scale * 5 V * a, 0, 10 V). A
-policy whose deterministic action is exactly 0 therefore *is* SMC, bit for bit (tests/test_agents.py checks it).
+policy whose deterministic action is exactly 0 therefore *is* SMC, bit for bit (tests/agents/test_agents.py checks it).
 :func:`zero_init_policy` makes a freshly built SB3 model such a policy: the last linear layer of its action head
 gets zero weights and bias, so the mean action is 0 for every observation, and the exploration noise starts at
 the configured standard deviation. Training then starts from the SMC closed loop and moves away from it only as

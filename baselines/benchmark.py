@@ -48,8 +48,9 @@ the score's ``pareto-<scenario>.png`` and ``pareto.png`` (RMS error against chat
 
 ``--ray`` (a local Ray instance, ``--ray-cpus`` CPUs) or ``--ray-address`` (a cluster) runs every (scenario,
 policy member) as a Ray task (:mod:`agents.ray_runner`); each task runs :func:`run` on its share, and the results
-are put back in the serial order, so the tables are those of the serial run (tests/test_parallel.py) except where
-a spectrum's wall-time budget (``max_seconds``) cut it, which depends on the machine's speed in either case.
+are put back in the serial order, so the tables are those of the serial run (tests/baselines/test_parallel.py)
+except where a spectrum's wall-time budget (``max_seconds``) cut it, which depends on the machine's speed in either
+case.
 """
 
 from __future__ import annotations

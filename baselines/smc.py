@@ -3,7 +3,7 @@
 The environment evaluates the control law itself at every 2 ms sample (from the plant state, with its
 ``gains=``: ``SMCGains()`` = delta 60 rad/s, K_rb 3000, a 1e4 unless told otherwise) and reports it in the
 observation; :class:`pneutele_gym.control.SMCPolicy` applies it. In ``direct`` mode it returns the normalized SMC
-command, in ``residual`` mode a zero residual; both give the same closed loop bit for bit (tests/test_agents.py).
+command, in ``residual`` mode a zero residual; both give the same closed loop bit for bit (tests/agents/test_agents.py).
 
 * ``paper-smc``: the paper's gains, the reference of every comparison.
 * ``tuned-smc``: the paper's law, tanh(a S), with delta, K_rb and a tuned by :mod:`baselines.tune`

@@ -21,7 +21,7 @@ mix (:func:`baselines.suite.training_env_kwargs`: the ``mixed`` preset with the 
 ``TRAINING_SPREADS`` while the controller keeps the nominal model), reset with seeds ``TUNE_SEED_BASE``,
 ``TUNE_SEED_BASE + 1``, ... (never the benchmark's held-out suite or its seeds). The episodes run in blocks of
 ``--block`` copies of the native vector environment (equal to single environments with those seeds,
-tests/test_vector_env.py); after each block the running mean is reported to Optuna, and with ``--prune`` the
+tests/envs/test_vector_env.py); after each block the running mean is reported to Optuna, and with ``--prune`` the
 pruner stops a trial whose latest running mean is below the median of the complete trials' at the same block
 (every trial runs the same episodes in the same order, so the running means compare like with like; Optuna's own
 MedianPruner compares a trial's best value over its blocks instead, which a non-monotone running mean defeats).

@@ -157,7 +157,7 @@ def _scatter_rows(table, rows, flat, lengths):  # pragma: no cover (compiled)
 
 # numpy's SeedSequence (its default pool of 4 words, no spawn key) and PCG64 seeding, for reseeding a copy's
 # generator in place: the state PCG64(SeedSequence(seed)) starts from, which a new generator costs 3x as much to get
-# (tests/test_vector_env.py compares the states with numpy's for seeds of 1 to 5 words)
+# (tests/envs/test_vector_env.py compares the states with numpy's for seeds of 1 to 5 words)
 _M32 = np.uint64(0xFFFFFFFF)
 _INIT_A, _MULT_A = np.uint64(0x43B0D7E5), np.uint64(0x931E8875)
 _INIT_B, _MULT_B = np.uint64(0x8B51F9DD), np.uint64(0x58F38DED)

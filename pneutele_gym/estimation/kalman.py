@@ -7,7 +7,7 @@ Pressures are used as measured. F, Q (filterpy's ``Q_continuous_white_noise``), 
 numpy; the predict/update step then runs either in filterpy (``backend="filterpy"``, the reference) or in a
 compiled numba kernel (``backend="numba"``) that performs exactly filterpy's operations (predict
 ``x = F x``, ``P = F P F' + Q``; update with the Joseph form ``P = (I - K H) P (I - K H)' + K R K'``);
-``tests/test_estimation.py`` checks the two agree on the same data.
+``tests/estimation/test_estimation.py`` checks the two agree on the same data.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ errno-setting compatibility wrapper of ``exp`` and, for tanh, a separate ``expm1
 once (the Stribeck curve of LuGre friction) and the loads and the SMC law tanh a few times per step, so that
 overhead was a few percent of the vector environment's step. :func:`exp` and :func:`tanh` below are inlined
 instead; they are faithful to the last bits, with the error bounds derived in their docstrings and checked by
-``tests/test_elementary.py`` against a high-precision reference (``decimal``).
+``tests/physics/test_elementary.py`` against a high-precision reference (``decimal``).
 
 Both use the same reduction. With N = 128 and L = ln 2 / N, an argument x is written x = k L + r with k the
 integer nearest fl(x N / ln 2), so |r| <= L / 2 + 2^-34 L < 0.0027077 =: rho (for |x| <= 709), and with

@@ -28,7 +28,7 @@ rounding of the exact values for |d| <= :data:`STEP_ANGLE_MAX`, ``math.sin``/``m
 harmonic to the following stage times by the angle-addition formulas (sin(x + d) = sin x cos d + cos x sin d,
 cos(x + d) = cos x cos d - sin x sin d). Each advance adds at most a few units of rounding, so at the period's last
 stage the values differ from the exact ones by a bound that grows with the 2 n_sub advances of one period only:
-every period starts again from :func:`~pneutele_gym.physics.trig.sin_cos` at its t0 (tests/test_loads.py derives
+every period starts again from :func:`~pneutele_gym.physics.trig.sin_cos` at its t0 (tests/physics/test_loads.py derives
 the bound and checks it against ``math.sin``/``math.cos`` at every stage over a one-hour horizon). The last stage
 is the next sample instant: its row also receives the profiles' time derivatives from the same advanced pair, so
 the signals at the sample (:func:`pneutele_gym.envs.kernel.fill_signals`) need no sine or cosine of their own;
@@ -153,7 +153,7 @@ def step_sin_cos(d: float):
       the final addition 1 + y rounds by <= u cos d.
 
     So the computed sine is within 1.05 u |sin d| of sin d and the cosine within 1.07 u cos d of cos d: as close as
-    a correctly rounded function's u (tests/test_loads.py checks both against the exact series). Above the
+    a correctly rounded function's u (tests/physics/test_loads.py checks both against the exact series). Above the
     threshold (or for a non-finite d) ``math.sin``/``math.cos``.
     """
     if abs(d) <= STEP_ANGLE_MAX:

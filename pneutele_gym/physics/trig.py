@@ -3,7 +3,7 @@
 The kernels need sin(w t) and cos(w t) of the same angle, once per harmonic and control period, at angles from
 zero to about 10^5 rad (w up to 2 pi 20 Hz, an episode up to an hour). :func:`sin_cos` computes both from one
 argument reduction and is inlined into the kernels; its error bound is derived in its docstring and checked by
-tests/test_trig.py against values computed in exact rational arithmetic.
+tests/physics/test_trig.py against values computed in exact rational arithmetic.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ _SHORT_MIN = 2.0**-5
 # pi/2 = PIO2_1 + PIO2_2 + PIO2_3 + PIO2_4 + (< 2^-159) (P1 .. P4 in sin_cos's docstring): its successive 33-bit
 # pieces (at most 33 significant bits each) and the rest rounded to float64; PIO2_1T (P1T) = pi/2 - PIO2_1 rounded
 # to float64 (off by < 2^-87.8); INV_PIO2 = 2/pi rounded. These are fdlibm's constants (e_rem_pio2.c's pio2_1,
-# pio2_2, pio2_3, pio2_3t, pio2_1t and invpio2); tests/test_trig.py recomputes them from pi.
+# pio2_2, pio2_3, pio2_3t, pio2_1t and invpio2); tests/physics/test_trig.py recomputes them from pi.
 PIO2_1 = float.fromhex("0x1.921fb54400000p+0")
 PIO2_2 = float.fromhex("0x1.0b4611a600000p-34")
 PIO2_3 = float.fromhex("0x1.3198a2e000000p-69")
@@ -40,7 +40,7 @@ _ROUND = 6755399441055744.0
 
 # fdlibm's minimax coefficients (k_sin.c, k_cos.c, published as within about 2^-58 on |t| <= pi/4): on
 # |t| <= 0.7854, |sin t / t - (1 + S1 t^2 + ... + S6 t^12)| <= 2^-57.9 and
-# |cos t - (1 - t^2/2 + C1 t^4 + ... + C6 t^14)| <= 2^-59.7 (tests/test_trig.py bounds both).
+# |cos t - (1 - t^2/2 + C1 t^4 + ... + C6 t^14)| <= 2^-59.7 (tests/physics/test_trig.py bounds both).
 _S1 = -1.66666666666666324348e-01
 _S2 = 8.33333333332248946124e-03
 _S3 = -1.98412698298579493134e-04
@@ -62,7 +62,7 @@ def _horner_pair_typing(typingctx, z):
     """(S2 + z (S3 + z (S4 + z (S5 + z S6))), C1 + z (C2 + z (C3 + z (C4 + z (C5 + z C6))))) by Horner's rule,
     the two chains in the two lanes of one vector register (numba does not pair them itself): five vector
     multiply-adds instead of nine scalar ones. Each lane rounds exactly as the scalar expression does (the sine's
-    lane starts from 0 z + S6 = S6 exactly); tests/test_trig.py checks the results bit for bit against it."""
+    lane starts from 0 z + S6 = S6 exactly); tests/physics/test_trig.py checks the results bit for bit against it."""
     sig = types.UniTuple(types.float64, 2)(types.float64)
 
     def codegen(context, builder, signature, args):
@@ -120,9 +120,9 @@ def sin_cos(x: float):
       rounded value minus C go through exact two-sums (h + e and h2 + e2), l' = fl(fl(e + e2) - fl(k P4)),
       t = fl(h2 + l'), l = (h2 - t) + l'. For a double 0 < |x| <= SIN_COS_LIMIT and k != 0, |r| >= 2^-60.5 (in each
       binade 2^j <= |x| < 2^(j+1), |r| = 2^(j-52) |m - k 2^(52-j) pi/2| for integers m, k, bounded from below by
-      the convergents of 2^(52-j) pi/2, its best approximations; tests/test_trig.py recomputes it), so |h2| >> |l'|
-      (|e| <= u |h|, |e2| <= u |h2|, |k P4| < 2^-83.2, |h| <= |r| + 2^-48.6) and the last step is an exact
-      Fast2Sum: |delta| <= 2u (|e| + |e2|) + 2u |k P4| + |k| 2^-159 <= 4.1 u^2 |r| + 2^-135, relative to |r| below
+      the convergents of 2^(52-j) pi/2, its best approximations; tests/physics/test_trig.py recomputes it),
+      so |h2| >> |l'| (|e| <= u |h|, |e2| <= u |h2|, |k P4| < 2^-83.2, |h| <= |r| + 2^-48.6) and the last step is an
+      exact Fast2Sum: |delta| <= 2u (|e| + |e2|) + 2u |k P4| + |k| 2^-159 <= 4.1 u^2 |r| + 2^-135, relative to |r| below
       2^-70.
 
     In either path |delta| <= 2^-61.3 |r| = 0.0032 u |r| and |delta| <= 2^-66.3 = 0.0001 u.
@@ -130,7 +130,7 @@ def sin_cos(x: float):
     **Kernels** (the structure of fdlibm's k_sin.c and k_cos.c; the two Horner chains side by side in one vector
     register, rounding as the scalar expressions), with z = fl(t^2), |t| <= 0.7854, z <= 0.6169. The
     polynomials' truncation errors on that range, |sin t / t - (1 + S1 t^2 + t^4 P_s(t^2))| <= 2^-57.9 and
-    |cos t - (1 - t^2/2 + t^4 P_c(t^2))| <= 2^-59.7, are checked by tests/test_trig.py.
+    |cos t - (1 - t^2/2 + t^4 P_c(t^2))| <= 2^-59.7, are checked by tests/physics/test_trig.py.
 
     * Sine: S = t - ((z (l/2 - v P_s) - l) - v S1), v = fl(z t), P_s = S2 + z (S3 + ... + z S6) by Horner's rule;
       evaluated exactly this is t (1 + S1 t^2 + t^4 P_s) + l (1 - t^2/2). Against sin(t + l): the polynomial's

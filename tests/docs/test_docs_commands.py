@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LEARNING = REPO / "docs" / "learning.md"
 #: The budget flags added to every training command: 2 copies, 64-step rollouts, 0.1 s episodes.
 TINY_PPO = ["n_timesteps=256", "n_envs=2", "n_steps=64", "batch_size=64", "n_epochs=1",

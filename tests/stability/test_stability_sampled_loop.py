@@ -71,7 +71,7 @@ def test_shipped_ppo_compiled_path_equals_the_reference(make_env):
 
     from pneutele_gym.policies import load_policy
 
-    run = Path(__file__).resolve().parents[1] / "agents" / "trained" / "ppo-residual-mixed" / "seed0"
+    run = Path(__file__).resolve().parents[2] / "agents" / "trained" / "ppo-residual-mixed" / "seed0"
     if not (run / "config.yml").exists():
         pytest.skip("the shipped PPO run is not there")
     loaded = load_policy(run)
@@ -191,7 +191,7 @@ def test_policy_with_a_wrong_batch_shape_is_refused():
 
 
 def test_twin_on_a_linear_map_recovers_its_eigenvalue():
-    from tests.test_stability_closed_loop import Gain, LinearEnv
+    from tests.stability.test_stability_closed_loop import Gain, LinearEnv
 
     env = LinearEnv(np.array([[1.001, 0.0], [0.0, 0.99]]), np.zeros((2, 1)))
     res = twin_divergence(env, Gain([[0.0, 0.0]]), t_final=4.0, t_transient=2.0)  # transient: e^-22 of the other

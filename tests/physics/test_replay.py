@@ -22,7 +22,7 @@ from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
 from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.presets import PRESETS
 
-DATA = Path(__file__).parent / "data" / "replay_d9aeedc.npz"
+DATA = Path(__file__).resolve().parents[1] / "data" / "replay_d9aeedc.npz"
 POS_TOL = 2 * 1e-6  # m: the criterion's 1e-6 m for each of the two releases
 PRES_TOL = 2 * 10.0  # Pa: the criterion's 10 Pa for each
 

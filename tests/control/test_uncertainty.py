@@ -21,7 +21,7 @@ from pneutele_gym.params import RANDOMIZED_FIELDS, PlantRandomization, Pneumatic
 from pneutele_gym.physics.loads import env_force
 from pneutele_gym.scenarios import ConstantForce, HumanForce, PeriodicMotion, Scenario, pack
 from pneutele_gym.scenarios.presets import PRESETS
-from tests.test_vector_env import assert_same_as_singles
+from tests.envs.test_vector_env import assert_same_as_singles
 
 PRESET_NAMES = sorted(PRESETS)
 MODES = ("direct", "residual")

@@ -12,7 +12,7 @@ import pytest
 
 from baselines import score
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _rows(table: dict[str, dict[str, list[float]]]) -> list[dict]:

@@ -21,7 +21,7 @@ import ast
 from pathlib import Path
 
 PACKAGE = "pneutele_gym"
-ROOT = Path(__file__).resolve().parents[1] / PACKAGE
+ROOT = Path(__file__).resolve().parents[2] / PACKAGE
 
 LAYERS: dict[str, int] = {
     "": 0,  # pneutele_gym/__init__
@@ -253,7 +253,7 @@ def test_compiled_kernels_take_few_positional_arguments():
     assert not long, f"compiled functions with more than {MAX_POSITIONAL} positional parameters: {long}"
 
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 #: Named-tuple methods: public API despite the underscore.
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 #: Private attributes tests still touch, with why: (test file, attribute). ``test_private_allow_list_is_still_needed``
@@ -287,7 +287,7 @@ def private_uses(tree: ast.Module) -> list[tuple[str, int]]:
 
 
 def _test_trees() -> dict[str, ast.Module]:
-    return {p.name: ast.parse(p.read_text(encoding="utf-8"), filename=str(p)) for p in sorted(TESTS.glob("*.py"))}
+    return {p.name: ast.parse(p.read_text(encoding="utf-8"), filename=str(p)) for p in sorted(TESTS.rglob("*.py"))}
 
 
 def test_private_use_finder_sees_reads_writes_and_getattr():

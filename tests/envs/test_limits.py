@@ -22,9 +22,7 @@ from pneutele_gym.scenarios import (
     Scenario,
     Spring,
 )
-
-sys.path.insert(0, "tests")
-from test_robustness import KINDS, action_sequence, check_episode  # noqa: E402
+from tests.envs.test_robustness import KINDS, action_sequence, check_episode
 
 
 def corners():

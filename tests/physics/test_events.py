@@ -1,6 +1,6 @@
 """Fourth order of the 2 ms map across the non-smooth points located inside a period: an end stop's impact and a
 one-sided spring's contact onset and release (besides the spool's crossing, profile steps and velocity reversals of
-tests/test_integrator.py).
+tests/physics/test_integrator.py).
 
 Each case is constructed so that the event provably lies inside the period, away from the substep boundaries of
 every count tested, and is the period's only break (no spool crossing, no reversal, no chamber at its source

@@ -260,7 +260,7 @@ def test_steps_bound_lies_below_what_real_controllers_pay_in_the_same_window():
 
     from pneutele_gym.control import SMCPolicy
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "steps_bound.py"
+    path = Path(__file__).resolve().parents[2] / "scripts" / "steps_bound.py"
     spec = importlib.util.spec_from_file_location("steps_bound", path)
     assert spec is not None and spec.loader is not None
     sb = importlib.util.module_from_spec(spec)

@@ -34,7 +34,7 @@ def run(name, u, seed=0):
 def test_pressures_stay_between_atmosphere_and_supply(name):
     # With Table 1's mass and friction and no spring to release energy, the piston never compresses a chamber
     # faster than the valve restores it: the bounds hold to round-off. (A light, barely damped piston can
-    # overshoot by its momentum: tests/test_robustness.py checks the general, physical invariant.)
+    # overshoot by its momentum: tests/envs/test_robustness.py checks the general, physical invariant.)
     rng = np.random.default_rng(7)
     for u in command_sequences(rng):
         tr = run(name, u)

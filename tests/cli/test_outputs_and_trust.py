@@ -19,7 +19,7 @@ from pneutele_gym.outputs import OutputPathError, fresh_folder, fresh_path, prep
 from pneutele_gym.stability import cli as stability_cli
 from pneutele_gym.stability.sweep import StabilityMap, stability_map
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ---------------------------------------------------------------------------------------------- output paths

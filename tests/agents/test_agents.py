@@ -430,7 +430,7 @@ def test_init_from_is_refused_with_resume_and_without_weights(tmp_path: Path, ca
 def test_learning_curves_read_a_training_logs_validation_lines():
     import importlib.util
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "learning_curves.py"
+    path = Path(__file__).resolve().parents[2] / "scripts" / "learning_curves.py"
     spec = importlib.util.spec_from_file_location("learning_curves", path)
     assert spec is not None and spec.loader is not None
     lc = importlib.util.module_from_spec(spec)

@@ -10,7 +10,7 @@ import pytest
 
 from baselines import benchmark
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _tracked_outputs() -> dict[Path, float]:

@@ -20,7 +20,7 @@ from pneutele_gym.params import PneumaticParams, SMCGains
 from pneutele_gym.physics import state
 from pneutele_gym.scenarios.presets import PRESETS
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_state_indices_follow_the_declaration():

@@ -1,5 +1,5 @@
 """SAC and TD3: a training run of the shipped entries round-trips through the safe loader to the SB3 model's own
-actions, and crafted pickles beside an off-policy run stay inert (as for PPO in tests/test_security.py)."""
+actions, and crafted pickles beside an off-policy run stay inert (as for PPO in tests/policies/test_security.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from sb3_runs import observations, payload_bytes, plant_payload_in_zip, sb3_run
+from fixtures.sb3_runs import observations, payload_bytes, plant_payload_in_zip, sb3_run
 
 from agents.config import load_config
 from agents.train import main as train_main

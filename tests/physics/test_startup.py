@@ -14,7 +14,7 @@ from numba import njit
 
 from pneutele_gym.physics.jit import compile_count, compile_notice, compile_seconds
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 #: A new process: import, make + reset + step of the single env; prints numba's compile count and seconds.
 FIRST_STEP = (

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from sb3_runs import Payload, payload_bytes, plant_payload_in_zip, sb3_run
+from fixtures.sb3_runs import Payload, payload_bytes, plant_payload_in_zip, sb3_run
 
 from agents.evaluate import main as evaluate_main
 from baselines import benchmark
@@ -96,7 +96,7 @@ def test_convert_requires_trusted(tmp_path: Path):
 
 
 def test_convert_of_a_trusted_run_gives_the_same_actions(tmp_path: Path):
-    from sb3_runs import observations
+    from fixtures.sb3_runs import observations
 
     run = tmp_path / "run"
     reference = sb3_run(run, "ppo", "residual", safe=False, pickles=True)

@@ -2,10 +2,10 @@
 
 Rounding analysis of :func:`pneutele_gym.physics.loads.stage_profile` (u = 2^-53, unit roundoff; to first order in u). A
 harmonic's (sin, cos) pair starts every period from :func:`~pneutele_gym.physics.trig.sin_cos` at t0 (an error norm <=
-1.28 u <= sqrt(2) u, derived there and checked by tests/test_trig.py) and is advanced by the rotation with the step
-angle's cos d and sin d (d = w h/2) from :func:`~pneutele_gym.physics.loads.step_sin_cos`, each within 1.07 u of the
-exact value relative to it (proved there, checked below against the exact series). One advance rounds two products and a
-sum per component (<= 2u (|s cos d| + |c sin d|) <= 2u by Cauchy-Schwarz, a norm <= 2 sqrt(2) u) and rotates by
+1.28 u <= sqrt(2) u, derived there and checked by tests/physics/test_trig.py) and is advanced by the rotation with the
+step angle's cos d and sin d (d = w h/2) from :func:`~pneutele_gym.physics.loads.step_sin_cos`, each within 1.07 u of
+the exact value relative to it (proved there, checked below against the exact series). One advance rounds two products
+and a sum per component (<= 2u (|s cos d| + |c sin d|) <= 2u by Cauchy-Schwarz, a norm <= 2 sqrt(2) u) and rotates by
 coefficients off by a norm <= 1.07 u <= 2u; it carries the previous error along with a gain <= 1 + 2u. So after j
 advances the pair is within (sqrt(2) + 5 j) u of the exact rotation of the angle w t0 + j d. That angle differs from the
 one math.sin/cos is given at the stage time, fl(w fl(t0 + j h/2)), by the rounding of the products and sums: <= 4 u w

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from sb3_runs import observations, sb3_run
+from fixtures.sb3_runs import observations, sb3_run
 
 from pneutele_gym.policies import (
     LoadedPolicy,
@@ -19,7 +19,7 @@ from pneutele_gym.policies import (
     read_normalization,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((REPO / "agents" / "trained").glob("*/seed*"))
 
 

@@ -11,7 +11,7 @@ import yaml
 
 from agents.config import ALGOS, ENV_ID, PROJECT_SECTION, load_config, parse_kwargs_string
 
-HYPERPARAMS = Path(__file__).resolve().parents[1] / "agents" / "hyperparams"
+HYPERPARAMS = Path(__file__).resolve().parents[2] / "agents" / "hyperparams"
 #: rl-zoo3's own keys of an entry (ExperimentManager._preprocess_hyperparams pops these; the rest goes to the
 #: algorithm's constructor).
 ZOO_KEYS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "policy_kwargs", "noise_type",
