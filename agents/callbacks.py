@@ -50,13 +50,13 @@ from agents.config import ENV_ID
 from pneutele_gym.policies import LoadedPolicy, ObsNormalization, build_actor
 from pneutele_gym.scenarios.presets import PRESETS
 from pneutele_gym.stability import NonFiniteError, closed_loop_spectrum
-from pneutele_gym.stability.result import (
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.core.verdict import (
     VERDICT_CHAOTIC,
     VERDICT_EXP_STABLE,
     VERDICT_INCONCLUSIVE,
     VERDICT_MARGINAL,
     VERDICT_UNSTABLE,
-    LyapunovResult,
 )
 
 #: ``stability/verdict_code`` of each verdict (ordered from calm to wild; inconclusive apart).

@@ -151,7 +151,7 @@ def _closed_loop_spectrum() -> Callable[..., Any] | None:
         from pneutele_gym.stability import closed_loop_spectrum  # type: ignore[attr-defined]
     except ImportError:
         try:
-            from pneutele_gym.stability.closed_loop import closed_loop_spectrum
+            from pneutele_gym.stability.loop.closed_loop import closed_loop_spectrum
         except ImportError:
             return None
     return closed_loop_spectrum  # type: ignore[no-any-return]

@@ -174,7 +174,7 @@ def _floats(text: str) -> list[float]:
 
 
 def env_map_names() -> set[str]:
-    """The parameter names an ``env`` stability map can vary (see :mod:`pneutele_gym.stability.sweep`)."""
+    """The parameter names an ``env`` stability map can vary (see :mod:`pneutele_gym.stability.studies.sweep`)."""
     import dataclasses
     import inspect
 
@@ -213,7 +213,7 @@ def _map_axes(ap: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str
 
 
 def _map(ap: argparse.ArgumentParser, args: argparse.Namespace, axes: dict[str, Any], out: Path) -> int:
-    from pneutele_gym.stability.sweep import stability_map
+    from pneutele_gym.stability.studies.sweep import stability_map
 
     fixed: dict[str, Any] = {"t_final": args.t_final}
     if args.system == "env":

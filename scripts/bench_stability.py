@@ -39,9 +39,9 @@ TARGET_S = 60.0
 
 
 def bench_table2(dt: float, t_final: float) -> dict[str, Any]:
-    from pneutele_gym.analysis import paper_closed_loop
     from pneutele_gym.stability import lyapunov_spectrum
-    from pneutele_gym.stability.paper import format_table2, paper_fd_steps, paper_numba_system, table2
+    from pneutele_gym.stability.studies.paper import format_table2, paper_fd_steps, paper_numba_system, table2
+    from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
     t0 = time.perf_counter()
     system = paper_closed_loop()

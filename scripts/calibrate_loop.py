@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pneutele_gym.stability.result import LyapunovResult
+from pneutele_gym.stability.core.record import LyapunovResult
 
 
 def smc_loop_run(seed: int, t_final: float = 500.0, t_transient: float = 300.0) -> LyapunovResult:

@@ -13,7 +13,7 @@ runs' ``ci95`` cover the reference value where one is known exactly.
 Outputs: the table on stdout and ``runs/calibration/calibration.json`` (``--out`` to change); with
 ``--write-docs`` the markdown table replaces the block between the calibration markers of
 docs/stability.md. The sampled closed loop joins as case ``smc-loop`` when
-``pneutele_gym.stability.closed_loop.calibration_run(seed, quick=False)`` or the sibling script
+``pneutele_gym.stability.loop.closed_loop.calibration_run(seed, quick=False)`` or the sibling script
 ``scripts/calibrate_loop.py`` exists (see :func:`loop_case`); otherwise the table says that its row is not in
 the run. Other cases are added through :func:`register_case`,
 or by calling :func:`calibrate_case` with a function ``run_one(seed) -> LyapunovResult``.
@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.result import LyapunovResult
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.flows import systems as S
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "stability.md"
@@ -116,12 +116,12 @@ def default_cases(quick: bool = False) -> None:
 def loop_case(quick: bool = False) -> Case | None:
     """The sampled closed-loop case, if it is available (else ``None``: the table gets a labelled row).
 
-    Either ``pneutele_gym.stability.closed_loop.calibration_run(seed, quick=False) -> LyapunovResult`` (a
+    Either ``pneutele_gym.stability.loop.closed_loop.calibration_run(seed, quick=False) -> LyapunovResult`` (a
     fixed-horizon run of the paper-step SMC loop from an independent start, with an optional module string
     ``CALIBRATION_DESCRIPTION``), or the function ``smc_loop_run(seed, t_final, t_transient)`` of the sibling
     script ``scripts/calibrate_loop.py``.
     """
-    from pneutele_gym.stability import closed_loop
+    from pneutele_gym.stability.loop import closed_loop
 
     run = getattr(closed_loop, "calibration_run", None)
     if callable(run):

@@ -16,9 +16,9 @@ import argparse
 
 import numpy as np
 
-from pneutele_gym.analysis.convergence import REFERENCE_SUBSTEPS, convergence_rows
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 from pneutele_gym.scenarios.presets import PRESETS
+from pneutele_gym.stability.studies.convergence import REFERENCE_SUBSTEPS, convergence_rows
 
 POS_TOL = 1e-6  # m
 PRES_TOL = 10.0  # Pa

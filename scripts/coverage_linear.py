@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.estimators import offset_free_rates
-from pneutele_gym.stability.result import Z95
+from pneutele_gym.stability.core.estimators import offset_free_rates
+from pneutele_gym.stability.core.verdict import Z95
+from pneutele_gym.stability.flows import systems as S
 
 SKEW = np.array([[1.0, 0.9, 0.5], [0.0, 0.5, 0.8], [0.0, 0.0, 0.3]])
 

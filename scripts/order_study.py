@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> dict:
     if not args.seconds > 0:
         ap.error(f"--seconds must be positive, got {args.seconds}")
 
-    from pneutele_gym.analysis.convergence import (
+    from pneutele_gym.stability.studies.convergence import (
         ORDER_REFERENCE_SUBSTEPS,
         closed_loop_reference,
         fitted_order,

@@ -33,9 +33,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pneutele_gym.analysis import paper_closed_loop
 from pneutele_gym.cli import run_episode
 from pneutele_gym.control import SMCPolicy
+from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
 SHIPPED = Path("agents/trained/ppo-residual-mixed/seed0")
 

@@ -1,6 +1,6 @@
 """The neutral directions of the paper's continuous loop (eq. 31) against its plane of equilibria (eq. 41).
 
-Runs Table 2's protocol (:func:`pneutele_gym.stability.paper.table2`: RK4 with the tangent, the fixed-point tail
+Runs Table 2's protocol (:func:`pneutele_gym.stability.studies.paper.table2`: RK4 with the tangent, the fixed-point tail
 to 5000 s), takes the neutral subspace the result reports (the leading columns of the final frame whose
 exponents are zero at the resolution) and prints its principal angles to
 
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pneutele_gym.analysis.paper_loop import paper_closed_loop
-from pneutele_gym.stability.jacobians import fd_jacobian
-from pneutele_gym.stability.neutral import subspace_angles
-from pneutele_gym.stability.paper import table2
+from pneutele_gym.stability.core.jacobians import fd_jacobian
+from pneutele_gym.stability.core.neutral import subspace_angles
+from pneutele_gym.stability.studies.paper import table2
+from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
 
 def plane_tangent(A: float, sigma_0: float) -> np.ndarray:

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 import pneutele_gym  # noqa: F401
-from pneutele_gym.analysis import paper_closed_loop
 from pneutele_gym.control import SMCPolicy
 from pneutele_gym.envs.channel import Channel
 from pneutele_gym.envs.vector_env import PneumaticTeleopVectorEnv
@@ -25,6 +24,7 @@ from pneutele_gym.scenarios import (
     make_operator,
     make_scenario,
 )
+from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
 
 def make(**kw):

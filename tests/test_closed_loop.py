@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pneutele_gym.analysis import paper_closed_loop
+from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
 
 def test_step_task_converges_to_eq40_steady_state():
@@ -68,7 +68,7 @@ def test_bad_overrides_rejected():
 def test_jacobian_is_right_in_the_steep_range_of_tanh():
     # at an equilibrium of eq. 40, S = 0 and tanh(a S) is steepest: a tiny pressure perturbation (1e-5 Pa moves
     # a S by ~5e-6, well inside tanh's linear range) must agree with the Jacobian's pressure column
-    from pneutele_gym.stability.paper import equilibrium_probe
+    from pneutele_gym.stability.studies.paper import equilibrium_probe
 
     sys = paper_closed_loop()
     x = equilibrium_probe(sys)

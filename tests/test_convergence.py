@@ -2,8 +2,8 @@
 
 import pytest
 
-from pneutele_gym.analysis.convergence import convergence_rows
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
+from pneutele_gym.stability.studies.convergence import convergence_rows
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,18 @@ names. ``from pkg import name`` is an edge to the submodule ``pkg.name`` when th
 Layers, lowest first (a module may import its own layer and the ones below):
 
     params, layout, outputs -> physics -> scenarios -> control, estimation -> envs, policies
-    -> analysis, stability -> cli
+    -> stability -> cli
 
 ``pneutele_gym/__init__`` (which registers the environment by name and imports only ``params``) belongs to
 the bottom layer.
+
+Inside ``stability`` the rooms have levels of their own (:data:`STABILITY_LEVELS`), lowest first:
+
+    core -> flows | maps | loop -> studies | plot -> cli -> the package's ``__init__`` (its front door)
+
+A room imports its own modules and the rooms of lower levels; rooms of one level (the three drivers; the
+studies and the plot) do not import each other. Modules of one folder never form a cycle, not even through
+imports made only for type annotations (two modules that name each other are one room cut in two).
 """
 
 from __future__ import annotations
@@ -34,7 +42,6 @@ LAYERS: dict[str, int] = {
     "estimation": 3,
     "envs": 4,
     "policies": 4,
-    "analysis": 5,
     "stability": 5,
     "cli": 6,
 }
@@ -75,13 +82,14 @@ def _type_checking_only(tree: ast.Module) -> set[int]:
     return skip
 
 
-def import_graph() -> dict[str, set[str]]:
-    """Module -> the package modules it imports at run time (imports inside functions included)."""
+def import_graph(annotations: bool = False) -> dict[str, set[str]]:
+    """Module -> the package modules it imports at run time (imports inside functions included); with
+    ``annotations``, also those imported only under ``if TYPE_CHECKING:``."""
     mods = _modules()
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for mod, tree in mods.items():
         is_pkg = (ROOT.parent / Path(*mod.split("."))).is_dir()
-        skip = _type_checking_only(tree)
+        skip = set() if annotations else _type_checking_only(tree)
         for node in ast.walk(tree):
             if id(node) in skip:
                 continue
@@ -140,7 +148,8 @@ def test_graph_sees_the_packages_modules_and_their_imports():
     # a check that reads nothing would pass every test below: the graph must hold known edges
     assert len(graph) > 40
     assert "pneutele_gym.physics.plant" in graph["pneutele_gym.physics.integrator"]
-    assert "pneutele_gym.analysis.paper_loop" in graph["pneutele_gym.stability.paper"]
+    assert "pneutele_gym.stability.studies.paper_loop" in graph["pneutele_gym.stability.studies.paper"]
+    assert "pneutele_gym.stability.core.record" in graph["pneutele_gym.stability.core.accumulator"]
 
 
 def test_cycle_finder_finds_a_cycle():
@@ -157,6 +166,102 @@ def test_no_module_imports_a_higher_layer():
     bad = sorted((a, b) for a, targets in import_graph().items() for b in targets
                  if layer_of(b) > layer_of(a) and (a, b) not in ALLOWED_UPWARD)
     assert not bad, "imports of a higher layer: " + ", ".join(f"{a} -> {b}" for a, b in bad)
+
+
+#: Levels of the rooms of ``stability`` (its subpackages; ``cli``, ``plot`` modules; ``""`` its ``__init__``).
+STABILITY_LEVELS: dict[str, int] = {
+    "core": 0,  # the engine, options, accumulator, estimators, verdict rules, result record, Jacobians
+    "flows": 1,
+    "maps": 1,
+    "loop": 1,  # the drivers, each on the engine
+    "studies": 2,
+    "plot": 2,  # what is built from the drivers' results
+    "cli": 3,
+    "": 4,  # pneutele_gym.stability: the front door, re-exporting the public names
+}
+STABILITY = f"{PACKAGE}.stability"
+
+
+def _in_stability(module: str) -> bool:
+    return module == STABILITY or module.startswith(STABILITY + ".")
+
+
+def stability_room(module: str) -> str:
+    parts = module.split(".")
+    room = parts[2] if len(parts) > 2 else ""
+    assert room in STABILITY_LEVELS, f"{module} is in no room: add {room!r} to STABILITY_LEVELS in {__file__}"
+    return room
+
+
+def stability_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Edges inside ``stability`` that point to a higher level, or across to another room of the same level."""
+    bad = []
+    for a, targets in graph.items():
+        for b in targets:
+            if not (_in_stability(a) and _in_stability(b)):
+                continue
+            ra, rb = stability_room(a), stability_room(b)
+            la, lb = STABILITY_LEVELS[ra], STABILITY_LEVELS[rb]
+            if lb > la or (lb == la and ra != rb):
+                bad.append(f"{a} -> {b}")
+    return sorted(bad)
+
+
+def test_stability_rooms_checker_sees_an_upward_and_a_sideways_edge():
+    s = STABILITY
+    graph = {f"{s}.core.engine": {f"{s}.loop.twin"}, f"{s}.flows.flow": {f"{s}.maps.iterated_map", f"{s}.core.engine"},
+             f"{s}.studies.paper": {f"{s}.flows.flow"}, f"{s}.cli": {f"{s}.studies.paper"}, f"{s}": {f"{s}.cli"}}
+    assert stability_violations(graph) == [f"{s}.core.engine -> {s}.loop.twin",
+                                           f"{s}.flows.flow -> {s}.maps.iterated_map"]
+
+
+def test_stability_rooms_point_down():
+    graph = import_graph()
+    rooms = {stability_room(m) for m in graph if _in_stability(m)}
+    assert rooms == set(STABILITY_LEVELS), f"rooms of stability: {sorted(rooms)}"
+    bad = stability_violations(graph)
+    assert not bad, "imports inside stability that point up or sideways: " + ", ".join(bad)
+
+
+def folder_cycles(graph: dict[str, set[str]]) -> dict[str, list[str]]:
+    """folder -> an import cycle among that folder's own modules (its ``__init__`` included)."""
+    folders: dict[str, set[str]] = {}
+    for mod in graph:
+        is_pkg = any(other.startswith(mod + ".") for other in graph)
+        folders.setdefault(mod if is_pkg else mod.rpartition(".")[0], set()).add(mod)
+    found = {}
+    for folder, members in folders.items():
+        cycle = _find_cycle({m: graph[m] & members for m in members})
+        if cycle:
+            found[folder] = cycle
+    return found
+
+
+#: Folders whose modules still name each other (in annotations only), with why.
+#: ``test_folder_allow_list_is_still_needed`` fails when an entry is no longer used.
+ALLOWED_FOLDER_CYCLES: set[str] = {
+    # envs/realism.py and envs/teleop_env.py name each other's classes in annotations (the env's rework owns it)
+    f"{PACKAGE}.envs",
+}
+
+
+def test_folder_cycle_finder_sees_a_cycle_inside_a_folder_only():
+    graph = {"p": set(), "p.a": {"p.b"}, "p.b": {"p.a"}, "p.c": {"q.d"}, "q": set(), "q.d": {"p.c"}}
+    assert folder_cycles(graph) == {"p": ["p.a", "p.b", "p.a"]}
+    # the annotation-only imports are seen
+    assert sum(map(len, import_graph(annotations=True).values())) > sum(map(len, import_graph().values()))
+
+
+def test_no_import_cycle_inside_a_folder():
+    cycles = {f: c for f, c in folder_cycles(import_graph(annotations=True)).items()
+              if f not in ALLOWED_FOLDER_CYCLES}
+    assert not cycles, "modules of one folder that import each other: " + "; ".join(
+        f"{f}: " + " -> ".join(c) for f, c in sorted(cycles.items()))
+
+
+def test_folder_allow_list_is_still_needed():
+    stale = sorted(ALLOWED_FOLDER_CYCLES - set(folder_cycles(import_graph(annotations=True))))
+    assert not stale, f"remove {stale} from ALLOWED_FOLDER_CYCLES: the cycle is gone"
 
 
 def test_allow_list_is_still_needed():
@@ -217,6 +322,13 @@ COMPILING_DECORATORS = {"njit", "jit", "compiled", "parallel_compiled"}
 #: Compiled functions of these subpackages take records (named tuples of arrays) instead of long argument lists.
 RECORD_PACKAGES = ("envs", "stability")
 MAX_POSITIONAL = 8
+#: Modules of those packages whose kernels keep their argument lists, with why. ``test_compiled_kernels_take_few_
+#: positional_arguments`` fails when one of them no longer needs it.
+LONG_KERNEL_MODULES = {
+    # the paper's eq. 31 loop (moved in with the studies): its kernels take the paper's parameter, gain and
+    # scenario vectors one by one, and its results are compared bit for bit with the published tables' runs
+    "pneutele_gym.stability.studies.paper_loop",
+}
 
 
 def _decorator_name(node: ast.expr) -> str:
@@ -243,13 +355,17 @@ def test_compiled_kernels_take_few_positional_arguments():
     mods = _modules()
     seen = 0
     long = []
+    exempt_used = set()
     for mod, tree in mods.items():
         if mod.split(".")[1:2] and mod.split(".")[1] in RECORD_PACKAGES:
             for name, line, n_args in compiled_functions(tree):
                 seen += 1
-                if n_args > MAX_POSITIONAL:
+                if n_args > MAX_POSITIONAL and mod in LONG_KERNEL_MODULES:
+                    exempt_used.add(mod)
+                elif n_args > MAX_POSITIONAL:
                     long.append(f"{mod}.{name} (line {line}): {n_args}")
     assert seen > 30, "the finder missed the compiled kernels"
+    assert exempt_used == LONG_KERNEL_MODULES, f"remove {LONG_KERNEL_MODULES - exempt_used} from LONG_KERNEL_MODULES"
     assert not long, f"compiled functions with more than {MAX_POSITIONAL} positional parameters: {long}"
 
 

@@ -17,7 +17,7 @@ import pytest
 import pneutele_gym  # noqa: F401
 from pneutele_gym.outputs import OutputPathError, fresh_folder, fresh_path, prepare_file, resolve_file
 from pneutele_gym.stability import cli as stability_cli
-from pneutele_gym.stability.sweep import StabilityMap, stability_map
+from pneutele_gym.stability.studies.sweep import StabilityMap, stability_map
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -52,8 +52,8 @@ def test_fresh_paths_never_name_an_existing_file(tmp_path: Path):
 def no_compute(monkeypatch):
     """Every computation of the stability CLI raises: a test passes only if the CLI stops before computing."""
     import pneutele_gym.stability as st
-    import pneutele_gym.stability.closed_loop as cl
-    import pneutele_gym.stability.paper as paper
+    import pneutele_gym.stability.loop.closed_loop as cl
+    import pneutele_gym.stability.studies.paper as paper
 
     def boom(*a, **k):
         raise AssertionError("computed before the arguments were checked")
@@ -155,7 +155,7 @@ def test_one_bad_point_keeps_the_rest_of_the_map(tmp_path: Path):
 
 def test_map_cli_keeps_good_points_and_writes_csv_json_and_plot(tmp_path, monkeypatch, capsys):
     from pneutele_gym import cli
-    from pneutele_gym.stability import sweep
+    from pneutele_gym.stability.studies import sweep
 
     def point(*, K_rb: float, stiffness: float, **fixed) -> tuple[float, float]:  # noqa: N803
         if stiffness > 1e6:
@@ -173,7 +173,7 @@ def test_map_cli_keeps_good_points_and_writes_csv_json_and_plot(tmp_path, monkey
 
 
 def test_an_out_of_range_grid_value_is_refused_before_the_sweep(monkeypatch):
-    from pneutele_gym.stability import sweep
+    from pneutele_gym.stability.studies import sweep
 
     def never(**kw):
         raise AssertionError("the sweep started")

@@ -19,7 +19,7 @@ def saved(monkeypatch):
 
 
 def test_heat_map_axes_name_their_units(saved):
-    from pneutele_gym.stability.sweep import StabilityMap
+    from pneutele_gym.stability.studies.sweep import StabilityMap
 
     m = StabilityMap("K_rb", np.array([300.0, 3000.0]), "stiffness", np.array([1200.0, 5000.0]),
                      np.zeros((2, 2)), np.ones((2, 2)), "serial", 0.0)

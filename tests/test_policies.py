@@ -258,7 +258,7 @@ def test_commands_refuse_another_algo_naming_the_flag(tmp_path: Path, capsys):
 def test_stability_cli_scores_the_controller_evaluate_runs(tmp_path: Path, monkeypatch):
     """``pneutele stability closed-loop --policy RUN`` hands the evaluator the run's own env options and a policy
     whose actions are the genuine SB3 model's with its VecNormalize (what agents.evaluate runs)."""
-    import pneutele_gym.stability.closed_loop as closed_loop
+    import pneutele_gym.stability.loop.closed_loop as closed_loop
     from pneutele_gym.stability import cli as stability_cli
 
     run = tmp_path / "run"

@@ -95,7 +95,7 @@ def test_the_commands_episode_series_is_the_loop_by_hand():
 def test_the_convergence_studys_commands_are_the_loop_by_hand():
     import gymnasium as gym
 
-    from pneutele_gym.analysis.convergence import record_commands
+    from pneutele_gym.stability.studies.convergence import record_commands
 
     _, real, x0, cmds = record_commands("soft-spring", 0.2, seed=2)
     env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", episode_seconds=0.2, action_mode="direct")

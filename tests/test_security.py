@@ -152,7 +152,7 @@ def test_stability_cli_runs_nothing(tmp_path: Path, capsys):
 
 
 def test_stability_map_runs_nothing(tmp_path: Path):
-    from pneutele_gym.stability.sweep import env_point
+    from pneutele_gym.stability.studies.sweep import env_point
 
     marker = tmp_path / "marker"
     unsafe = _crafted(tmp_path / "unsafe", marker, safe=False)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pneutele_gym.stability import NonFiniteError
-from pneutele_gym.stability.closed_loop import closed_loop_spectrum
+from pneutele_gym.stability.loop.closed_loop import closed_loop_spectrum
 
 
 class LinearEnv:
@@ -202,7 +202,7 @@ class BoundedLinearEnv(LinearEnv):
 def test_a_forward_step_refused_at_a_bound_is_taken_backward():
     """The state sits on its bound (x_0 = 1 kept there by a fixed point of the map): the forward difference of that
     column is refused, the backward one gives the same Jacobian of this linear map, so the exponents are exact."""
-    from pneutele_gym.stability.closed_loop import EnvMap
+    from pneutele_gym.stability.loop.closed_loop import EnvMap
 
     a = np.array([[0.5, 0.0], [0.0, 0.8]])
     env = BoundedLinearEnv(a, np.zeros((2, 1)))

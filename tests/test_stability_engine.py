@@ -11,10 +11,10 @@ import time
 import numpy as np
 import pytest
 
-from pneutele_gym.stability import iterated_map as imap
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability import resolution as rs
-from pneutele_gym.stability import systems as S
+from pneutele_gym.stability.flows import systems as S
+from pneutele_gym.stability.loop import resolution as rs
+from pneutele_gym.stability.maps import iterated_map as imap
 
 gym = pytest.importorskip("gymnasium")
 
@@ -143,7 +143,7 @@ def test_resolve_false_is_the_single_run_at_the_envs_count():
 def _map_result(rate: float, seed: int = 0):
     """A run whose exponent is ``rate`` [1/s] with an honest interval: 400 one-second records of log-stretch
     ``rate`` plus independent noise of sd 0.4 (standard error ~0.02), judged at the default resolution."""
-    from pneutele_gym.stability.result import assemble_result
+    from pneutele_gym.stability.core.accumulator import assemble_result
 
     logs = rate + 0.4 * np.random.default_rng(seed).standard_normal((400, 1))
     return assemble_result(chunk_logs=logs, chunk_times=np.ones(400), chunk_lognorm=np.zeros(400), trace_integral=0.0,
@@ -187,7 +187,7 @@ def test_no_budget_for_the_refined_count_is_not_a_decision():
 
 
 def test_twin_and_tangent_that_exclude_each_other_are_inconclusive():
-    from pneutele_gym.stability.twin import TwinResult
+    from pneutele_gym.stability.loop.twin import TwinResult
 
     res = _map_result(-0.3)
     assert res.verdict == "exponentially stable"

@@ -20,9 +20,9 @@ import pytest
 from scipy.stats import binom
 
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.estimators import mser_candidate, offset_free_rates
-from pneutele_gym.stability.result import SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.estimators import mser_candidate, offset_free_rates
+from pneutele_gym.stability.flows import systems as S
 
 #: A fixed skewed (non-orthogonal) basis.
 SKEW = np.array([[1.0, 0.9, 0.5], [0.0, 0.5, 0.8], [0.0, 0.0, 0.3]])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pneutele_gym.stability import NonFiniteError, kaplan_yorke, lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability.result import batch_means
+from pneutele_gym.stability.core.verdict import batch_means
 
 
 def lin(x):
@@ -92,7 +92,7 @@ def test_non_finite_jacobian_is_reported():
 
 def test_numba_kernel_reports_blow_up():
     """RK4 with a step far beyond its stability limit diverges; the compiled kernel stops with the time."""
-    from pneutele_gym.stability import systems as S
+    from pneutele_gym.stability.flows import systems as S
 
     with pytest.raises(NonFiniteError) as info:
         lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 200.0, dt=0.5, scale=[10.0] * 3)
@@ -200,7 +200,7 @@ def test_variogram_standard_error_is_calibrated_on_synthetic_sums():
 
     Batch means overstate the error of the second by sqrt(number of batches): its sum telescopes.
     """
-    from pneutele_gym.stability.result import variogram_stderr
+    from pneutele_gym.stability.core.estimators import variogram_stderr
 
     rng = np.random.default_rng(5)
     m = 1024
@@ -218,7 +218,7 @@ def test_variogram_standard_error_is_calibrated_on_synthetic_sums():
 
 
 def test_decision_rules():
-    from pneutele_gym.stability.result import decide
+    from pneutele_gym.stability.core.verdict import decide
 
     d = decide(np.array([-1.0, -2.0]), np.array([0.1, 0.1]), resolution=0.05)
     assert d.verdict == "exponentially stable"
@@ -245,7 +245,7 @@ def test_decision_rules():
 
 
 def test_accumulator_merges_and_keeps_totals():
-    from pneutele_gym.stability.result import SpectrumAccumulator
+    from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 
     # warmup=False: the plain average over every chunk, so that the merged totals can be compared exactly
     acc = SpectrumAccumulator(2, resolution=0.1, max_chunks=32, min_chunks=8, warmup=False)
@@ -341,7 +341,7 @@ def test_repeated_looks_keep_the_error_rate():
     wrong verdict (chaotic or exponentially stable; each needs the interval beyond +-resolution); looking at
     a plain 95 % interval every time is wrong more often (the reason for the spending).
     """
-    from pneutele_gym.stability.result import SpectrumAccumulator
+    from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 
     rng = np.random.default_rng(3)
 

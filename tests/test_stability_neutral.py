@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from pneutele_gym.stability import lyapunov_spectrum
-from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.neutral import name_components, neutral_count, neutral_report, subspace_angles
+from pneutele_gym.stability.core.neutral import name_components, neutral_count, neutral_report, subspace_angles
+from pneutele_gym.stability.flows import systems as S
 
 SKEW = np.array([[1.0, 0.9, 0.5], [0.0, 0.5, 0.8], [0.0, 0.0, 0.3]])
 NAMES = ("position", "velocity", "pressure")

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.paper import (
+from pneutele_gym.stability.flows import systems as S
+from pneutele_gym.stability.studies.paper import (
     PAPER_A1_EXPONENTS,
     PAPER_A5_X1,
     PAPER_A6_PSI1,
@@ -62,8 +62,9 @@ def test_appendix1_final_exponents(a1):
 
 @pytest.fixture(scope="module")
 def paper_system():
-    analysis = pytest.importorskip("pneutele_gym.analysis")
-    return analysis.paper_closed_loop()
+    from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
+
+    return paper_closed_loop()
 
 
 def test_equilibrium_set_of_eq40(paper_system):
@@ -77,7 +78,7 @@ def test_equilibrium_set_of_eq40(paper_system):
 
 def test_table2_structure_at_the_equilibrium(paper_system):
     """The spectrum at the limit point, as the design of the loop predicts it."""
-    from pneutele_gym.stability.jacobians import fd_jacobian
+    from pneutele_gym.stability.core.jacobians import fd_jacobian
 
     p = paper_system.params
     x = equilibrium_probe(paper_system)
@@ -102,7 +103,7 @@ def test_table2_structure_at_the_equilibrium(paper_system):
 
 def test_magnitude_scaled_steps_break_the_tanh_term(paper_system):
     """Pitfall documented in docs/stability.md: steps of eps^(1/3) * |P| saturate tanh(a S)."""
-    from pneutele_gym.stability.jacobians import fd_jacobian
+    from pneutele_gym.stability.core.jacobians import fd_jacobian
 
     x = equilibrium_probe(paper_system)
     ev = np.linalg.eigvals(fd_jacobian(paper_system.rhs, x, paper_system.state_scales))
@@ -111,7 +112,7 @@ def test_magnitude_scaled_steps_break_the_tanh_term(paper_system):
 
 @pytest.mark.slow
 def test_table2_benettin_converges_to_the_limit_spectrum():
-    from pneutele_gym.stability.paper import table2
+    from pneutele_gym.stability.studies.paper import table2
 
     t2 = table2()
     r = t2.result
@@ -119,7 +120,7 @@ def test_table2_benettin_converges_to_the_limit_spectrum():
     # 3.4 s transient adds ~63 e-folds to them, a bias of ~63 / T = 0.013 1/s at T = 5000 s that the
     # interval (a statistical one) does not remove. At the default resolution 0.01 that is not decided; at
     # 0.05 the same numbers are marginal.
-    from pneutele_gym.stability.result import decide
+    from pneutele_gym.stability.core.verdict import decide
 
     assert r.verdict in ("inconclusive", "marginal")
     assert decide(r.exponents, r.stderr, resolution=0.05, horizon=r.horizon,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pneutele_gym.stability.sweep import env_point, stability_map
+from pneutele_gym.stability.studies.sweep import env_point, stability_map
 
 GRID = {"x": ("K_rb", [300.0, 3000.0]), "y": ("stiffness", [1200.0]), "scenario": "paper-step", "t_final": 0.2}
 

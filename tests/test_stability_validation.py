@@ -25,10 +25,10 @@ import numpy as np
 import pytest
 
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability import systems as S
-from pneutele_gym.stability.backend import inplace_rhs
-from pneutele_gym.stability.flow_kernel import FlowSteps, flow_chunk
-from pneutele_gym.stability.jacobians import CompiledSystem
+from pneutele_gym.stability.core.backend import inplace_rhs
+from pneutele_gym.stability.core.jacobians import CompiledSystem
+from pneutele_gym.stability.flows import systems as S
+from pneutele_gym.stability.flows.flow_kernel import FlowSteps, flow_chunk
 
 
 def frozen_jacobian_rk4_tangent(jac, h):
@@ -353,7 +353,7 @@ def test_torch_autodiff_jacobian_matches_analytic():
 
 def test_fd_steps_follow_state_scaling():
     """Entries of very different magnitude (1e5 Pa next to 1e-3 m) are each perturbed relatively."""
-    from pneutele_gym.stability.jacobians import fd_jacobian
+    from pneutele_gym.stability.core.jacobians import fd_jacobian
 
     def f(x):  # a pressure-like and a position-like state with a cross term
         return np.array([-(x[0] - 1e5) * 3.0 + 1e7 * x[1], -200.0 * x[1] + 1e-6 * (x[0] - 1e5) ** 2 / 1e5])

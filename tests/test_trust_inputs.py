@@ -28,7 +28,7 @@ from pneutele_gym.scenarios import (
     Spring,
 )
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability.jacobians import MIN_REL_STEP
+from pneutele_gym.stability.core.jacobians import MIN_REL_STEP
 
 
 class _Deadline:

@@ -20,7 +20,7 @@ P_x depends on the flow direction. ``direction`` selects how it is chosen:
   Since P_x > 0, sign(u) = sign(numerator), so the numerator's sign picks the branch of eq. 10 and the
   law is consistent without a spool measurement (the rig has none).
 * ``DIRECTION_SPOOL`` (1): the sign of the present spool position x_v, as eq. 39 writes it (used by the
-  paper's continuous-time closed loop, :func:`pneutele_gym.analysis.paper_closed_loop`).
+  paper's continuous-time closed loop, :func:`pneutele_gym.stability.studies.paper_loop.paper_closed_loop`).
 
 The law is evaluated from the plant state (ideal sensing, as in the paper's simulation): the
 accelerations and the master's jerk come from the model's right-hand side at the sample instant.

@@ -2,7 +2,7 @@
 
 The order of the first six entries is the paper's (eq. 29: x_s, xdot_s, P1, P2, x_v, z); the master's
 position and velocity follow. The paper's closed loop (eq. 31) replaces the master by the error states
-(integral of e, e, edot): see :mod:`pneutele_gym.analysis`.
+(integral of e, e, edot): see :mod:`pneutele_gym.stability.studies.paper_loop`.
 """
 
 from pneutele_gym.layout import STATE_NAMES, index

@@ -7,14 +7,15 @@
 See docs/stability.md for the method, the options, the verdict rules and the calibration of the errors.
 """
 
-from pneutele_gym.stability._common import NonFiniteError
-from pneutele_gym.stability.closed_loop import EnvMap, closed_loop_spectrum
-from pneutele_gym.stability.flow import NumbaSystem, lyapunov_spectrum
-from pneutele_gym.stability.iterated_map import lyapunov_spectrum_map
-from pneutele_gym.stability.jacobians import fd_jacobian, select_fd_steps, torch_functions
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.jacobians import fd_jacobian, select_fd_steps, torch_functions
+from pneutele_gym.stability.core.record import LyapunovResult, kaplan_yorke
+from pneutele_gym.stability.flows.flow import NumbaSystem, lyapunov_spectrum
+from pneutele_gym.stability.loop.closed_loop import EnvMap, closed_loop_spectrum
+from pneutele_gym.stability.loop.twin import twin_divergence
+from pneutele_gym.stability.loop.twin_result import TwinResult
+from pneutele_gym.stability.maps.iterated_map import lyapunov_spectrum_map
 from pneutele_gym.stability.plot import convergence_plot
-from pneutele_gym.stability.result import LyapunovResult, kaplan_yorke
-from pneutele_gym.stability.twin import TwinResult, twin_divergence
 
 __all__ = [
     "EnvMap",

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from pneutele_gym.stability.result import LyapunovResult
+from pneutele_gym.stability.core.record import LyapunovResult
 
 SB3_ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
 
@@ -211,84 +211,104 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     prepare_outputs(parser, args)
-    if args.target == "closed-loop":
-        import gymnasium as gym
+    run = {"closed-loop": _closed_loop, "table2": _table2, "appendix1": _appendix1}.get(args.target, _reference)
+    return run(args)
 
-        import pneutele_gym.envs  # noqa: F401  (registers PneumaticTeleop-v0)
-        from pneutele_gym.stability.closed_loop import CLOSED_LOOP_FD_STEP, closed_loop_spectrum
 
-        learned = _load_policy(args)
-        env_kwargs = {"action_mode": args.action_mode or "direct"} if learned is None else learned.eval_env_kwargs()
-        mode = env_kwargs["action_mode"]
-        env = gym.make("PneumaticTeleop-v0", scenario=args.scenario, **env_kwargs)
-        from pneutele_gym.control import SMCPolicy
-        from pneutele_gym.stability.twin import twin_divergence
+def _closed_loop(args: Any) -> int:
+    """The spectrum of a scenario's sampled loop under a policy, then (unless ``--no-twin``) its twin."""
+    import gymnasium as gym
 
-        policy = learned if learned is not None else SMCPolicy.for_env(env)
-        budget = (f"{args.seconds:g} s simulated" if args.fixed_horizon and args.seconds is not None
-                  else f"until decided, at most {args.max_seconds:g} s of wall time")
-        try:
-            with progress(f"closed-loop spectrum of {args.scenario} under {args.policy} ({budget})"):
-                res = closed_loop_spectrum(
-                    env, policy, t_final=args.seconds, t_transient=args.transient, k=args.k or None, seed=args.seed,
-                    fd_step=CLOSED_LOOP_FD_STEP if args.fd_step is None else args.fd_step, fd_scheme=args.fd_scheme,
-                    resolution=args.resolution, tol=args.tol, max_seconds=args.max_seconds,
-                    sequential=not args.fixed_horizon, backend=args.backend, resolve=not args.no_resolve)
-        except ValueError as exc:
-            raise SystemExit(f"pneutele stability closed-loop: {exc}") from None
-        _report(res, args, f"{args.scenario}, policy {args.policy} ({mode}): {res.verdict}")
-        if not args.no_twin:
-            # the twin over the horizon the spectrum needed (transient included), its own transient 10 % of it
-            total = res.settings["t_final"] - res.settings["t_start"]
-            ttr = args.transient if args.transient > 0 else min(10.0, 0.1 * total)
-            try:
-                with progress(f"twin divergence over {total:g} s"):
-                    tw = twin_divergence(env, policy, t_final=total, t_transient=ttr, seed=args.seed,
-                                         perturbation=args.twin_perturbation, renorm_interval=args.twin_renorm,
-                                         backend=args.backend, max_seconds=args.max_seconds,
-                                         resolve=not args.no_resolve)
-            except ValueError as exc:
-                print(f"twin divergence: not run ({exc})")
-            else:
-                from pneutele_gym.stability.resolution import reconcile_twin
+    import pneutele_gym.envs  # noqa: F401  (registers PneumaticTeleop-v0)
+    from pneutele_gym.stability.loop.closed_loop import closed_loop_spectrum
+    from pneutele_gym.stability.loop.options import CLOSED_LOOP_FD_STEP
 
-                print(tw.summary())
-                lo, hi = res.ci95[0]
-                res = reconcile_twin(res, tw)
-                agree = res.settings["twin_agrees"]
-                print(f"lambda_1 (tangent) {res.exponents[0]:.4g} [{lo:.4g}, {hi:.4g}] vs twin {tw.exponent:.4g} "
-                      f"[{tw.ci95[0]:.4g}, {tw.ci95[1]:.4g}]: intervals "
-                      + {True: "overlap", False: "do NOT overlap", None: "cannot be compared (no interval)"}[agree])
-                print(f"verdict with the twin: {res.verdict}" + (f" ({res.decision_reason})" if agree is False else ""))
-                if args.json:
-                    data = json.loads(Path(args.json).read_text())
-                    data["twin"] = tw.to_dict()
-                    Path(args.json).write_text(json.dumps(data, indent=2, default=str))
-        return 0
-    if args.target == "table2":
-        from pneutele_gym.stability.paper import PAPER_TABLE2, format_table2, table2
+    learned = _load_policy(args)
+    env_kwargs = {"action_mode": args.action_mode or "direct"} if learned is None else learned.eval_env_kwargs()
+    mode = env_kwargs["action_mode"]
+    env = gym.make("PneumaticTeleop-v0", scenario=args.scenario, **env_kwargs)
+    from pneutele_gym.control import SMCPolicy
 
-        with progress(f"table2: eq. 31 over {args.t_final:g} s at dt {args.dt:g} s "
-                      f"({args.t_final / args.dt:.3g} RK4 steps)"):
-            t2 = table2(t_final=args.t_final, dt=args.dt, resolution=args.tol)
-        print(format_table2(t2))
-        _report(t2.result, args, f"Table 2 (eq. 31): {t2.result.verdict}", reference=PAPER_TABLE2)
-        return 0
-    if args.target == "appendix1":
-        from pneutele_gym.stability.paper import PAPER_A1_EXPONENTS, PAPER_A5_X1, appendix1
+    policy = learned if learned is not None else SMCPolicy.for_env(env)
+    budget = (f"{args.seconds:g} s simulated" if args.fixed_horizon and args.seconds is not None
+              else f"until decided, at most {args.max_seconds:g} s of wall time")
+    try:
+        with progress(f"closed-loop spectrum of {args.scenario} under {args.policy} ({budget})"):
+            res = closed_loop_spectrum(
+                env, policy, t_final=args.seconds, t_transient=args.transient, k=args.k or None, seed=args.seed,
+                fd_step=CLOSED_LOOP_FD_STEP if args.fd_step is None else args.fd_step, fd_scheme=args.fd_scheme,
+                resolution=args.resolution, tol=args.tol, max_seconds=args.max_seconds,
+                sequential=not args.fixed_horizon, backend=args.backend, resolve=not args.no_resolve)
+    except ValueError as exc:
+        raise SystemExit(f"pneutele stability closed-loop: {exc}") from None
+    _report(res, args, f"{args.scenario}, policy {args.policy} ({mode}): {res.verdict}")
+    if not args.no_twin:
+        _twin(env, policy, res, args)
+    return 0
 
-        with progress("appendix1"):
-            a1 = appendix1(resolution=args.tol)
-        print(f"x1 after one RK4 step of 0.01 s: {np.round(a1.x1_single_step, 5)} (paper {PAPER_A5_X1}); "
-              f"exact solution {np.round(a1.x1_accurate, 5)}")
-        print(f"psi1 (correct Jacobian):\n{np.round(a1.psi1_correct, 4)}\npsi1 (eq. A.4):\n"
-              f"{np.round(a1.psi1_paper_jacobian, 4)}")
-        print(f"exponents after 100 s, correct Jacobian: {np.round(a1.result_correct.exponents, 3)}; "
-              f"with eq. A.4: {np.round(a1.result_paper_jacobian.exponents, 3)}; paper {PAPER_A1_EXPONENTS}")
-        _report(a1.result_correct, args, "Appendix 1 (correct Jacobian)")
-        return 0
-    from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-    from pneutele_gym.stability import systems as S
+
+def _twin(env: Any, policy: Any, res: LyapunovResult, args: Any) -> None:
+    """The twin over the horizon the spectrum needed (transient included), its own transient 10 % of it."""
+    from pneutele_gym.stability.loop.twin import twin_divergence
+
+    total = res.settings["t_final"] - res.settings["t_start"]
+    ttr = args.transient if args.transient > 0 else min(10.0, 0.1 * total)
+    try:
+        with progress(f"twin divergence over {total:g} s"):
+            tw = twin_divergence(env, policy, t_final=total, t_transient=ttr, seed=args.seed,
+                                 perturbation=args.twin_perturbation, renorm_interval=args.twin_renorm,
+                                 backend=args.backend, max_seconds=args.max_seconds,
+                                 resolve=not args.no_resolve)
+    except ValueError as exc:
+        print(f"twin divergence: not run ({exc})")
+        return
+    from pneutele_gym.stability.loop.resolution import reconcile_twin
+
+    print(tw.summary())
+    lo, hi = res.ci95[0]
+    res = reconcile_twin(res, tw)
+    agree = res.settings["twin_agrees"]
+    print(f"lambda_1 (tangent) {res.exponents[0]:.4g} [{lo:.4g}, {hi:.4g}] vs twin {tw.exponent:.4g} "
+          f"[{tw.ci95[0]:.4g}, {tw.ci95[1]:.4g}]: intervals "
+          + {True: "overlap", False: "do NOT overlap", None: "cannot be compared (no interval)"}[agree])
+    print(f"verdict with the twin: {res.verdict}" + (f" ({res.decision_reason})" if agree is False else ""))
+    if args.json:
+        data = json.loads(Path(args.json).read_text())
+        data["twin"] = tw.to_dict()
+        Path(args.json).write_text(json.dumps(data, indent=2, default=str))
+
+
+def _table2(args: Any) -> int:
+    from pneutele_gym.stability.studies.paper import PAPER_TABLE2, format_table2, table2
+
+    with progress(f"table2: eq. 31 over {args.t_final:g} s at dt {args.dt:g} s "
+                  f"({args.t_final / args.dt:.3g} RK4 steps)"):
+        t2 = table2(t_final=args.t_final, dt=args.dt, resolution=args.tol)
+    print(format_table2(t2))
+    _report(t2.result, args, f"Table 2 (eq. 31): {t2.result.verdict}", reference=PAPER_TABLE2)
+    return 0
+
+
+def _appendix1(args: Any) -> int:
+    from pneutele_gym.stability.studies.paper import PAPER_A1_EXPONENTS, PAPER_A5_X1, appendix1
+
+    with progress("appendix1"):
+        a1 = appendix1(resolution=args.tol)
+    print(f"x1 after one RK4 step of 0.01 s: {np.round(a1.x1_single_step, 5)} (paper {PAPER_A5_X1}); "
+          f"exact solution {np.round(a1.x1_accurate, 5)}")
+    print(f"psi1 (correct Jacobian):\n{np.round(a1.psi1_correct, 4)}\npsi1 (eq. A.4):\n"
+          f"{np.round(a1.psi1_paper_jacobian, 4)}")
+    print(f"exponents after 100 s, correct Jacobian: {np.round(a1.result_correct.exponents, 3)}; "
+          f"with eq. A.4: {np.round(a1.result_paper_jacobian.exponents, 3)}; paper {PAPER_A1_EXPONENTS}")
+    _report(a1.result_correct, args, "Appendix 1 (correct Jacobian)")
+    return 0
+
+
+def _reference(args: Any) -> int:
+    """The reference systems with published spectra: the Lorenz flow and the Henon map."""
+    from pneutele_gym.stability.flows import systems as S
+    from pneutele_gym.stability.flows.flow import lyapunov_spectrum
+    from pneutele_gym.stability.maps.iterated_map import lyapunov_spectrum_map
 
     if args.target == "lorenz":
         with progress("lorenz: spectrum until decided (at most 1000 s)"):

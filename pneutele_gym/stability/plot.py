@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from pneutele_gym.stability.result import LyapunovResult
+from pneutele_gym.stability.core.record import LyapunovResult
 
 
 def convergence_plot(result: LyapunovResult, path: str | Path, *, title: str | None = None,

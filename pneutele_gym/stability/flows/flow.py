@@ -32,28 +32,25 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import (
+from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.backend import STATUS, NumbaSystem, check_compiled, is_numba_function, resolve_backend
+from pneutele_gym.stability.core.checks import nonnegative_time, positive_time
+from pneutele_gym.stability.core.engine import RunPlan, StepLimit, finish
+from pneutele_gym.stability.core.engine import run as engine_run
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.frames import log_norm
+from pneutele_gym.stability.core.jacobians import CompiledSystem, fd_jacobian, fd_jacobian_inplace, fd_scratch
+from pneutele_gym.stability.core.options import (
     DEFAULT_MAX_SECONDS,
     MAX_STEPS_DEFAULT,
-    NonFiniteError,
-    log_norm,
-    nonnegative_time,
-    positive_time,
+    SpectrumOptions,
+    spectrum_options,
 )
-from pneutele_gym.stability.backend import STATUS, NumbaSystem, check_compiled, is_numba_function, resolve_backend
-from pneutele_gym.stability.engine import RunPlan, StepLimit, finish
-from pneutele_gym.stability.engine import run as engine_run
-from pneutele_gym.stability.fixed_point import FixedPointTail
-from pneutele_gym.stability.flow_kernel import FlowSteps, flow_chunk
-from pneutele_gym.stability.flow_numpy import python_chunk
-from pneutele_gym.stability.jacobians import CompiledSystem, fd_jacobian, fd_jacobian_inplace, fd_scratch
-from pneutele_gym.stability.options import SpectrumOptions, spectrum_options
-from pneutele_gym.stability.result import (
-    DEFAULT_RESOLUTION_FLOW,
-    LyapunovResult,
-    SpectrumAccumulator,
-    roundoff_floor,
-)
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.core.verdict import DEFAULT_RESOLUTION_FLOW, roundoff_floor
+from pneutele_gym.stability.flows.fixed_point import FixedPointTail
+from pneutele_gym.stability.flows.flow_kernel import FlowSteps, flow_chunk
+from pneutele_gym.stability.flows.flow_numpy import python_chunk
 
 __all__ = ["NumbaSystem", "is_numba_function", "lyapunov_spectrum"]
 
@@ -141,7 +138,7 @@ def lyapunov_spectrum(
         state_names: names of the state entries, used in error messages.
 
     Returns:
-        A :class:`~pneutele_gym.stability.result.LyapunovResult` (exponents in 1/s, largest first).
+        A :class:`~pneutele_gym.stability.core.record.LyapunovResult` (exponents in 1/s, largest first).
 
     Raises:
         ValueError: wrong shapes (also of a compiled ``f``'s output), non-positive times, inconsistent options.

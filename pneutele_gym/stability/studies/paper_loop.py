@@ -24,7 +24,7 @@ from pneutele_gym.physics.state import NX, X_VM, X_VS
 from pneutele_gym.scenarios.contacts import Spring
 from pneutele_gym.scenarios.operators import ConstantForce
 from pneutele_gym.scenarios.scenario import pack
-from pneutele_gym.stability.jacobians import select_fd_steps
+from pneutele_gym.stability.core.jacobians import select_fd_steps
 
 STATE_NAMES = ("x_s", "v_s", "P1", "P2", "x_v", "z", "int_e", "e", "e_dot")
 #: Typical magnitude of each state (for scaled finite differences and error norms).
@@ -185,7 +185,7 @@ class PaperClosedLoop:
 
         One step for all states fails here: tanh(a S) with a = 1e4 is steep, and a relative step of 6e-6 on a
         3e5 Pa pressure moves a S by about 10, which saturates the tanh and makes the fast mode look
-        unstable. The steps are picked by :func:`pneutele_gym.stability.jacobians.select_fd_steps` at an
+        unstable. The steps are picked by :func:`pneutele_gym.stability.core.jacobians.select_fd_steps` at an
         equilibrium of eq. 40 (where S = 0 and tanh is steepest), see docs/stability.md.
         """
         if self._fd_rel is None:

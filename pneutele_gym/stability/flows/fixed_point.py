@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import NonFiniteError, qr_update
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.frames import qr_update
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -18,7 +18,7 @@ import numpy.typing as npt
 from numba import njit
 from numba.core.registry import CPUDispatcher
 
-from pneutele_gym.stability.jacobians import (
+from pneutele_gym.stability.core.jacobians import (
     REL_STEP_CENTRAL,
     CompiledSystem,
     fd_jacobian_inplace,
@@ -30,7 +30,7 @@ from pneutele_gym.stability.jacobians import (
 
 FloatArray = npt.NDArray[np.float64]
 
-#: What a non-zero kernel status means (the ``what`` of :class:`~._common.NonFiniteError`).
+#: What a non-zero kernel status means (the ``what`` of :class:`~.errors.NonFiniteError`).
 STATUS = {1: "state", 2: "jacobian", 3: "tangent"}
 
 

@@ -7,7 +7,7 @@ copies are stepped from sample ``k``. The policy is treated as a black box (SMC,
 of SMC, anything with ``predict``); exponents are in 1/s (per-step values divided by the period ``dt``).
 
 :func:`closed_loop_spectrum` runs sequentially by default (until its verdict is decided at a resolution, or a
-budget ends) and has two backends: the compiled one (:mod:`pneutele_gym.stability.sampled_loop`: the copies of a
+budget ends) and has two backends: the compiled one (:mod:`pneutele_gym.stability.loop.sampled_loop`: the copies of a
 sample stepped together by one compiled call, directional differences along the tangent frame, kinks re-taken)
 and the reference one, :class:`EnvMap` here: ``set_state`` / ``set_time`` / ``step`` of the environment.
 
@@ -18,7 +18,6 @@ Requirements of the reference backend on ``env.unwrapped``: ``get_state()``, ``s
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import time as _time
 from collections.abc import Callable
@@ -28,40 +27,27 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import (
-    MAX_STEPS_DEFAULT,
-    NonFiniteError,
-    initial_frame,
-    log_norm,
-    n_exponents,
-    nonnegative_time,
-    positive_int,
-    positive_time,
-    qr_update,
-)
-from pneutele_gym.stability.engine import RunPlan, finish
-from pneutele_gym.stability.engine import run as engine_run
-from pneutele_gym.stability.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLOSED_LOOP_STEP, check_fd_steps
-from pneutele_gym.stability.result import (
-    STOP_MAX_STEPS,
-    STOP_T_FINAL,
-    LyapunovResult,
-    SpectrumAccumulator,
+from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.checks import n_exponents, positive_time
+from pneutele_gym.stability.core.engine import RunPlan, finish
+from pneutele_gym.stability.core.engine import run as engine_run
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.frames import initial_frame, log_norm, qr_update
+from pneutele_gym.stability.core.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLOSED_LOOP_STEP, check_fd_steps
+from pneutele_gym.stability.core.options import MAX_STEPS_DEFAULT
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.core.verdict import STOP_MAX_STEPS, STOP_T_FINAL
+from pneutele_gym.stability.loop.options import (
+    CLOSED_LOOP_FD_STEP,
+    CLOSED_LOOP_MAX_SECONDS,
+    CLOSED_LOOP_MIN_HORIZON,
+    LoopOptions,
+    flag,
+    loop_options,
 )
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Default finite-difference step relative to ``state_scales()``.
-CLOSED_LOOP_FD_STEP = 1e-5
-#: Default resolution of the sampled loop's verdict [1/s].
-CLOSED_LOOP_RESOLUTION = 0.05
-#: Default wall-clock budget of a sequential run [s].
-CLOSED_LOOP_MAX_SECONDS = 60.0
-#: Default shortest horizon [s] before a sequential run takes its first decision look. The sampled loops have slow
-#: transients (the paper-step SMC loop's 100 s-window exponent falls from 0.6 to 0.3 1/s over its first 300 s) and
-#: correlation times of seconds: looks at ~10 s called chaotic loops "marginal" with intervals that 1000 s runs
-#: (and twins) exclude (docs/stability.md).
-CLOSED_LOOP_MIN_HORIZON = 100.0
 #: Samples per record of a sequential run (0.2 s at 500 Hz; the accumulator doubles records as it goes).
 SEQUENTIAL_CHUNK_SAMPLES = 100
 
@@ -79,7 +65,7 @@ class EnvMap:
         self.base = env.unwrapped if hasattr(env, "unwrapped") else env
         for name in ("get_state", "set_state", "set_time", "observe", "state_scales", "step"):
             if not callable(getattr(self.base, name, None)):
-                raise ValueError(f"the environment must provide {name}() (see pneutele_gym.stability.closed_loop)")
+                raise ValueError(f"the environment must provide {name}() (see pneutele_gym.stability.loop.closed_loop)")
         if not callable(getattr(policy, "predict", None)):
             raise ValueError("policy must have a predict(obs, deterministic=...) method")
         self.policy = policy
@@ -219,121 +205,6 @@ def _private_copy_for(base: Any, k_end: int) -> Any:
     return work
 
 
-BACKENDS = ("auto", "compiled", "environment")
-
-
-def _flag(value: Any, name: str) -> bool:
-    if not isinstance(value, bool | np.bool_):
-        raise ValueError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
-
-
-def _resolution(resolution: Any, tol: Any) -> float:
-    value = resolution if resolution is not None else tol
-    name = "resolution" if resolution is not None else "tol"
-    if value is None:
-        return CLOSED_LOOP_RESOLUTION
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a positive number [1/s], got {value!r}")
-    return positive_time(value, name)
-
-
-def _budget(value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"max_seconds must be a positive number of seconds (or math.inf), got {value!r}") from None
-    if isinstance(value, bool) or math.isnan(v) or v <= 0:
-        raise ValueError(f"max_seconds must be a positive number of seconds (or math.inf), got {value!r}")
-    return v
-
-
-@dataclass(frozen=True)
-class LoopOptions:
-    """The validated keywords of one sampled-loop run (see :func:`closed_loop_spectrum` for each)."""
-
-    t_final: float | None
-    t_transient: float
-    k: int | None
-    seed: int | None
-    reset: bool
-    resolution: float
-    sequential: bool
-    max_seconds: float
-    min_horizon: float
-    fd_step: Any
-    fd_scheme: str
-    qr_interval: int
-    q0: Any
-    n_records: int
-    deterministic: bool
-    callback: Callable[[float, FloatArray], None] | None
-    backend: str
-    tangent: str
-    kink_guard: bool
-
-    def replace(self, **changes: Any) -> LoopOptions:
-        return dataclasses.replace(self, **changes)
-
-
-def loop_options(
-    *, t_final: Any, t_transient: Any, k: Any, seed: Any, reset: Any, resolution: Any, tol: Any, sequential: Any,
-    max_seconds: Any, min_horizon: Any, fd_step: Any, fd_scheme: Any, qr_interval: Any, q0: Any, n_records: Any,
-    n_batches: Any, deterministic: Any, callback: Any, backend: Any, tangent: Any, kink_guard: Any,
-) -> LoopOptions:
-    """Validate the keywords of :func:`closed_loop_spectrum` before anything runs; ValueError names the argument."""
-    from pneutele_gym.stability.sampled_loop import TANGENTS
-
-    seq = _flag(sequential, "sequential")
-    T = None if t_final is None else positive_time(t_final, "t_final")
-    ttr = nonnegative_time(t_transient, "t_transient")
-    if T is not None and ttr >= T:
-        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
-    if T is None and not seq:
-        raise ValueError("t_final is needed when sequential=False (a fixed-horizon run)")
-    res_val = _resolution(resolution, tol)
-    wall_budget = _budget(max_seconds)
-    min_hor = nonnegative_time(min_horizon, "min_horizon")
-    if T is None and math.isinf(wall_budget):
-        raise ValueError("t_final=None and max_seconds=inf: nothing would end an undecided run; give one of them")
-    if fd_scheme not in ("central", "forward"):
-        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {fd_scheme!r}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if tangent not in TANGENTS:
-        raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
-    guard = _flag(kink_guard, "kink_guard")
-    if backend == "compiled" and fd_scheme != "forward":
-        raise ValueError("fd_scheme='central' needs backend='environment' (the compiled backend takes forward "
-                         "differences and re-takes those that straddle a kink)")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-        raise ValueError(f"seed must be an integer or None, got {seed!r}")
-    if n_batches is not None:
-        positive_int(n_batches, "n_batches")
-    if callback is not None and not callable(callback):
-        raise ValueError(f"callback must be callable or None, got {callback!r}")
-    if k is not None:
-        positive_int(k, "k")
-    _check_scalar_fd_step(fd_step)
-    return LoopOptions(T, ttr, k, None if seed is None else int(seed), _flag(reset, "reset"),
-                       res_val, seq, wall_budget, min_hor, fd_step,
-                       str(fd_scheme), positive_int(qr_interval, "qr_interval"), q0,
-                       positive_int(n_records, "n_records"), _flag(deterministic, "deterministic"), callback,
-                       str(backend), str(tangent), guard)
-
-
-def _check_scalar_fd_step(fd_step: Any) -> None:
-    if np.ndim(fd_step):
-        return
-    try:
-        fd_scalar = float(fd_step)
-    except (TypeError, ValueError):
-        raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}") from None
-    if not (math.isfinite(fd_scalar) and fd_scalar > 0):
-        raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}")
-    check_fd_steps(fd_step, np.array([fd_scalar]), MIN_CLOSED_LOOP_STEP, CLOSED_LOOP_STEP_NOTE)
-
-
 def sample_counts(opts: LoopOptions, dt: float) -> tuple[int, int, int]:
     """``(transient samples, accumulated samples, total samples)`` of a run at control period ``dt``."""
     n_tr = int(round(opts.t_transient / dt))
@@ -361,7 +232,7 @@ class _LoopSetup:
 
 
 def _loop_setup(base: Any, opts: LoopOptions) -> _LoopSetup:
-    from pneutele_gym.stability.sampled_loop import fast_path_reason
+    from pneutele_gym.stability.loop.sampled_loop import fast_path_reason
 
     x = np.asarray(base.get_state(), dtype=np.float64)
     if x.ndim != 1 or x.size == 0:
@@ -431,7 +302,7 @@ MAX_CALL_PYTHON = 50
 def _loop_stepper(emap: EnvMap, policy: Any, opts: LoopOptions, su: _LoopSetup, n_total: int
                   ) -> tuple[LoopStepper, EnvMap, bool]:
     """The stepper of the run (compiled or reference), the map it steps and whether it steps the caller's env."""
-    from pneutele_gym.stability.sampled_loop import TangentRunner
+    from pneutele_gym.stability.loop.sampled_loop import TangentRunner
 
     base = emap.base
     driver: Any
@@ -588,14 +459,14 @@ def closed_loop_spectrum(
 
     By default the run is *sequential*: it goes on until the verdict on the largest exponent is decided at
     ``resolution`` (``"exponentially stable"``, ``"marginal"``, ``"chaotic"``, ``"unstable"``; see
-    :mod:`pneutele_gym.stability.result`), or until a budget ends: ``t_final`` (the longest horizon) or
+    :mod:`pneutele_gym.stability.core.verdict`), or until a budget ends: ``t_final`` (the longest horizon) or
     ``max_seconds`` of wall time (counted after the kernels are compiled or loaded, and checked every few hundred
     samples); the result says which (``stop_reason``) and is ``"inconclusive"`` when nothing was decided.
     ``sequential=False`` runs exactly to ``t_final`` and judges once.
 
-    By default the verdict is *resolution-checked* (:mod:`pneutele_gym.stability.resolution`): the loop is rebuilt
+    By default the verdict is *resolution-checked* (:mod:`pneutele_gym.stability.loop.resolution`): the loop is rebuilt
     on the same initial state at an evaluator-chosen RK4 substep count (``substeps``, default
-    :data:`~pneutele_gym.stability.resolution.RESOLVED_SUBSTEPS`, never fewer than the environment needs), not the
+    :data:`~pneutele_gym.stability.loop.resolution.RESOLVED_SUBSTEPS`, never fewer than the environment needs), not the
     environment's own, and again at twice that count over the same horizon; the verdict is decisive only when both
     agree (same verdict, overlapping 95 % intervals for every exponent), else finer counts are tried within
     ``max_seconds`` and the run ends ``"inconclusive"`` with ``stop_reason = "resolution"``. The counts and their
@@ -632,7 +503,7 @@ def closed_loop_spectrum(
         deterministic: passed to ``policy.predict``.
         callback: called after every record as ``callback(time, running_exponents)`` (e.g. a progress bar).
         backend: ``"compiled"`` (the k + 1 copies of a sample stepped together by one compiled call,
-            :mod:`pneutele_gym.stability.sampled_loop`), ``"environment"`` (the reference: ``set_state`` and
+            :mod:`pneutele_gym.stability.loop.sampled_loop`), ``"environment"`` (the reference: ``set_state`` and
             ``step`` of the environment, n + 1 Python-level steps per sample) or ``"auto"`` (compiled when it
             can run the environment: an ideal loop with a compiled scenario, forward differences).
         tangent: compiled backend: ``"directional"`` (k + 1 steps per sample along the frame's columns) or
@@ -643,7 +514,7 @@ def closed_loop_spectrum(
         substeps: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
 
     Returns:
-        A :class:`~pneutele_gym.stability.result.LyapunovResult` (exponents, ``ci95``, ``verdict``,
+        A :class:`~pneutele_gym.stability.core.record.LyapunovResult` (exponents, ``ci95``, ``verdict``,
         ``stop_reason``, ``horizon``, ``resolutions``); ``settings`` records the scenario time span, the steps,
         the backend, the substeps, the kink counts and the number of environment steps used. A direction the
         map annihilates (e.g. the last applied command when the policy does not observe it) has exponent ``-inf``.
@@ -659,8 +530,8 @@ def closed_loop_spectrum(
         fd_scheme=fd_scheme, qr_interval=qr_interval, q0=q0, n_records=n_records, n_batches=n_batches,
         deterministic=deterministic, callback=callback, backend=backend, tangent=tangent, kink_guard=kink_guard)
     sample_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # a horizon shorter than a period: refused now
-    if not _flag(resolve, "resolve"):
+    if not flag(resolve, "resolve"):
         return spectrum_once(env, policy, opts)
-    from pneutele_gym.stability.resolution import resolved_spectrum
+    from pneutele_gym.stability.loop.resolution import resolved_spectrum
 
     return resolved_spectrum(env, policy, opts, substeps, spectrum_once)

@@ -4,7 +4,7 @@ A twin starts a distance ``d0`` (in units of ``state_scales()``) from the nomina
 by the same closed loop. Every ``renorm_interval`` samples the separation ``d`` is measured, ``ln(d / d0)`` is
 accumulated and the twin is put back at distance ``d0`` along the separation (Benettin's original method, no
 Jacobian). After a transient, the accumulated ``ln(d / d0)`` per unit time estimates lambda_1; its interval
-comes from the same variogram standard error as the spectra (:mod:`pneutele_gym.stability.result`).
+comes from the same variogram standard error as the spectra (:mod:`pneutele_gym.stability.core.estimators`).
 
 When it agrees with the tangent method (``closed_loop_spectrum``): when ``d0`` is small enough that the
 separation stays in the linear regime between renormalisations, and large enough that float32 observations
@@ -19,120 +19,28 @@ underestimates lambda_1.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import time as _time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import NonFiniteError, budget_seconds, nonnegative_time, positive_int, positive_time
-from pneutele_gym.stability.engine import RunPlan
-from pneutele_gym.stability.engine import run as engine_run
-from pneutele_gym.stability.result import STOP_T_FINAL, SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.engine import RunPlan
+from pneutele_gym.stability.core.engine import run as engine_run
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.loop.options import (
+    TWIN_MAX_SECONDS,
+    TWIN_PERTURBATION,
+    TWIN_RENORM,
+    TwinOptions,
+    flag,
+    twin_options,
+)
+from pneutele_gym.stability.loop.twin_result import TwinResult
 
 FloatArray = npt.NDArray[np.float64]
-
-#: Default initial separation relative to ``state_scales()``.
-TWIN_PERTURBATION = 1e-5
-#: Default samples between renormalisations.
-TWIN_RENORM = 5
-#: Default wall-clock budget of a twin run [s] (each count of a resolution check shares it).
-TWIN_MAX_SECONDS = 60.0
-
-
-@dataclass(frozen=True)
-class TwinResult:
-    """Largest Lyapunov exponent from renormalised twin trajectories.
-
-    Attributes:
-        exponent: the estimate [1/s].
-        stderr: its standard error [1/s] (variogram of the cumulative log-separation).
-        ci95: its 95 % interval, shape (2,).
-        horizon: accumulation time [s] (after the transient).
-        times: (R,) elapsed accumulation time at each record; running: (R,) running estimates.
-        lost: renormalisations at which the separation was lost in rounding (twin equal to the nominal state).
-        settings: perturbation, renormalisation interval, transient, backend, seed, ...
-        wall_time: seconds spent.
-    """
-
-    exponent: float
-    stderr: float
-    ci95: FloatArray
-    horizon: float
-    times: FloatArray
-    running: FloatArray
-    lost: int
-    settings: dict[str, Any] = field(default_factory=dict)
-    wall_time: float = 0.0
-    stop_reason: str = STOP_T_FINAL
-    resolutions: tuple[dict[str, Any], ...] = ()
-
-    def summary(self) -> str:
-        text = (f"twin divergence: lambda_1 = {self.exponent:.4g} +- {self.stderr:.2g} 1/s "
-                f"(95 % [{self.ci95[0]:.4g}, {self.ci95[1]:.4g}]) over {self.horizon:.4g} s, perturbation "
-                f"{self.settings.get('perturbation')} x state_scales(), renormalised every "
-                f"{self.settings.get('renorm_interval')} samples, transient {self.settings.get('t_transient')} s, "
-                f"{self.settings.get('substeps')} substeps; stopped: {self.stop_reason}")
-        for r in self.resolutions:
-            text += (f"\n  at {r['substeps']:>3} substeps: lambda_1 {r['exponent']:.4g} [{r['ci95'][0]:.4g}, "
-                     f"{r['ci95'][1]:.4g}] ({r['stop_reason']}, horizon {r['horizon']:.4g}, {r['wall_time']:.1f} s)")
-        if "resolution_check" in self.settings:
-            text += f"\nresolution check: {self.settings['resolution_check']}"
-        return text
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"exponent": self.exponent, "stderr": self.stderr, "ci95": self.ci95.tolist(), "horizon": self.horizon,
-                "lost": self.lost, "settings": dict(self.settings), "wall_time": self.wall_time,
-                "stop_reason": self.stop_reason, "resolutions": [dict(r) for r in self.resolutions]}
-
-
-@dataclass(frozen=True)
-class TwinOptions:
-    """The validated keywords of one twin run (see :func:`twin_divergence` for each)."""
-
-    t_final: float
-    t_transient: float
-    perturbation: float
-    renorm_interval: int
-    seed: int | None
-    reset: bool
-    direction_seed: int
-    n_records: int
-    deterministic: bool
-    backend: str
-    max_seconds: float
-
-    def replace(self, **changes: Any) -> TwinOptions:
-        return dataclasses.replace(self, **changes)
-
-
-def twin_options(*, t_final: Any, t_transient: Any, perturbation: Any, renorm_interval: Any, seed: Any, reset: Any,
-                 direction_seed: Any, n_records: Any, deterministic: Any, backend: Any, max_seconds: Any
-                 ) -> TwinOptions:
-    """Validate the keywords of :func:`twin_divergence` before anything runs; ValueError names the argument."""
-    from pneutele_gym.stability.closed_loop import BACKENDS
-
-    T = positive_time(t_final, "t_final")
-    ttr = nonnegative_time(t_transient, "t_transient")
-    if ttr >= T:
-        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
-    d0 = positive_time(perturbation, "perturbation")
-    if d0 >= 1.0:
-        raise ValueError(f"perturbation must be small compared with 1 (a fraction of state_scales()), got {d0!r}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-        raise ValueError(f"seed must be an integer or None, got {seed!r}")
-    if isinstance(direction_seed, bool) or not isinstance(direction_seed, int | np.integer):
-        raise ValueError(f"direction_seed must be an integer, got {direction_seed!r}")
-    return TwinOptions(T, ttr, d0, positive_int(renorm_interval, "renorm_interval"),
-                       None if seed is None else int(seed), bool(reset), int(direction_seed),
-                       positive_int(n_records, "n_records", minimum=16), bool(deterministic), str(backend),
-                       budget_seconds(max_seconds))
-
 
 def _twin_counts(opts: TwinOptions, dt: float) -> tuple[int, int, int]:
     """``(transient samples, accumulated samples, renormalisations accumulated)``."""
@@ -152,8 +60,8 @@ class _TwinStepper:
 
     def __init__(self, base: Any, emap: Any, policy: Any, s: FloatArray, twin: FloatArray, scales: FloatArray,
                  opts: TwinOptions, k0: int, compiled: bool) -> None:
-        from pneutele_gym.stability import loop_kernel as lk
-        from pneutele_gym.stability.sampled_loop import LoopCopies, compiled_policy_code
+        from pneutele_gym.stability.loop import loop_kernel as lk
+        from pneutele_gym.stability.loop.sampled_loop import LoopCopies, compiled_policy_code
 
         self.emap = emap
         self.policy = policy
@@ -180,7 +88,7 @@ class _TwinStepper:
             pass
 
     def advance(self, units: int, logs: FloatArray) -> float:
-        from pneutele_gym.stability import loop_kernel as lk
+        from pneutele_gym.stability.loop import loop_kernel as lk
 
         if self.compiled and self.code != lk.POLICY_GIVEN:
             status, done, _ = lk.run_twin(self.code, self.k, units, lk.TwinPair(self.s, self.twin, self.scales,
@@ -195,8 +103,8 @@ class _TwinStepper:
         return 0.0
 
     def _one(self, k: int, logs: FloatArray) -> None:
-        from pneutele_gym.stability import loop_kernel as lk
-        from pneutele_gym.stability.sampled_loop import single_action
+        from pneutele_gym.stability.loop import loop_kernel as lk
+        from pneutele_gym.stability.loop.sampled_loop import single_action
 
         t = k * self.dt
         if self.compiled:  # both trajectories stepped by one compiled call, the policy called as a rollout calls it
@@ -235,8 +143,8 @@ class _TwinStepper:
 
 def twin_once(env: Any, policy: Any, opts: TwinOptions) -> TwinResult:
     """One twin run at the environment's own substep count (``resolve=False``)."""
-    from pneutele_gym.stability.closed_loop import EnvMap, _private_copy_for
-    from pneutele_gym.stability.sampled_loop import fast_path_reason
+    from pneutele_gym.stability.loop.closed_loop import EnvMap, _private_copy_for
+    from pneutele_gym.stability.loop.sampled_loop import fast_path_reason
 
     start = _time.perf_counter()
     emap = EnvMap(env, policy, opts.deterministic)
@@ -302,14 +210,14 @@ def twin_divergence(
 ) -> TwinResult:
     """lambda_1 [1/s] of the sampled loop of ``env`` under ``policy`` from a renormalised twin trajectory.
 
-    Like :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`, by default the estimate is
-    resolution-checked (:mod:`pneutele_gym.stability.resolution`): the loop is rebuilt at the evaluator's substep
+    Like :func:`~pneutele_gym.stability.loop.closed_loop.closed_loop_spectrum`, by default the estimate is
+    resolution-checked (:mod:`pneutele_gym.stability.loop.resolution`): the loop is rebuilt at the evaluator's substep
     count and at twice it over the same horizon, and the estimate stands when the two 95 % intervals overlap; else
     finer counts are tried within ``max_seconds`` and ``stop_reason`` is ``"resolution"``. The counts run are in
     ``resolutions``.
 
     Args:
-        env: the environment (as for :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`; the run
+        env: the environment (as for :func:`~pneutele_gym.stability.loop.closed_loop.closed_loop_spectrum`; the run
             may be longer than its episode).
         policy: anything with ``predict(obs, deterministic=True)``; called on one observation at a time, as in a
             rollout (both trajectories are then the policy's own).
@@ -332,14 +240,14 @@ def twin_divergence(
         ValueError: bad arguments (named), checked before the run.
         NonFiniteError: the simulation left the physical range or the separation became non-finite.
     """
-    from pneutele_gym.stability.closed_loop import EnvMap, _flag
+    from pneutele_gym.stability.loop.closed_loop import EnvMap
 
     opts = twin_options(t_final=t_final, t_transient=t_transient, perturbation=perturbation,
                         renorm_interval=renorm_interval, seed=seed, reset=reset, direction_seed=direction_seed,
                         n_records=n_records, deterministic=deterministic, backend=backend, max_seconds=max_seconds)
     _twin_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # too short a horizon: refused now
-    if not _flag(resolve, "resolve"):
+    if not flag(resolve, "resolve"):
         return twin_once(env, policy, opts)
-    from pneutele_gym.stability.resolution import resolved_twin
+    from pneutele_gym.stability.loop.resolution import resolved_twin
 
     return resolved_twin(env, policy, opts, substeps, twin_once)

@@ -1,4 +1,5 @@
-"""The result of a Lyapunov-spectrum computation: exponents, their 95 % intervals and the stability verdict.
+"""The result builder: one run's chunks in, the estimated exponents, their intervals, the verdict and the
+:class:`LyapunovResult` out.
 
 Every driver (flows, maps, the sampled closed loop) feeds the same :class:`SpectrumAccumulator` one chunk
 at a time: the chunk's sums of ``ln |R_ii|`` (one per tangent direction), its duration, the state's
@@ -7,379 +8,33 @@ slope of the cumulative log-stretch after an automatic warm-up, :mod:`.estimator
 (:func:`variogram_stderr`) and 95 % intervals, decides the verdict at a resolution (:func:`decide`), and
 builds the final :class:`LyapunovResult` (with the neutral directions of a marginal result when the driver
 passes its final frame, :mod:`.neutral`).
-
-Verdicts (``resolution`` = delta > 0, in the exponents' units), decided on an interval ``[L, H]`` for the
-*largest* exponent (see :func:`decide` for how it accounts for several exponents and for repeated looks):
-
-* ``"exponentially stable"``: ``H < -delta`` (negative beyond the resolution);
-* ``"chaotic"``: ``L > delta`` (positive beyond the resolution) and the state stayed bounded; ``"unstable"``:
-  ``L > delta`` and ``ln ||x||`` grew;
-* ``"marginal"``: ``-delta <= L`` and ``H <= delta``: zero at this resolution, none positive beyond it;
-* ``"inconclusive"``: none of these (the interval is too wide, or it straddles ``-delta`` or ``+delta``).
-
-The rule is symmetric: an exponent within ``+-delta`` is zero at resolution ``delta`` whatever its sign (a
-zero exponent estimated with a finite-difference Jacobian is +-1e-5, not zero). A wide interval is never
-called stable. See docs/stability.md.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from statistics import NormalDist
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import resolve_resolution
-from pneutele_gym.stability.estimators import (  # variogram_stderr, _wls_line: kept importable from here
-    MIN_CHUNKS_SE,
-    RateEstimate,
-    _wls_line,  # noqa: F401
-    half_window_drift,
-    offset_free_rates,
-    variogram_stderr,  # noqa: F401
+from pneutele_gym.stability.core.checks import resolve_resolution
+from pneutele_gym.stability.core.estimators import MIN_CHUNKS_SE, RateEstimate, half_window_drift, offset_free_rates
+from pneutele_gym.stability.core.neutral import neutral_report
+from pneutele_gym.stability.core.record import LyapunovResult, kaplan_yorke
+from pneutele_gym.stability.core.verdict import (
+    DEFAULT_RESOLUTION_FLOW,
+    DEFAULT_RESOLUTION_MAP,
+    STOP_REASONS,
+    STOP_T_FINAL,
+    VERDICT_INCONCLUSIVE,
+    Z95,
+    Decision,
+    decide,
+    look_alpha,
 )
-from pneutele_gym.stability.neutral import neutral_report
 
 FloatArray = npt.NDArray[np.float64]
-
-VERDICT_EXP_STABLE = "exponentially stable"
-VERDICT_MARGINAL = "marginal"
-VERDICT_CHAOTIC = "chaotic"
-VERDICT_UNSTABLE = "unstable"
-VERDICT_INCONCLUSIVE = "inconclusive"
-#: Every verdict string a result can carry.
-VERDICTS = (VERDICT_EXP_STABLE, VERDICT_MARGINAL, VERDICT_CHAOTIC, VERDICT_UNSTABLE, VERDICT_INCONCLUSIVE)
-
-#: Stop reasons of a run.
-STOP_DECIDED = "decided"
-STOP_MAX_SECONDS = "max_seconds"
-STOP_T_FINAL = "t_final"
-STOP_MAX_STEPS = "max_steps"
-#: A resolution-checked run whose substep counts did not agree before its budget ended (``stability.resolution``).
-STOP_RESOLUTION = "resolution"
-STOP_REASONS = (STOP_DECIDED, STOP_MAX_SECONDS, STOP_T_FINAL, STOP_MAX_STEPS, STOP_RESOLUTION)
-
-#: Two-sided level of the reported intervals.
-CONFIDENCE = 0.95
-Z95 = NormalDist().inv_cdf(0.5 + CONFIDENCE / 2.0)
-
-def roundoff_floor(n: int, qr_time: float) -> float:
-    """``16 n eps / qr_time``: the exponent size a QR every ``qr_time`` cannot resolve in float64."""
-    return 16.0 * n * float(np.finfo(np.float64).eps) / qr_time
-
-
-
-
-def batch_means(chunk_logs: FloatArray, chunk_times: FloatArray, n_batches: int) -> tuple[FloatArray, FloatArray]:
-    """Plain (non-overlapping) batch-means standard error of time-averaged exponents.
-
-    Kept as a reference estimator; the results use :func:`variogram_stderr`, which is calibrated also
-    when the finite-time fluctuation is dominated by end effects (a zero exponent of a flow, the logistic
-    map), where batch means overstate the error by ``sqrt(n_batches)``.
-
-    Args:
-        chunk_logs: (R, k) sums of ``ln |R_ii|`` over consecutive chunks of the accumulation period.
-        chunk_times: (R,) durations of the chunks (time units of the exponents).
-        n_batches: number of contiguous batches the chunks are grouped into (clipped to ``[2, R]``).
-
-    Returns:
-        ``(batch_exponents, stderr)``: the (B, k) exponent estimate of each batch and the (k,) standard error
-        of the overall estimate. With fewer than two chunks the standard error is ``nan``.
-    """
-    r = chunk_logs.shape[0]
-    if r < 2:
-        return chunk_logs / np.maximum(chunk_times[:, None], 1e-300), np.full(chunk_logs.shape[1], np.nan)
-    b = int(min(max(n_batches, 2), r))
-    groups = np.array_split(np.arange(r), b)
-    logs = np.array([chunk_logs[g].sum(axis=0) for g in groups])
-    times = np.array([chunk_times[g].sum() for g in groups])
-    lam = logs / times[:, None]
-    w = times / times.sum()
-    mean = (w[:, None] * lam).sum(axis=0)
-    var = (w[:, None] * (lam - mean) ** 2).sum(axis=0) * b / (b - 1)
-    return lam, np.sqrt(var / b)
-
-
-def kaplan_yorke(exponents: FloatArray) -> float:
-    """Kaplan-Yorke (Lyapunov) dimension of a spectrum sorted largest first.
-
-    ``D = j + (lambda_1 + ... + lambda_j) / |lambda_{j+1}|`` with ``j`` the largest index whose partial sum is
-    non-negative; 0 if ``lambda_1 < 0`` and ``len(exponents)`` if every partial sum is non-negative.
-    """
-    lam = np.sort(np.asarray(exponents, dtype=np.float64))[::-1]
-    with np.errstate(invalid="ignore"):
-        csum = np.cumsum(lam)
-    if lam.size == 0 or csum[0] < 0:
-        return 0.0
-    j = int(np.nonzero(csum >= 0)[0].max()) + 1  # number of exponents in the non-negative partial sum
-    if j >= lam.size:
-        return float(lam.size)
-    return float(j + csum[j - 1] / abs(lam[j]))
-
-
-def look_alpha(look: int, sequential: bool, alpha: float = 1.0 - CONFIDENCE) -> float:
-    """The error rate spent at decision look ``look`` (1, 2, ...).
-
-    A single (fixed-horizon) look uses ``alpha``; a sequential run spends ``alpha / (j (j + 1))`` at look
-    ``j``, which sums to ``alpha`` over any number of looks, so the chance that *any* look decides wrongly
-    stays below ``alpha`` (a Bonferroni confidence sequence).
-    """
-    if not sequential:
-        return alpha
-    j = max(int(look), 1)
-    return alpha / (j * (j + 1))
-
-
-@dataclass(frozen=True)
-class Decision:
-    """A verdict at one look.
-
-    Attributes:
-        verdict: one of :data:`VERDICTS` (``"inconclusive"`` while nothing is decided).
-        decided: whether the verdict is one of the four decided ones.
-        interval: ``[L, H]``, the interval for the largest exponent the verdict was read from.
-        z: the normal quantile used for each exponent's half-width.
-        n_competing: exponents that could be the largest (their 95 % interval reaches the leader's).
-        reason: a short explanation (e.g. why it is not decided).
-    """
-
-    verdict: str
-    decided: bool
-    interval: FloatArray
-    z: float
-    n_competing: int
-    reason: str
-
-
-def decide(
-    exponents: FloatArray,
-    stderr: FloatArray,
-    *,
-    resolution: float,
-    alpha: float = 1.0 - CONFIDENCE,
-    growth: float = 0.0,
-    horizon: float = math.inf,
-    roundoff: float = 0.0,
-    bias: Any = None,
-) -> Decision:
-    """The verdict for exponents (largest first) with standard errors, at ``resolution``.
-
-    The largest exponent is ``max_i lambda_i``; any exponent whose 95 % interval reaches the lower end of the
-    leader's could be it (``m`` such exponents). Each of these gets the interval ``lambda_i +- z se_i`` with
-    ``z`` the normal quantile of ``1 - alpha / (2 m)`` (Bonferroni), and the interval for the largest exponent
-    is ``[max_i lo_i, max_i hi_i]`` (it covers the maximum whenever every individual interval covers its
-    exponent). Verdicts as in the module docstring; a positive exponent is "unstable" when ``ln ||x||``
-    grew by more than ``max(ln 10, lambda_1 T / 8)`` from the first half of the run to the second
-    (``growth``), "chaotic" when it did not although ``lambda_1 T / 8 >= ln 10`` (a growth at a quarter of the
-    rate lambda_1 would have shown), and undecided before that.
-
-    ``roundoff`` (>= 0) is the size below which an exponent cannot be told from zero in floating point (the
-    drivers pass ``16 n eps / QR interval``: each re-orthonormalisation changes ``ln R_ii`` by a few ``eps``);
-    the resolution used is ``max(resolution, roundoff)``.
-
-    ``bias`` (optional, (k,) >= 0, same order as ``exponents``) is a deterministic error bound added to each
-    half-width (the transient left after the warm-up, :mod:`.estimators`).
-    """
-    lam = np.asarray(exponents, dtype=np.float64)
-    se = np.asarray(stderr, dtype=np.float64)
-    res = max(float(resolution), float(roundoff))  # below round-off nothing is resolved
-    nan2 = np.array([np.nan, np.nan])
-    if lam.size == 0 or not math.isfinite(float(lam[0])) and float(lam[0]) > 0:
-        return Decision(VERDICT_INCONCLUSIVE, False, nan2, math.nan, 0, "no finite leading exponent")
-    if not math.isfinite(float(lam[0])):  # every direction annihilated: -inf
-        return Decision(VERDICT_EXP_STABLE, True, np.array([-np.inf, -np.inf]), math.nan, 1, "all exponents -inf")
-    se_f = np.where(np.isfinite(lam), se, 0.0)
-    b = np.zeros(lam.size) if bias is None else np.where(np.isfinite(lam), np.asarray(bias, dtype=np.float64), 0.0)
-    if not math.isfinite(float(se_f[0])):
-        return Decision(VERDICT_INCONCLUSIVE, False, nan2, math.nan, 0, "too few chunks for a standard error")
-    lo95 = lam - Z95 * se_f - b
-    hi95 = lam + Z95 * se_f + b
-    with np.errstate(invalid="ignore"):
-        comp = np.isfinite(lam) & (hi95 >= lo95[0])
-    comp[0] = True
-    if not np.all(np.isfinite(se_f[comp])):
-        return Decision(VERDICT_INCONCLUSIVE, False, nan2, math.nan, 0, "standard error missing")
-    m = int(comp.sum())
-    z = NormalDist().inv_cdf(1.0 - alpha / (2.0 * m))
-    lo = float(np.max(lam[comp] - z * se_f[comp] - b[comp]))
-    hi = float(np.max(lam[comp] + z * se_f[comp] + b[comp]))
-    interval = np.array([lo, hi])
-    if hi < -res:
-        return Decision(VERDICT_EXP_STABLE, True, interval, z, m, f"interval below -{res:g}")
-    if lo > res:
-        lam1 = float(lam[0])
-        threshold = max(math.log(10.0), 0.25 * lam1 * 0.5 * horizon)
-        if growth > threshold:
-            return Decision(VERDICT_UNSTABLE, True, interval, z, m, f"ln||x|| grew by {growth:.3g}")
-        if 0.25 * lam1 * 0.5 * horizon >= math.log(10.0):
-            return Decision(VERDICT_CHAOTIC, True, interval, z, m, f"ln||x|| grew by {growth:.3g} only")
-        return Decision(VERDICT_INCONCLUSIVE, False, interval, z, m, "positive, boundedness not yet decided")
-    if lo >= -res and hi <= res:
-        return Decision(VERDICT_MARGINAL, True, interval, z, m, f"interval within +-{res:g}")
-    return Decision(VERDICT_INCONCLUSIVE, False, interval, z, m,
-                    f"interval [{lo:.3g}, {hi:.3g}] not decided at {res:g}")
-
-
-@dataclass(frozen=True)
-class LyapunovResult:
-    """Lyapunov spectrum with 95 % intervals, convergence diagnostics and a stability verdict.
-
-    Attributes:
-        exponents: (k,) the exponents, largest first, in ``units`` (1/s for flows and for maps given a
-            time step; 1/step for maps without one).
-        stderr: (k,) standard error of each exponent (:func:`variogram_stderr`).
-        ci95: (k, 2) the 95 % interval of each exponent, ``exponents +- 1.96 stderr``.
-        verdict: one of :data:`VERDICTS`.
-        resolution: the resolution the verdict was decided at (exponents' units).
-        stop_reason: why the run stopped: ``"decided"``, ``"max_seconds"``, ``"t_final"`` or ``"max_steps"``.
-        horizon: accumulation time used (after the transient), in the exponents' time unit.
-        decision_interval: (2,) the interval for the largest exponent the verdict was read from (wider than
-            ``ci95[0]`` when several exponents could be the largest or after several looks).
-        decision_z: the normal quantile behind ``decision_interval``.
-        n_looks: number of decision looks taken.
-        decision_reason: a short explanation of the verdict.
-        drift: (k,) ``|lambda(T) - lambda(T/2)|``, the change over the second half of the run (diagnostic).
-        times: (R,) elapsed accumulation time at the end of each chunk.
-        running: (R, k) running estimates of the exponents at ``times``.
-        trace_average: time average of the Jacobian's trace over the accumulation period (flows), or of
-            ``ln |det DF|`` per unit time (maps); equals ``sum(exponents)`` when the full spectrum is computed.
-        kaplan_yorke_dimension: from the exponents, those whose 95 % interval contains zero set to zero.
-        full_spectrum: whether all ``n`` exponents were computed (the trace check needs the full spectrum).
-        kind: ``"flow"`` or ``"map"``.
-        units: unit string of the exponents.
-        final_state: the state at the end of the run.
-        state_growth: growth of ``ln ||x / scale||`` (max over the second half of the run minus max over the
-            first) used to tell "unstable" from "chaotic".
-        long_run_variance: (k,) ``sigma^2`` of :func:`variogram_stderr`.
-        end_variance: (k,) ``c`` of :func:`variogram_stderr`.
-        settings: the settings actually used (step, QR interval, transient, Jacobian method...).
-        wall_time: seconds spent in the computation.
-        state_names: optional names of the state entries.
-        resolutions: a resolution-checked sampled loop's runs, one per RK4 substep count (``substeps``,
-            ``exponents``, ``ci95``, ``verdict``, ``stop_reason``, ``horizon``, ``wall_time``); empty otherwise.
-    """
-
-    exponents: FloatArray
-    stderr: FloatArray
-    ci95: FloatArray
-    verdict: str
-    resolution: float
-    stop_reason: str
-    horizon: float
-    decision_interval: FloatArray
-    decision_z: float
-    n_looks: int
-    decision_reason: str
-    drift: FloatArray
-    times: FloatArray
-    running: FloatArray
-    trace_average: float
-    kaplan_yorke_dimension: float
-    full_spectrum: bool
-    kind: str
-    units: str
-    final_state: FloatArray
-    state_growth: float
-    long_run_variance: FloatArray
-    end_variance: FloatArray
-    settings: dict[str, Any] = field(default_factory=dict)
-    wall_time: float = 0.0
-    state_names: tuple[str, ...] | None = None
-    resolutions: tuple[dict[str, Any], ...] = ()
-    warmup: float = 0.0
-    neutral_direction: FloatArray | None = None
-    transverse_exponent: float = math.nan
-    transverse_ci95: FloatArray | None = None
-    neutral_summary: str = ""
-
-    @property
-    def decided(self) -> bool:
-        """Whether the verdict is decided (not ``"inconclusive"``)."""
-        return self.verdict != VERDICT_INCONCLUSIVE
-
-    @property
-    def sum_exponents(self) -> float:
-        """Sum of the computed exponents (compare with ``trace_average`` when ``full_spectrum``)."""
-        return float(np.sum(self.exponents))
-
-    @property
-    def trace_mismatch(self) -> float:
-        """``sum(exponents) - trace_average`` (``nan`` unless the full spectrum was computed)."""
-        if not self.full_spectrum:
-            return float("nan")
-        return self.sum_exponents - self.trace_average
-
-    @property
-    def stable(self) -> bool:
-        """True when decided ``"exponentially stable"`` or ``"marginal"`` (False when inconclusive)."""
-        return self.verdict in (VERDICT_EXP_STABLE, VERDICT_MARGINAL)
-
-    def summary(self) -> str:
-        """A plain-text table of the exponents with 95 % intervals, the checks and the verdict."""
-        lines = [f"Lyapunov spectrum ({self.kind}, {len(self.exponents)} exponents, units {self.units})"]
-        lines.append(f"{'i':>3} {'lambda_i':>14} {'stderr':>11} {'95% interval':>27}")
-        for i, (lam, se, ci) in enumerate(zip(self.exponents, self.stderr, self.ci95, strict=True)):
-            lines.append(f"{i + 1:>3} {lam:>14.6g} {se:>11.3g}   [{ci[0]:>11.5g}, {ci[1]:>11.5g}]")
-        tr = f"{self.trace_average:.6g}" if math.isfinite(self.trace_average) else "n/a"
-        lines.append(f"sum of exponents {self.sum_exponents:.6g}; time average of trace(J) {tr}"
-                     + ("" if self.full_spectrum else " (partial spectrum: not comparable)"))
-        lines.append(f"Kaplan-Yorke dimension {self.kaplan_yorke_dimension:.4g}")
-        di = self.decision_interval
-        lines.append(f"verdict: {self.verdict} at resolution {self.resolution:g} {self.units} "
-                     f"(largest exponent in [{di[0]:.4g}, {di[1]:.4g}], z = {self.decision_z:.3g}, "
-                     f"{self.n_looks} look(s); {self.decision_reason})")
-        unit_t = " s" if self.units == "1/s" else (" steps" if self.units == "1/step" else "")
-        lines.append(f"stopped: {self.stop_reason} after a horizon of {self.horizon:.6g}{unit_t}")
-        if self.neutral_summary:
-            lines.append(self.neutral_summary)
-        if self.warmup > 0:
-            lines.append(f"rates after a warm-up of {self.warmup:.4g}{unit_t} (offset of the frame's alignment "
-                         "removed; see docs/stability.md)")
-        else:
-            lines.append("rates over the whole horizon (no significant warm-up offset)")
-        keys = ("dt", "substeps", "t_final", "t_transient", "qr_interval", "n_steps", "jacobian", "backend")
-        shown = ", ".join(f"{k}={self.settings[k]}" for k in keys if k in self.settings)
-        lines.append(f"settings: {shown}; wall time {self.wall_time:.2f} s")
-        for r in self.resolutions:
-            lo, hi = r["ci95"][0]
-            lines.append(f"  at {r['substeps']:>3} substeps: lambda_1 {r['exponents'][0]:.4g} [{lo:.4g}, {hi:.4g}] "
-                         f"{r['verdict']} ({r['stop_reason']}, horizon {r['horizon']:.4g}, {r['wall_time']:.1f} s)")
-        if "resolution_check" in self.settings:
-            lines.append(f"resolution check: {self.settings['resolution_check']}")
-        return "\n".join(lines)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-serialisable summary (arrays as lists)."""
-        return {
-            "exponents": self.exponents.tolist(),
-            "stderr": self.stderr.tolist(),
-            "ci95": self.ci95.tolist(),
-            "verdict": self.verdict,
-            "resolution": self.resolution,
-            "stop_reason": self.stop_reason,
-            "horizon": self.horizon,
-            "warmup": self.warmup,
-            "neutral_direction": None if self.neutral_direction is None else self.neutral_direction.tolist(),
-            "transverse_exponent": self.transverse_exponent,
-            "transverse_ci95": None if self.transverse_ci95 is None else self.transverse_ci95.tolist(),
-            "neutral_summary": self.neutral_summary,
-            "decision_interval": self.decision_interval.tolist(),
-            "decision_z": self.decision_z,
-            "n_looks": self.n_looks,
-            "drift": self.drift.tolist(),
-            "trace_average": self.trace_average,
-            "sum_exponents": self.sum_exponents,
-            "kaplan_yorke_dimension": self.kaplan_yorke_dimension,
-            "units": self.units,
-            "kind": self.kind,
-            "settings": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.settings.items()},
-            "wall_time": self.wall_time,
-            "resolutions": [dict(r) for r in self.resolutions],
-        }
-
 
 class SpectrumAccumulator:
     """Collects a Lyapunov run chunk by chunk, decides its verdict, and builds the :class:`LyapunovResult`.
@@ -691,9 +346,6 @@ class SpectrumAccumulator:
         )
 
 
-#: Default resolution of a flow's verdict (1/time unit) and of a map's (1/iteration).
-DEFAULT_RESOLUTION_FLOW = 1e-2
-DEFAULT_RESOLUTION_MAP = 1e-2
 
 
 def assemble_result(

@@ -1,6 +1,6 @@
 """Reproduction of the paper's LE computations: Appendix 1 (mass-spring-damper) and Table 2 (eq. 31).
 
-The closed loop comes from :func:`pneutele_gym.analysis.paper_closed_loop` (the single source of its
+The closed loop comes from :func:`pneutele_gym.stability.studies.paper_loop.paper_closed_loop` (the single source of its
 equations, its compiled form and its finite-difference steps; :func:`equilibrium_probe` and
 :func:`paper_fd_steps` are re-exported from there); this module only decides how to run the evaluator on
 it. See docs/reproduction.md for the
@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.analysis.paper_loop import equilibrium_probe, paper_closed_loop, paper_fd_steps
-from pneutele_gym.stability.flow import NumbaSystem, lyapunov_spectrum
-from pneutele_gym.stability.result import LyapunovResult
-from pneutele_gym.stability.systems import msd, msd_jacobian, msd_jacobian_paper
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.flows.flow import NumbaSystem, lyapunov_spectrum
+from pneutele_gym.stability.flows.systems import msd, msd_jacobian, msd_jacobian_paper
+from pneutele_gym.stability.studies.paper_loop import equilibrium_probe, paper_closed_loop, paper_fd_steps
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -69,7 +69,7 @@ def appendix1(t_final: float = 100.0, dt: float = 0.01, resolution: float | None
     """Recompute Appendix 1: the first 0.01 s step (A.5, A.6) and the exponents after ``t_final`` s.
 
     ``resolution`` [1/s] is the verdict's (default: the flows' default, 0.01 1/s)."""
-    from pneutele_gym.stability.systems import msd_equilibrium
+    from pneutele_gym.stability.flows.systems import msd_equilibrium
 
     x0 = np.zeros(2)
     eye = np.eye(2)
@@ -95,7 +95,7 @@ def appendix1(t_final: float = 100.0, dt: float = 0.01, resolution: float | None
 def paper_numba_system(system: Any) -> NumbaSystem | None:
     """A :class:`NumbaSystem` for a ``paper_closed_loop`` object, or ``None`` if it cannot be built.
 
-    Uses ``system.numba_system()`` (the compiled right-hand side of :mod:`pneutele_gym.analysis.paper_loop`
+    Uses ``system.numba_system()`` (the compiled right-hand side of :mod:`pneutele_gym.stability.studies.paper_loop`
     in the ``rhs(x, *args, out)`` form). ``None``, for an object without that method, means the caller should
     use the Python methods ``system.rhs``/``system.jacobian`` instead (slower).
     """
@@ -137,7 +137,7 @@ def table2(
 
     Benettin's method with the RK4 tangent integration at step ``dt`` along the whole transient; once the
     trajectory has reached its equilibrium (``fixed_point_tol``), the tangent is carried on in closed form
-    (see :func:`~pneutele_gym.stability.flow.lyapunov_spectrum`). ``one_sided`` adds the spectra of the
+    (see :func:`~pneutele_gym.stability.flows.flow.lyapunov_spectrum`). ``one_sided`` adds the spectra of the
     one-sided Jacobians at the limit point (it lies on the LuGre switching surface x_2 = 0). ``resolution``
     [1/s] is the verdict's (default: the flows' default, 0.01 1/s).
     """
@@ -170,7 +170,7 @@ def table2(
 
 
 def _central_jacobian(f: Any, x: FloatArray, scale: FloatArray, rel: FloatArray) -> FloatArray:
-    from pneutele_gym.stability.jacobians import fd_jacobian
+    from pneutele_gym.stability.core.jacobians import fd_jacobian
 
     return fd_jacobian(f, x, scale, rel_step=rel, scheme="central")
 

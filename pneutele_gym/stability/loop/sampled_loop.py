@@ -1,12 +1,12 @@
 """The compiled tangent path of the sampled closed loop (the fast backend of ``closed_loop_spectrum``).
 
 For each 2 ms sample, the nominal state ``s`` and ``m`` perturbed copies ``s + d_j`` are stepped *together* at
-the same sample time by one compiled call (:mod:`pneutele_gym.stability.loop_kernel`, built on the
+the same sample time by one compiled call (:mod:`pneutele_gym.stability.loop.loop_kernel`, built on the
 environment's own step kernel). With ``tangent="directional"`` (the default) the perturbations lie along the
 ``m = k`` columns of the tangent frame (in units of ``state_scales()``): ``d_j = h scales * q_j``, and the
 difference quotients ``(F(s + d_j) - F(s)) / h`` are the frame's next columns, so a sample costs ``k + 1`` steps,
 not the ``n + 1`` of a full Jacobian. With ``tangent="jacobian"`` the ``n`` coordinate steps of the reference
-path (:class:`pneutele_gym.stability.closed_loop.EnvMap`) are taken and the frame is advanced by that
+path (:class:`pneutele_gym.stability.loop.closed_loop.EnvMap`) are taken and the frame is advanced by that
 Jacobian exactly as the reference does; it reproduces the reference's numbers and serves to test this path.
 
 The policy is evaluated once per sample on the batch of the ``m`` perturbed copies' observations
@@ -16,7 +16,7 @@ bit). The paper's SMC (``SMCPolicy``, direct or as a zero residual) is evaluated
 multi-sample loop runs compiled.
 
 Kinks: a perturbed copy that ends on another side of one of the model's known non-differentiable points than the
-nominal copy (see :func:`pneutele_gym.stability.loop_kernel.side_bits`), or hits an end stop a different number of
+nominal copy (see :func:`pneutele_gym.stability.loop.loop_kernel.side_bits`), or hits an end stop a different number of
 times, straddled a kink. That direction is then re-taken backward (``s - d_j``); if the backward step straddles a
 kink too, the central quotient of the two is used. The numbers of such samples and quotients are reported.
 
@@ -37,9 +37,10 @@ import numpy.typing as npt
 
 from pneutele_gym.envs.kernel import new_buffers
 from pneutele_gym.physics.state import NX
-from pneutele_gym.stability import loop_kernel as lk
-from pneutele_gym.stability._common import NonFiniteError, qr_update
-from pneutele_gym.stability.jacobians import gram_schmidt_inplace
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.frames import qr_update
+from pneutele_gym.stability.core.jacobians import gram_schmidt_inplace
+from pneutele_gym.stability.loop import loop_kernel as lk
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -29,14 +29,9 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability.result import (
-    STOP_DECIDED,
-    STOP_MAX_SECONDS,
-    STOP_MAX_STEPS,
-    STOP_T_FINAL,
-    LyapunovResult,
-    SpectrumAccumulator,
-)
+from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.core.verdict import STOP_DECIDED, STOP_MAX_SECONDS, STOP_MAX_STEPS, STOP_T_FINAL
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -54,7 +49,7 @@ class Stepper(Protocol):
     def advance(self, units: int, logs: FloatArray) -> float:
         """Advance ``units`` units, adding ``ln |R_ii|`` to ``logs``; return the stretch's trace contribution
         (integral of ``trace J`` or sum of ``ln |det DF|``; ``nan`` when not available). May raise
-        :class:`StepLimit` (nothing advanced) or :class:`~._common.NonFiniteError`."""
+        :class:`StepLimit` (nothing advanced) or :class:`~.errors.NonFiniteError`."""
         ...
 
     def end_chunk(self, logs: FloatArray) -> float:

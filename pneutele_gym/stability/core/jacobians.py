@@ -38,7 +38,7 @@ MIN_REL_STEP = 1e-13
 EPS32 = float(np.finfo(np.float32).eps)
 #: The smallest step (relative to ``state_scales()``) accepted for the environment's sampled closed loop, whose
 #: actions are float32 (as every policy's and the observation's): see :data:`CLOSED_LOOP_STEP_NOTE`. It is the
-#: default step (``closed_loop.CLOSED_LOOP_FD_STEP``): larger steps are accepted, smaller ones refused.
+#: default step (``loop.options.CLOSED_LOOP_FD_STEP``): larger steps are accepted, smaller ones refused.
 MIN_CLOSED_LOOP_STEP = 1e-5
 CLOSED_LOOP_STEP_NOTE = (
     "the loop's actions are float32, so a command moves in quanta of u_max eps32 / 2 = 3e-7 V, which move the spool "

@@ -29,11 +29,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability.result import STOP_RESOLUTION, VERDICT_INCONCLUSIVE, LyapunovResult
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.core.verdict import STOP_RESOLUTION, VERDICT_INCONCLUSIVE
 
 if TYPE_CHECKING:
-    from pneutele_gym.stability.closed_loop import LoopOptions
-    from pneutele_gym.stability.twin import TwinOptions, TwinResult
+    from pneutele_gym.stability.loop.options import LoopOptions, TwinOptions
+    from pneutele_gym.stability.loop.twin_result import TwinResult
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -16,28 +16,23 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from pneutele_gym.stability._common import (
+from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.backend import STATUS, check_compiled, resolve_backend
+from pneutele_gym.stability.core.checks import positive_int, positive_time
+from pneutele_gym.stability.core.engine import RunPlan, finish
+from pneutele_gym.stability.core.engine import run as engine_run
+from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.frames import log_norm, qr_update
+from pneutele_gym.stability.core.jacobians import CompiledSystem, FDScratch, fd_jacobian_inplace, gram_schmidt_inplace
+from pneutele_gym.stability.core.options import (
     DEFAULT_MAX_SECONDS,
     MAX_STEPS_DEFAULT,
-    NonFiniteError,
-    log_norm,
-    positive_int,
-    positive_time,
-    qr_update,
+    SpectrumOptions,
+    check_fd_scheme,
+    spectrum_options,
 )
-from pneutele_gym.stability.backend import STATUS, check_compiled, resolve_backend
-from pneutele_gym.stability.engine import RunPlan, finish
-from pneutele_gym.stability.engine import run as engine_run
-from pneutele_gym.stability.jacobians import CompiledSystem, FDScratch, fd_jacobian_inplace, gram_schmidt_inplace
-from pneutele_gym.stability.options import SpectrumOptions, check_fd_scheme, spectrum_options
-from pneutele_gym.stability.result import (
-    DEFAULT_RESOLUTION_MAP,
-    STOP_MAX_STEPS,
-    STOP_T_FINAL,
-    LyapunovResult,
-    SpectrumAccumulator,
-    roundoff_floor,
-)
+from pneutele_gym.stability.core.record import LyapunovResult
+from pneutele_gym.stability.core.verdict import DEFAULT_RESOLUTION_MAP, STOP_MAX_STEPS, STOP_T_FINAL, roundoff_floor
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -158,7 +153,7 @@ def lyapunov_spectrum_map(
 
     Args:
         F: the map, ``F(x) -> x_next`` (float64 arrays of shape (n,)); a Python callable, a numba function
-            or a :class:`~pneutele_gym.stability.backend.NumbaSystem` (in place, ``F(x, *args, out)``); with
+            or a :class:`~pneutele_gym.stability.core.backend.NumbaSystem` (in place, ``F(x, *args, out)``); with
             ``jacobian="torch"``, a function of a torch tensor.
         x0: initial state, shape (n,).
         n_steps: the most iterations accumulated (after the transient), >= 1; ``None``: no limit but the
@@ -173,10 +168,10 @@ def lyapunov_spectrum_map(
         chunk_steps: iterations in a base chunk (rounded up to whole QR intervals; with a given ``n_steps``
             shortened so that the run has at least 128 chunks).
         q0, scale, fd_step, fd_scheme, sequential, max_seconds, n_records, tol, n_batches, backend, max_steps,
-            state_names: as in :func:`~pneutele_gym.stability.flow.lyapunov_spectrum`.
+            state_names: as in :func:`~pneutele_gym.stability.flows.flow.lyapunov_spectrum`.
 
     Returns:
-        A :class:`~pneutele_gym.stability.result.LyapunovResult`.
+        A :class:`~pneutele_gym.stability.core.record.LyapunovResult`.
     """
     del n_batches
     start = _time.perf_counter()

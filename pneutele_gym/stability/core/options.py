@@ -14,18 +14,23 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import (
+from pneutele_gym.stability.core.checks import (
     as_scale,
     as_state,
     budget_seconds,
-    initial_frame,
     n_exponents,
     positive_int,
     resolve_resolution,
 )
-from pneutele_gym.stability.jacobians import MIN_REL_STEP, REL_STEP_CENTRAL, REL_STEP_FORWARD, check_fd_steps
+from pneutele_gym.stability.core.frames import initial_frame
+from pneutele_gym.stability.core.jacobians import MIN_REL_STEP, REL_STEP_CENTRAL, REL_STEP_FORWARD, check_fd_steps
 
 FloatArray = npt.NDArray[np.float64]
+
+#: Hard ceiling on integration steps / map iterations in one call (every loop is bounded).
+MAX_STEPS_DEFAULT = 2_000_000_000
+#: Default wall-clock budget of one sequential run [s].
+DEFAULT_MAX_SECONDS = 60.0
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import qr_update
+from pneutele_gym.stability.core.frames import qr_update
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from pneutele_gym.stability.jacobians import (
+from pneutele_gym.stability.core.jacobians import (
     FDScratch,
     fd_jacobian_forward_inplace,
     fd_jacobian_inplace,

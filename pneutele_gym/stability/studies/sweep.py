@@ -1,6 +1,6 @@
 """Stability maps: the largest Lyapunov exponent over a grid of two parameters, computed in parallel.
 
-    from pneutele_gym.stability.sweep import stability_map
+    from pneutele_gym.stability.studies.sweep import stability_map
     m = stability_map("env", x=("K_rb", [300, 1000, 3000]), y=("stiffness", [1200, 5000, 10000]),
                       scenario="soft-spring", t_final=2.0, backend="processes")
     m.plot("map.png"); m.to_csv("map.csv")
@@ -12,12 +12,12 @@ processes (``backend="processes"``, :class:`concurrent.futures.ProcessPoolExecut
 backend. Two point functions ship:
 
 * ``"env"`` (:func:`env_point`): the sampled closed loop of ``PneumaticTeleop-v0`` under SMC (or a residual
-  policy loaded from a path), via :func:`~pneutele_gym.stability.closed_loop.closed_loop_spectrum`. A parameter
+  policy loaded from a path), via :func:`~pneutele_gym.stability.loop.closed_loop.closed_loop_spectrum`. A parameter
   name may be an SMC gain (``delta``, ``K_rb``, ``a``), any ``PneumaticParams`` field, ``stiffness`` or
   ``contact`` of the scenario's spring, a constant channel delay [s] (``delay`` for both directions,
   ``delay_to_slave``, ``delay_to_master``), or an environment option such as ``residual_scale``.
 * ``"paper"`` (:func:`paper_point`): the continuous closed loop of eq. 31 with keyword overrides
-  (``paper_closed_loop(**overrides)``), via :func:`~pneutele_gym.stability.flow.lyapunov_spectrum`.
+  (``paper_closed_loop(**overrides)``), via :func:`~pneutele_gym.stability.flows.flow.lyapunov_spectrum`.
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def env_point(
 
     import pneutele_gym  # noqa: F401
     from pneutele_gym.control import SMCPolicy
-    from pneutele_gym.stability.closed_loop import closed_loop_spectrum
+    from pneutele_gym.stability.loop.closed_loop import closed_loop_spectrum
 
     scen, gains, params, options = env_point_setup(scenario, values)
     learned = None
@@ -109,11 +109,11 @@ def env_point(
 def paper_point(*, t_final: float = 5000.0, dt: float = 1e-5, **overrides: Any) -> tuple[float, float]:
     """Largest exponent [1/s] and its standard error of eq. 31 with ``overrides`` (paper_closed_loop).
 
-    The same integration as the Table 2 reproduction (:func:`pneutele_gym.stability.paper.table2`): compiled
+    The same integration as the Table 2 reproduction (:func:`pneutele_gym.stability.studies.paper.table2`): compiled
     right-hand side, finite-difference steps chosen at an equilibrium, exact tangent once at rest.
     """
-    from pneutele_gym.analysis import paper_closed_loop
-    from pneutele_gym.stability.paper import table2
+    from pneutele_gym.stability.studies.paper import table2
+    from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
     res = table2(system=paper_closed_loop(**overrides), t_final=t_final, dt=dt, one_sided=False).result
     return float(res.exponents[0]), float(np.asarray(res.stderr)[0])

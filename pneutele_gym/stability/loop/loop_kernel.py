@@ -1,6 +1,6 @@
 """Compiled batch step of the sampled closed loop: several copies of one sample, stepped together.
 
-The stability evaluator of the sampled loop (:mod:`pneutele_gym.stability.sampled_loop`) applies the map
+The stability evaluator of the sampled loop (:mod:`pneutele_gym.stability.loop.sampled_loop`) applies the map
 ``s_k -> s_{k+1}`` (one environment step under a policy) to the nominal state and to a few perturbed copies of
 it *at the same sample time*. These kernels do that for a batch of copies in one call, with the environment's
 own compiled step: every copy runs :func:`pneutele_gym.envs.kernel.copy_refresh` (what ``set_state`` does) and
@@ -40,7 +40,7 @@ from pneutele_gym.params import P_L, P_P_a, P_P_s, P_u_max
 from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import S_ONE_SIDED, S_X_C
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XM, X_XS, X_XV
-from pneutele_gym.stability.jacobians import gram_schmidt_inplace
+from pneutele_gym.stability.core.jacobians import gram_schmidt_inplace
 
 #: Python policy: the actions are given to :func:`step_copies`.
 POLICY_GIVEN = 0

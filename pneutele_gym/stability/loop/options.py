@@ -1,0 +1,200 @@
+"""The options of the sampled-loop front doors: their defaults, and the validated records of one run.
+
+:func:`loop_options` checks the keywords of :func:`~.closed_loop.closed_loop_spectrum` into a
+:class:`LoopOptions`, :func:`twin_options` those of :func:`~.twin.twin_divergence` into a :class:`TwinOptions`,
+before anything runs (a bad value raises ValueError naming the argument). The resolution check
+(:mod:`.resolution`) rebuilds a run from these records with ``replace``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pneutele_gym.stability.core.checks import budget_seconds, nonnegative_time, positive_int, positive_time
+from pneutele_gym.stability.core.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLOSED_LOOP_STEP, check_fd_steps
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Default finite-difference step relative to ``state_scales()``.
+CLOSED_LOOP_FD_STEP = 1e-5
+#: Default resolution of the sampled loop's verdict [1/s].
+CLOSED_LOOP_RESOLUTION = 0.05
+#: Default wall-clock budget of a sequential run [s].
+CLOSED_LOOP_MAX_SECONDS = 60.0
+#: Default shortest horizon [s] before a sequential run takes its first decision look. The sampled loops have slow
+#: transients (the paper-step SMC loop's 100 s-window exponent falls from 0.6 to 0.3 1/s over its first 300 s) and
+#: correlation times of seconds: looks at ~10 s called chaotic loops "marginal" with intervals that 1000 s runs
+#: (and twins) exclude (docs/stability.md).
+CLOSED_LOOP_MIN_HORIZON = 100.0
+#: Default initial separation relative to ``state_scales()``.
+TWIN_PERTURBATION = 1e-5
+#: Default samples between renormalisations.
+TWIN_RENORM = 5
+#: Default wall-clock budget of a twin run [s] (each count of a resolution check shares it).
+TWIN_MAX_SECONDS = 60.0
+
+
+
+BACKENDS = ("auto", "compiled", "environment")
+
+
+def flag(value: Any, name: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _resolution(resolution: Any, tol: Any) -> float:
+    value = resolution if resolution is not None else tol
+    name = "resolution" if resolution is not None else "tol"
+    if value is None:
+        return CLOSED_LOOP_RESOLUTION
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a positive number [1/s], got {value!r}")
+    return positive_time(value, name)
+
+
+def _budget(value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"max_seconds must be a positive number of seconds (or math.inf), got {value!r}") from None
+    if isinstance(value, bool) or math.isnan(v) or v <= 0:
+        raise ValueError(f"max_seconds must be a positive number of seconds (or math.inf), got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """The validated keywords of one sampled-loop run (see :func:`closed_loop_spectrum` for each)."""
+
+    t_final: float | None
+    t_transient: float
+    k: int | None
+    seed: int | None
+    reset: bool
+    resolution: float
+    sequential: bool
+    max_seconds: float
+    min_horizon: float
+    fd_step: Any
+    fd_scheme: str
+    qr_interval: int
+    q0: Any
+    n_records: int
+    deterministic: bool
+    callback: Callable[[float, FloatArray], None] | None
+    backend: str
+    tangent: str
+    kink_guard: bool
+
+    def replace(self, **changes: Any) -> LoopOptions:
+        return dataclasses.replace(self, **changes)
+
+
+def loop_options(
+    *, t_final: Any, t_transient: Any, k: Any, seed: Any, reset: Any, resolution: Any, tol: Any, sequential: Any,
+    max_seconds: Any, min_horizon: Any, fd_step: Any, fd_scheme: Any, qr_interval: Any, q0: Any, n_records: Any,
+    n_batches: Any, deterministic: Any, callback: Any, backend: Any, tangent: Any, kink_guard: Any,
+) -> LoopOptions:
+    """Validate the keywords of :func:`closed_loop_spectrum` before anything runs; ValueError names the argument."""
+    from pneutele_gym.stability.loop.sampled_loop import TANGENTS
+
+    seq = flag(sequential, "sequential")
+    T = None if t_final is None else positive_time(t_final, "t_final")
+    ttr = nonnegative_time(t_transient, "t_transient")
+    if T is not None and ttr >= T:
+        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
+    if T is None and not seq:
+        raise ValueError("t_final is needed when sequential=False (a fixed-horizon run)")
+    res_val = _resolution(resolution, tol)
+    wall_budget = _budget(max_seconds)
+    min_hor = nonnegative_time(min_horizon, "min_horizon")
+    if T is None and math.isinf(wall_budget):
+        raise ValueError("t_final=None and max_seconds=inf: nothing would end an undecided run; give one of them")
+    if fd_scheme not in ("central", "forward"):
+        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {fd_scheme!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if tangent not in TANGENTS:
+        raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
+    guard = flag(kink_guard, "kink_guard")
+    if backend == "compiled" and fd_scheme != "forward":
+        raise ValueError("fd_scheme='central' needs backend='environment' (the compiled backend takes forward "
+                         "differences and re-takes those that straddle a kink)")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+        raise ValueError(f"seed must be an integer or None, got {seed!r}")
+    if n_batches is not None:
+        positive_int(n_batches, "n_batches")
+    if callback is not None and not callable(callback):
+        raise ValueError(f"callback must be callable or None, got {callback!r}")
+    if k is not None:
+        positive_int(k, "k")
+    _check_scalar_fd_step(fd_step)
+    return LoopOptions(T, ttr, k, None if seed is None else int(seed), flag(reset, "reset"),
+                       res_val, seq, wall_budget, min_hor, fd_step,
+                       str(fd_scheme), positive_int(qr_interval, "qr_interval"), q0,
+                       positive_int(n_records, "n_records"), flag(deterministic, "deterministic"), callback,
+                       str(backend), str(tangent), guard)
+
+
+def _check_scalar_fd_step(fd_step: Any) -> None:
+    if np.ndim(fd_step):
+        return
+    try:
+        fd_scalar = float(fd_step)
+    except (TypeError, ValueError):
+        raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}") from None
+    if not (math.isfinite(fd_scalar) and fd_scalar > 0):
+        raise ValueError(f"fd_step must be a positive number (or one per state entry), got {fd_step!r}")
+    check_fd_steps(fd_step, np.array([fd_scalar]), MIN_CLOSED_LOOP_STEP, CLOSED_LOOP_STEP_NOTE)
+
+
+@dataclass(frozen=True)
+class TwinOptions:
+    """The validated keywords of one twin run (see :func:`twin_divergence` for each)."""
+
+    t_final: float
+    t_transient: float
+    perturbation: float
+    renorm_interval: int
+    seed: int | None
+    reset: bool
+    direction_seed: int
+    n_records: int
+    deterministic: bool
+    backend: str
+    max_seconds: float
+
+    def replace(self, **changes: Any) -> TwinOptions:
+        return dataclasses.replace(self, **changes)
+
+
+def twin_options(*, t_final: Any, t_transient: Any, perturbation: Any, renorm_interval: Any, seed: Any, reset: Any,
+                 direction_seed: Any, n_records: Any, deterministic: Any, backend: Any, max_seconds: Any
+                 ) -> TwinOptions:
+    """Validate the keywords of :func:`twin_divergence` before anything runs; ValueError names the argument."""
+    T = positive_time(t_final, "t_final")
+    ttr = nonnegative_time(t_transient, "t_transient")
+    if ttr >= T:
+        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
+    d0 = positive_time(perturbation, "perturbation")
+    if d0 >= 1.0:
+        raise ValueError(f"perturbation must be small compared with 1 (a fraction of state_scales()), got {d0!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+        raise ValueError(f"seed must be an integer or None, got {seed!r}")
+    if isinstance(direction_seed, bool) or not isinstance(direction_seed, int | np.integer):
+        raise ValueError(f"direction_seed must be an integer, got {direction_seed!r}")
+    return TwinOptions(T, ttr, d0, positive_int(renorm_interval, "renorm_interval"),
+                       None if seed is None else int(seed), bool(reset), int(direction_seed),
+                       positive_int(n_records, "n_records", minimum=16), bool(deterministic), str(backend),
+                       budget_seconds(max_seconds))
