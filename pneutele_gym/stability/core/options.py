@@ -8,6 +8,7 @@ initial tangent frame. A bad value raises ValueError naming the argument.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,3 +109,23 @@ def spectrum_options(
     sc = as_scale(scale, x)
     q = initial_frame(n, kk, q0)
     return SpectrumOptions(x, kk, records, chunk, ceiling, res_val, wall, rel, sc, q)
+
+
+def request_of(record: type[Any], options: Any, keywords: dict[str, Any], front_door: str) -> Any:
+    """The request of one front-door call: ``options`` (default: ``record()``, the documented defaults) with the
+    shorthand ``keywords`` applied over it. A keyword that is no field of ``record`` raises TypeError, as an
+    unknown argument would."""
+    names = {f.name for f in dataclasses.fields(record)}
+    unknown = sorted(set(keywords) - names)
+    if unknown:
+        raise TypeError(f"{front_door}() got an unexpected keyword argument {unknown[0]!r}")
+    if options is None:
+        return record(**keywords)
+    if not isinstance(options, record):
+        raise TypeError(f"{front_door}(): options must be a {record.__name__}, got {type(options).__name__}")
+    return dataclasses.replace(options, **keywords)
+
+
+def field_values(request: Any, leave_out: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A request's fields by name (not copied), for a validator that takes them as keywords."""
+    return {f.name: getattr(request, f.name) for f in dataclasses.fields(request) if f.name not in leave_out}

@@ -25,6 +25,7 @@ closed-form tail on a fixed point).
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from dataclasses import dataclass
 from typing import Any
@@ -44,6 +45,8 @@ from pneutele_gym.stability.core.options import (
     DEFAULT_MAX_SECONDS,
     MAX_STEPS_DEFAULT,
     SpectrumOptions,
+    field_values,
+    request_of,
     spectrum_options,
 )
 from pneutele_gym.stability.core.record import LyapunovResult
@@ -52,90 +55,99 @@ from pneutele_gym.stability.flows.fixed_point import FixedPointTail
 from pneutele_gym.stability.flows.flow_kernel import FlowSteps, flow_chunk
 from pneutele_gym.stability.flows.flow_numpy import python_chunk
 
-__all__ = ["NumbaSystem", "is_numba_function", "lyapunov_spectrum"]
+__all__ = ["FlowRequest", "NumbaSystem", "is_numba_function", "lyapunov_spectrum"]
 
 FloatArray = npt.NDArray[np.float64]
 
 
-def lyapunov_spectrum(
-    f: Any,
-    x0: Any,
-    t_final: float | None = None,
-    *,
-    jacobian: Any = None,
-    dt: float = 1e-2,
-    k: int | None = None,
-    qr_interval: float | None = None,
-    t_transient: float = 0.0,
-    q0: Any = None,
-    scale: Any = None,
-    fd_step: Any = None,
-    fd_scheme: str = "central",
-    fixed_point_tol: float | None = None,
-    fixed_point_check: float | None = None,
-    resolution: float | None = None,
-    sequential: bool = True,
-    max_seconds: float = DEFAULT_MAX_SECONDS,
-    chunk_steps: int = 64,
-    n_records: int = 2048,
-    tol: float | None = None,
-    n_batches: int | None = None,
-    backend: str = "auto",
-    max_steps: int = MAX_STEPS_DEFAULT,
-    state_names: tuple[str, ...] | None = None,
-) -> LyapunovResult:
+@dataclass(frozen=True)
+class FlowRequest:
+    """The options of :func:`lyapunov_spectrum`, one field per keyword (the defaults are the front door's).
+
+    Pass one as ``options=`` (``FlowRequest(dt=1e-3).replace(k=2)``), or give the same names as keywords, which
+    are shorthand for the fields (applied over ``options`` when both are given).
+    """
+
+    #: RK4 step [s]; with ``t_final`` the step actually used divides ``t_final - t_transient`` into whole QR
+    #: intervals.
+    dt: float = 1e-2
+    #: number of exponents (the largest ``k``); default all ``n``.
+    k: int | None = None
+    #: time between re-orthonormalisations [s], rounded to a whole number of steps (default: every step). Keep
+    #: ``(lambda_1 - lambda_k) * qr_interval`` below ~ 10 so the frame stays well conditioned.
+    qr_interval: float | None = None
+    #: time skipped at the start [s], ``0 <= t_transient < t_final``.
+    t_transient: float = 0.0
+    #: initial tangent frame (n x k); default a fixed-seed random orthonormal frame.
+    q0: Any = None
+    #: typical magnitude of each state entry, for finite differences and norms (default ``max(|x0|, 1)``); give
+    #: it whenever entries differ by orders of magnitude.
+    scale: Any = None
+    #: relative finite-difference step, scalar or one per entry; entry ``j`` moves by
+    #: ``fd_step_j * max(|x_j|, scale_j)`` (default ``eps^(1/3)`` central, ``sqrt(eps)`` forward).
+    fd_step: Any = None
+    #: ``"central"`` (2n evaluations per Jacobian) or ``"forward"`` (n, reusing the stage value).
+    fd_scheme: str = "central"
+    #: if set, the state is tested every ``fixed_point_check`` seconds; once it moved by less than
+    #: ``fixed_point_tol * scale_j`` in every entry since the last test, it is taken to sit on a fixed point: the
+    #: Jacobian is evaluated there once and the tangent frame is carried on by the exact exponential of that
+    #: Jacobian (QR every ~10 / spread of its real parts). This is the same variational equation with the state
+    #: no longer moving; see docs/stability.md.
+    fixed_point_tol: float | None = None
+    #: time between fixed-point tests [s] (default 1000 QR intervals).
+    fixed_point_check: float | None = None
+    #: the verdict's resolution [1/s] (default :data:`~.verdict.DEFAULT_RESOLUTION_FLOW`).
+    resolution: float | None = None
+    #: stop as soon as the verdict is decided (default); False runs to ``t_final`` (or a budget) and takes a
+    #: single look at the end.
+    sequential: bool = True
+    #: wall-clock budget [s] (default 60; ``math.inf`` for none).
+    max_seconds: float = DEFAULT_MAX_SECONDS
+    #: RK4 steps in a base chunk (the unit of the standard error and of the budget checks); with a given
+    #: ``t_final`` the chunk is shortened so that the run has at least 128 chunks.
+    chunk_steps: int = 64
+    #: most chunks kept (>= 2, rounded up to even; adjacent chunks are merged beyond, so the running estimates
+    #: ``times`` / ``running`` have between ``n_records / 2`` and ``n_records`` entries). A standard error needs
+    #: at least 16 chunks: with fewer the verdict is "inconclusive".
+    n_records: int = 2048
+    #: old name of ``resolution`` (used when ``resolution`` is not given).
+    tol: float | None = None
+    #: ignored (the standard error no longer uses fixed batches).
+    n_batches: int | None = None
+    #: ``"auto"`` (numba when f is compiled), ``"numba"`` or ``"python"``.
+    backend: str = "auto"
+    #: ceiling on the number of RK4 steps (ValueError when ``t_final`` needs more; a run without ``t_final`` stops
+    #: there with ``stop_reason = "max_steps"``).
+    max_steps: int = MAX_STEPS_DEFAULT
+    #: names of the state entries, used in error messages.
+    state_names: tuple[str, ...] | None = None
+
+    def replace(self, **changes: Any) -> FlowRequest:
+        return dataclasses.replace(self, **changes)
+
+
+def lyapunov_spectrum(f: Any, x0: Any, t_final: float | None = None, *, jacobian: Any = None,
+                      options: FlowRequest | None = None, **keywords: Any) -> LyapunovResult:
     """Lyapunov spectrum of the flow ``dx/dt = f(x)`` by Benettin's method (RK4 + variational eq. + QR).
 
     The run integrates from ``t = 0``; the exponents are the rates after ``t_transient`` and an automatic
-    warm-up (``res.warmup``, docs/stability.md) (during the
-    transient the state and the tangent frame are evolved and re-orthonormalised, so that the frame aligns
-    with the Oseledets directions, but nothing is accumulated). By default the run is *sequential*: it stops
-    as soon as its verdict is decided at ``resolution`` (see :mod:`.result`), or when a budget ends:
-    ``t_final`` (the longest horizon), ``max_seconds`` of wall time, or ``max_steps``; ``stop_reason`` says
-    which. A run that ends on a budget before the verdict is decided is ``"inconclusive"``.
+    warm-up (``res.warmup``, docs/stability.md) (during the transient the state and the tangent frame are
+    evolved and re-orthonormalised, so that the frame aligns with the Oseledets directions, but nothing is
+    accumulated). By default the run is *sequential*: it stops as soon as its verdict is decided at
+    ``resolution`` (see :mod:`.verdict`), or when a budget ends: ``t_final`` (the longest horizon),
+    ``max_seconds`` of wall time, or ``max_steps``; ``stop_reason`` says which. A run that ends on a budget
+    before the verdict is decided is ``"inconclusive"``.
 
     Args:
         f: the right-hand side, ``f(x) -> dx/dt`` (float64 arrays of shape (n,)); a Python callable, a numba
-            ``@njit`` function (fast back end), or a :class:`~.backend.NumbaSystem`. With ``jacobian="torch"``, a
-            function of a torch tensor written with torch operations.
+            ``@njit`` function (fast back end), or a :class:`~.backend.NumbaSystem`. With ``jacobian="torch"``,
+            a function of a torch tensor written with torch operations.
         x0: initial state, shape (n,).
         t_final: the longest end time of the run [s], > 0; ``None``: no limit but the budgets.
         jacobian: ``J(x) -> (n, n)`` supplied by the caller (analytic; numba or Python), ``"torch"`` for
             automatic differentiation, or ``None``/``"fd"`` for scaled finite differences.
-        dt: RK4 step [s]; with ``t_final`` the step actually used divides ``t_final - t_transient`` into whole
-            QR intervals.
-        k: number of exponents (the largest ``k``); default all ``n``.
-        qr_interval: time between re-orthonormalisations [s], rounded to a whole number of steps (default:
-            every step). Keep ``(lambda_1 - lambda_k) * qr_interval`` below ~ 10 so the frame stays well
-            conditioned.
-        t_transient: time skipped at the start [s], ``0 <= t_transient < t_final``.
-        q0: initial tangent frame (n x k); default a fixed-seed random orthonormal frame.
-        scale: typical magnitude of each state entry, for finite differences and norms (default
-            ``max(|x0|, 1)``); give it whenever entries differ by orders of magnitude.
-        fd_step: relative finite-difference step, scalar or one per entry; entry ``j`` moves by
-            ``fd_step_j * max(|x_j|, scale_j)`` (default ``eps^(1/3)`` central, ``sqrt(eps)`` forward).
-        fd_scheme: ``"central"`` (2n evaluations per Jacobian) or ``"forward"`` (n, reusing the stage value).
-        fixed_point_tol: if set, the state is tested every ``fixed_point_check`` seconds; once it moved by less
-            than ``fixed_point_tol * scale_j`` in every entry since the last test, it is taken to sit on a fixed
-            point: the Jacobian is evaluated there once and the tangent frame is carried on by the exact
-            exponential of that Jacobian (QR every ~10 / spread of its real parts). This is the same
-            variational equation with the state no longer moving; see docs/stability.md.
-        fixed_point_check: time between fixed-point tests [s] (default 1000 QR intervals).
-        resolution: the verdict's resolution [1/s] (default :data:`~.result.DEFAULT_RESOLUTION_FLOW`).
-        sequential: stop as soon as the verdict is decided (default); False runs to ``t_final`` (or a budget)
-            and takes a single look at the end.
-        max_seconds: wall-clock budget [s] (default 60; ``math.inf`` for none).
-        chunk_steps: RK4 steps in a base chunk (the unit of the standard error and of the budget checks);
-            with a given ``t_final`` the chunk is shortened so that the run has at least 128 chunks.
-        n_records: most chunks kept (>= 2, rounded up to even; adjacent chunks are merged beyond, so the
-            running estimates ``times`` / ``running`` have between ``n_records / 2`` and ``n_records`` entries).
-            A standard error needs at least 16 chunks: with fewer the verdict is "inconclusive".
-        tol: old name of ``resolution`` (used when ``resolution`` is not given).
-        n_batches: ignored (the standard error no longer uses fixed batches).
-        backend: ``"auto"`` (numba when f is compiled), ``"numba"`` or ``"python"``.
-        max_steps: ceiling on the number of RK4 steps (ValueError when ``t_final`` needs more; a run without
-            ``t_final`` stops there with ``stop_reason = "max_steps"``).
-        state_names: names of the state entries, used in error messages.
+        options: a :class:`FlowRequest` (its defaults when ``None``).
+        **keywords: shorthand for the fields of :class:`FlowRequest` (``dt``, ``k``, ``t_transient``, ...).
 
     Returns:
         A :class:`~pneutele_gym.stability.core.record.LyapunovResult` (exponents in 1/s, largest first).
@@ -144,41 +156,49 @@ def lyapunov_spectrum(
         ValueError: wrong shapes (also of a compiled ``f``'s output), non-positive times, inconsistent options.
         NonFiniteError: the state or the Jacobian became non-finite (the message names time and state).
     """
-    del n_batches
+    req = request_of(FlowRequest, options, keywords, "lyapunov_spectrum")
     start = _time.perf_counter()
-    T = None if t_final is None else positive_time(t_final, "t_final")
-    h0 = positive_time(dt, "dt")
-    ttr = nonnegative_time(t_transient, "t_transient")
-    if T is not None and ttr >= T:
-        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
-    if T is not None and h0 > T - ttr:
-        raise ValueError(f"dt ({h0}) exceeds the accumulation time t_final - t_transient ({T - ttr})")
-    opts = spectrum_options(x0=x0, k=k, n_records=n_records, chunk_steps=chunk_steps, max_steps=max_steps,
-                            resolution=resolution, tol=tol, default_resolution=DEFAULT_RESOLUTION_FLOW,
-                            max_seconds=max_seconds, sequential=sequential, fd_step=fd_step, fd_scheme=fd_scheme,
-                            state_names=state_names, scale=scale, q0=q0)
-    fp_tol = None if fixed_point_tol is None else positive_time(fixed_point_tol, "fixed_point_tol")
-    grid = _flow_grid(opts, T, h0, ttr, qr_interval, fp_tol, fixed_point_check)
-    stepper = _FlowStepper(f, jacobian, backend, opts, grid, fp_tol, fd_scheme, state_names)
+    T, h0, ttr = _flow_times(t_final, req)
+    opts = spectrum_options(default_resolution=DEFAULT_RESOLUTION_FLOW, x0=x0, **field_values(req, _FLOW_ONLY))
+    fp_tol = None if req.fixed_point_tol is None else positive_time(req.fixed_point_tol, "fixed_point_tol")
+    grid = _flow_grid(opts, T, h0, ttr, req.qr_interval, fp_tol, req.fixed_point_check)
+    stepper = _FlowStepper(f, jacobian, req.backend, opts, grid, fp_tol, req.fd_scheme, req.state_names)
     stepper.warm()
     wall0 = _time.perf_counter()  # the budget starts once the kernel is compiled
     plan = RunPlan(k=opts.k, unit_time=grid.qr_time, base_units=grid.base_units, total_units=grid.n_qr_acc,
                    transient_units=grid.n_qr_tr, transient_call=grid.base_units, wall_budget=opts.wall_budget,
                    wall0=wall0)
-    acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(sequential), kind="flow",
+    acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(req.sequential), kind="flow",
                               units="1/s", n_state=opts.n, max_chunks=opts.n_records,
                               roundoff=roundoff_floor(opts.n, grid.qr_time))
     try:
-        stop = engine_run(stepper, plan, acc, sequential=bool(sequential), transient_message=(
-            f"max_seconds = {max_seconds} ran out during the transient (t_transient = {ttr})"))
+        stop = engine_run(stepper, plan, acc, sequential=bool(req.sequential), transient_message=(
+            f"max_seconds = {req.max_seconds} ran out during the transient (t_transient = {ttr})"))
     except StepLimit:
         raise ValueError(f"the transient t_transient = {ttr} needs more than max_steps = {opts.max_steps} steps"
                          ) from None
-    settings = dict(stepper.settings(), t_final_max=T, fd_scheme=fd_scheme, max_seconds=max_seconds,
+    settings = dict(stepper.settings(), t_final_max=T, fd_scheme=req.fd_scheme, max_seconds=req.max_seconds,
                     compile_s=wall0 - start)
-    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
+    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=req.state_names,
                   frame=stepper.q, scale=stepper.sc,
                   empty_message=f"max_steps = {opts.max_steps} leaves no step to accumulate after the transient")
+
+
+#: The fields of :class:`FlowRequest` that :func:`~.options.spectrum_options` does not take (the flow's own grid,
+#: fixed-point tail and back end; ``n_batches`` is ignored).
+_FLOW_ONLY = ("dt", "qr_interval", "t_transient", "fixed_point_tol", "fixed_point_check", "n_batches", "backend")
+
+
+def _flow_times(t_final: Any, req: FlowRequest) -> tuple[float | None, float, float]:
+    """The validated ``(t_final, dt, t_transient)`` of a flow run."""
+    T = None if t_final is None else positive_time(t_final, "t_final")
+    h0 = positive_time(req.dt, "dt")
+    ttr = nonnegative_time(req.t_transient, "t_transient")
+    if T is not None and ttr >= T:
+        raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
+    if T is not None and h0 > T - ttr:
+        raise ValueError(f"dt ({h0}) exceeds the accumulation time t_final - t_transient ({T - ttr})")
+    return T, h0, ttr
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,10 @@ The analogue of the trace check is the mean of ``ln |det DF|``, which equals the
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,6 +31,8 @@ from pneutele_gym.stability.core.options import (
     MAX_STEPS_DEFAULT,
     SpectrumOptions,
     check_fd_scheme,
+    field_values,
+    request_of,
     spectrum_options,
 )
 from pneutele_gym.stability.core.record import LyapunovResult
@@ -124,31 +128,48 @@ def _python_map_chunk(
 
 
 
-def lyapunov_spectrum_map(
-    F: Any,
-    x0: Any,
-    n_steps: int | None = None,
-    *,
-    jacobian: Any = None,
-    dt: float | None = None,
-    k: int | None = None,
-    qr_interval: int = 1,
-    n_transient: int = 0,
-    q0: Any = None,
-    scale: Any = None,
-    fd_step: float | None = None,
-    fd_scheme: str = "central",
-    resolution: float | None = None,
-    sequential: bool = True,
-    max_seconds: float = DEFAULT_MAX_SECONDS,
-    chunk_steps: int = 1024,
-    n_records: int = 2048,
-    tol: float | None = None,
-    n_batches: int | None = None,
-    backend: str = "auto",
-    max_steps: int = MAX_STEPS_DEFAULT,
-    state_names: tuple[str, ...] | None = None,
-) -> LyapunovResult:
+@dataclass(frozen=True)
+class MapRequest:
+    """The options of :func:`lyapunov_spectrum_map`, one field per keyword (the defaults are the front door's).
+
+    Pass one as ``options=``, or give the same names as keywords, which are shorthand for the fields (applied
+    over ``options`` when both are given). Fields without a note here mean what they mean for a flow
+    (:class:`~pneutele_gym.stability.flows.flow.FlowRequest`).
+    """
+
+    #: time per iteration; exponents are then in 1/(unit of dt), else per iteration.
+    dt: float | None = None
+    #: number of exponents (largest first); default all.
+    k: int | None = None
+    #: iterations between re-orthonormalisations.
+    qr_interval: int = 1
+    #: iterations skipped first (frame evolved and orthonormalised, nothing accumulated).
+    n_transient: int = 0
+    q0: Any = None
+    scale: Any = None
+    fd_step: float | None = None
+    fd_scheme: str = "central"
+    #: the verdict's resolution in the exponents' units (default 0.01 per iteration, i.e. ``0.01 / dt`` with
+    #: ``dt``).
+    resolution: float | None = None
+    sequential: bool = True
+    max_seconds: float = DEFAULT_MAX_SECONDS
+    #: iterations in a base chunk (rounded up to whole QR intervals; with a given ``n_steps`` shortened so that
+    #: the run has at least 128 chunks).
+    chunk_steps: int = 1024
+    n_records: int = 2048
+    tol: float | None = None
+    n_batches: int | None = None
+    backend: str = "auto"
+    max_steps: int = MAX_STEPS_DEFAULT
+    state_names: tuple[str, ...] | None = None
+
+    def replace(self, **changes: Any) -> MapRequest:
+        return dataclasses.replace(self, **changes)
+
+
+def lyapunov_spectrum_map(F: Any, x0: Any, n_steps: int | None = None, *, jacobian: Any = None,
+                          options: MapRequest | None = None, **keywords: Any) -> LyapunovResult:
     """Lyapunov spectrum of the map ``x_{k+1} = F(x_k)`` by Benettin's method with QR.
 
     Args:
@@ -159,60 +180,56 @@ def lyapunov_spectrum_map(
         n_steps: the most iterations accumulated (after the transient), >= 1; ``None``: no limit but the
             budgets. By default the run stops as soon as its verdict is decided (``sequential``).
         jacobian: ``DF(x) -> (n, n)`` (analytic), ``"torch"``, or ``None``/``"fd"`` (scaled differences).
-        dt: time per iteration; exponents are then in 1/(unit of dt), else per iteration.
-        k: number of exponents (largest first); default all.
-        qr_interval: iterations between re-orthonormalisations.
-        n_transient: iterations skipped first (frame evolved and orthonormalised, nothing accumulated).
-        resolution: the verdict's resolution in the exponents' units (default 0.01 per iteration, i.e.
-            ``0.01 / dt`` with ``dt``).
-        chunk_steps: iterations in a base chunk (rounded up to whole QR intervals; with a given ``n_steps``
-            shortened so that the run has at least 128 chunks).
-        q0, scale, fd_step, fd_scheme, sequential, max_seconds, n_records, tol, n_batches, backend, max_steps,
-            state_names: as in :func:`~pneutele_gym.stability.flows.flow.lyapunov_spectrum`.
+        options: a :class:`MapRequest` (its defaults when ``None``).
+        **keywords: shorthand for the fields of :class:`MapRequest` (``dt``, ``k``, ``n_transient``, ...).
 
     Returns:
         A :class:`~pneutele_gym.stability.core.record.LyapunovResult`.
     """
-    del n_batches
+    req = request_of(MapRequest, options, keywords, "lyapunov_spectrum_map")
     start = _time.perf_counter()
     ns = None if n_steps is None else positive_int(n_steps, "n_steps")
-    ntr = positive_int(n_transient, "n_transient", minimum=0)
-    qre = positive_int(qr_interval, "qr_interval")
-    period = 1.0 if dt is None else positive_time(dt, "dt")
-    opts = spectrum_options(x0=x0, k=k, n_records=n_records, chunk_steps=chunk_steps, max_steps=max_steps,
-                            resolution=resolution, tol=tol, default_resolution=DEFAULT_RESOLUTION_MAP / period,
-                            max_seconds=max_seconds, sequential=sequential, fd_step=fd_step,
-                            fd_scheme=check_fd_scheme(fd_scheme), state_names=state_names, scale=scale, q0=q0)
+    ntr = positive_int(req.n_transient, "n_transient", minimum=0)
+    qre = positive_int(req.qr_interval, "qr_interval")
+    period = 1.0 if req.dt is None else positive_time(req.dt, "dt")
+    shared = field_values(req, ("dt", "qr_interval", "n_transient", "n_batches", "backend"))
+    opts = spectrum_options(x0=x0, default_resolution=DEFAULT_RESOLUTION_MAP / period,
+                            **dict(shared, fd_scheme=check_fd_scheme(req.fd_scheme)))
     if ns is not None and ns + ntr > opts.max_steps:
         raise ValueError(f"n_steps + n_transient = {ns + ntr} exceeds max_steps = {opts.max_steps}")
     if ntr > opts.max_steps:
         raise ValueError(f"n_transient = {ntr} exceeds max_steps = {opts.max_steps}")
-    stepper = _MapStepper(F, jacobian, backend, opts, fd_scheme, qre, period, state_names)
+    stepper = _MapStepper(F, jacobian, req.backend, opts, req.fd_scheme, qre, period, req.state_names)
     stepper.warm()
     wall0 = _time.perf_counter()  # the budget starts once the kernel is compiled
-    # records hold whole QR intervals so that every record ends with a QR (the last one may be shorter)
-    base = max(1, -(-opts.chunk_steps // qre))
-    if ns is not None:
-        base = max(1, min(base, -(-ns // qre) // 128))
-    plan = RunPlan(k=opts.k, unit_time=period, base_units=base * qre,
-                   total_units=ns if ns is not None else opts.max_steps - ntr, transient_units=ntr,
-                   transient_call=base * qre, wall_budget=opts.wall_budget, wall0=wall0,
-                   exhausted=STOP_T_FINAL if ns is not None else STOP_MAX_STEPS)
-    acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(sequential), kind="map",
-                              units="1/step" if dt is None else "1/s", n_state=opts.n, max_chunks=opts.n_records,
-                              roundoff=roundoff_floor(opts.n, qre * period))
-    stop = engine_run(stepper, plan, acc, sequential=bool(sequential), transient_message=(
-        f"max_seconds = {max_seconds} ran out during the transient (n_transient = {ntr})"))
+    acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(req.sequential), kind="map",
+                              units="1/step" if req.dt is None else "1/s", n_state=opts.n,
+                              max_chunks=opts.n_records, roundoff=roundoff_floor(opts.n, qre * period))
+    stop = engine_run(stepper, _map_plan(opts, ns, ntr, qre, period, wall0), acc, sequential=bool(req.sequential),
+                      transient_message=f"max_seconds = {req.max_seconds} ran out during the transient "
+                                        f"(n_transient = {ntr})")
     settings: dict[str, Any] = {
-        "dt": period if dt is not None else None, "n_steps": stepper.it_now - ntr, "n_steps_max": ns,
+        "dt": period if req.dt is not None else None, "n_steps": stepper.it_now - ntr, "n_steps_max": ns,
         "n_transient": ntr, "qr_interval": qre, "jacobian": stepper.jlabel, "backend": stepper.be,
-        "max_seconds": max_seconds, "compile_s": wall0 - start,
+        "max_seconds": req.max_seconds, "compile_s": wall0 - start,
         # the relative difference steps used (x max(|x|, scale)); None with an analytic Jacobian
         "fd_step": opts.rel_step.tolist() if stepper.jlabel.startswith("finite") else None,
     }
-    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=state_names,
+    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=req.state_names,
                   frame=stepper.q, scale=stepper.sc,
                   empty_message=f"max_steps = {opts.max_steps} leaves no iteration to accumulate after the transient")
+
+
+def _map_plan(opts: SpectrumOptions, ns: int | None, ntr: int, qre: int, period: float, wall0: float) -> RunPlan:
+    """The engine's plan of a map run: records of whole QR intervals, so that every record ends with a QR (the
+    last one may be shorter)."""
+    base = max(1, -(-opts.chunk_steps // qre))
+    if ns is not None:
+        base = max(1, min(base, -(-ns // qre) // 128))
+    return RunPlan(k=opts.k, unit_time=period, base_units=base * qre,
+                   total_units=ns if ns is not None else opts.max_steps - ntr, transient_units=ntr,
+                   transient_call=base * qre, wall_budget=opts.wall_budget, wall0=wall0,
+                   exhausted=STOP_T_FINAL if ns is not None else STOP_MAX_STEPS)
 
 
 #: Iterations per engine call (the wall budget is checked between calls): compiled and Python maps.
