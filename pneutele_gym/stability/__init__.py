@@ -10,15 +10,20 @@ See docs/stability.md for the method, the options, the verdict rules and the cal
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.jacobians import fd_jacobian, select_fd_steps, torch_functions
 from pneutele_gym.stability.core.record import LyapunovResult, kaplan_yorke
-from pneutele_gym.stability.flows.flow import NumbaSystem, lyapunov_spectrum
+from pneutele_gym.stability.flows.flow import FlowRequest, NumbaSystem, lyapunov_spectrum
 from pneutele_gym.stability.loop.closed_loop import EnvMap, closed_loop_spectrum
+from pneutele_gym.stability.loop.options import LoopRequest, TwinRequest
 from pneutele_gym.stability.loop.twin import twin_divergence
 from pneutele_gym.stability.loop.twin_result import TwinResult
-from pneutele_gym.stability.maps.iterated_map import lyapunov_spectrum_map
+from pneutele_gym.stability.maps.iterated_map import MapRequest, lyapunov_spectrum_map
 from pneutele_gym.stability.plot import convergence_plot
 
 __all__ = [
     "EnvMap",
+    "FlowRequest",
+    "LoopRequest",
+    "MapRequest",
+    "TwinRequest",
     "LyapunovResult",
     "NonFiniteError",
     "NumbaSystem",

@@ -272,45 +272,24 @@ class SpectrumAccumulator:
                 the largest exponent transverse to them (:func:`~.neutral.neutral_report`).
             scale: typical magnitudes of the state entries (for naming the neutral directions).
         """
-        if self._m == 0:
-            raise ValueError("no chunk added: the run accumulated nothing")
-        if stop_reason not in STOP_REASONS:
-            raise ValueError(f"stop_reason must be one of {STOP_REASONS}, got {stop_reason!r}")
-        if final_look and (self.last_decision is None or self._last_look != self.horizon):
-            dec = self.look()
-        else:
-            dec = self.last_decision if self.last_decision is not None else self.look()
+        dec = self._final_decision(stop_reason, final_look)
         logs, times, _ = self._arrays()
         lam, se, ci, order = self.estimate()
         est = self.rates()
         s2, off = est.long_run_variance[order], est.end_variance[order]
         d = est.warmup_chunks
-        t_end = np.cumsum(times)
-        cum = np.cumsum(logs[:, order], axis=0)
-        with np.errstate(invalid="ignore"):
-            running = cum / t_end[:, None]
+        t_end, running = _running_estimates(logs, times, order)
         finite = np.isfinite(lam)
         drift = half_window_drift(logs[d:, order], times[d:], lam) if self._m - d >= 2 else np.full(lam.size, np.nan)
         trace_window = float(self._trace[d: self._m].sum())
         with np.errstate(invalid="ignore"):
             contains_zero = (ci[:, 0] <= 0.0) & (ci[:, 1] >= 0.0)
         ky = kaplan_yorke(np.where(contains_zero, 0.0, lam))
-        st = dict(settings or {})
-        st["resolution"] = self.resolution
-        st["se_method"] = "variogram of the cumulative log-stretch (sigma^2 T + c), lags T/32..T/4"
-        st["estimator"] = ("slope of the cumulative log-stretch after the warm-up" if self.warmup
-                           else "time average over the whole accumulation")
-        st["warmup"] = est.warmup
-        st["warmup_chunks"] = d
-        st["warmup_candidate_chunks"] = est.candidate_chunks
-        st["warmup_offset"] = est.offset[order].tolist()
-        st["warmup_converged"] = est.converged
+        st = self._result_settings(settings, est, order)
         report = None
         if frame is not None:
             report = neutral_report(lam, ci, frame, resolution=max(self.resolution, self.roundoff), scale=scale,
                                     names=state_names)
-        st["sequential"] = self.sequential
-        st["roundoff"] = self.roundoff
         return LyapunovResult(
             exponents=lam,
             stderr=se,
@@ -345,7 +324,43 @@ class SpectrumAccumulator:
             neutral_summary="" if report is None else report.describe(self.units),
         )
 
+    def _final_decision(self, stop_reason: str, final_look: bool) -> Decision:
+        """The decision a result reports: one more look at the end unless the last look was at this horizon."""
+        if self._m == 0:
+            raise ValueError("no chunk added: the run accumulated nothing")
+        if stop_reason not in STOP_REASONS:
+            raise ValueError(f"stop_reason must be one of {STOP_REASONS}, got {stop_reason!r}")
+        if final_look and (self.last_decision is None or self._last_look != self.horizon):
+            return self.look()
+        return self.last_decision if self.last_decision is not None else self.look()
 
+    def _result_settings(self, settings: dict[str, Any] | None, est: RateEstimate,
+                         order: npt.NDArray[np.intp]) -> dict[str, Any]:
+        """The run's settings (copied) with what the estimate and the verdict used added."""
+        st = dict(settings or {})
+        st["resolution"] = self.resolution
+        st["se_method"] = "variogram of the cumulative log-stretch (sigma^2 T + c), lags T/32..T/4"
+        st["estimator"] = ("slope of the cumulative log-stretch after the warm-up" if self.warmup
+                           else "time average over the whole accumulation")
+        st["warmup"] = est.warmup
+        st["warmup_chunks"] = est.warmup_chunks
+        st["warmup_candidate_chunks"] = est.candidate_chunks
+        st["warmup_offset"] = est.offset[order].tolist()
+        st["warmup_converged"] = est.converged
+        st["sequential"] = self.sequential
+        st["roundoff"] = self.roundoff
+        return st
+
+
+
+def _running_estimates(logs: FloatArray, times: FloatArray,
+                       order: npt.NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+    """``(end time of every record, running estimates there)``, the exponents in ``order``."""
+    t_end = np.cumsum(times)
+    cum = np.cumsum(logs[:, order], axis=0)
+    with np.errstate(invalid="ignore"):
+        running = cum / t_end[:, None]
+    return t_end, running
 
 
 def assemble_result(

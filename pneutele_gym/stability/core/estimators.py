@@ -200,6 +200,31 @@ def mser_candidate(chunk_logs: FloatArray, chunk_times: FloatArray, *, min_keep:
     return int(np.argmin(obj))
 
 
+def _offset_test(clean: FloatArray, times: FloatArray, finite_cols: npt.NDArray[np.bool_],
+                 thresholds: tuple[float, float], span: tuple[int, int],
+                 after: tuple[FloatArray, FloatArray, FloatArray, FloatArray]) -> tuple[bool, FloatArray, FloatArray]:
+    """Is the offset of chunks ``d0:d1`` (``span``) beyond the rate of the chunks after ``d1`` significant?
+
+    ``thresholds`` is ``(z_crit, roundoff)``; ``after`` the ``(rates, se, s2, off)`` of the chunks after ``d1``.
+    The scatter expected under stationarity is the larger of the estimates from all the chunks after ``d1`` and
+    from their second half (a noisier estimate alone would cut stationary runs too often).
+    """
+    (z_crit, roundoff), (d0, d1), (rates, se, s2, off) = thresholds, span, after
+    m = clean.shape[0]
+    t_d = float(times[d0:d1].sum())
+    with np.errstate(invalid="ignore"):
+        var = s2 * t_d + off
+        tail = d1 + (m - d1) // 2
+        if m - tail >= MIN_CHUNKS_SE:
+            _, s2_t, off_t = variogram_stderr(clean[tail:], times[tail:])
+            var = np.fmax(var, s2_t * t_d + off_t)
+        delta = np.where(finite_cols, clean[d0:d1].sum(axis=0) - np.where(finite_cols, rates, 0.0) * t_d, 0.0)
+        sd = np.sqrt(np.maximum(var + (t_d * se) ** 2, 0.0))
+        zval = np.where(sd > 0, np.abs(delta) / np.where(sd > 0, sd, 1.0), np.where(delta != 0, np.inf, 0.0))
+    zval = np.where(finite_cols & np.isfinite(se), zval, 0.0)
+    return bool(np.any((zval > z_crit) & (np.abs(delta) > roundoff * t_d))), delta, zval
+
+
 def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundoff: float = 0.0,
                       warmup: bool = True) -> RateEstimate:
     """Rates of the cumulative log-stretch after an automatic warm-up, with their standard errors.
@@ -233,23 +258,7 @@ def offset_free_rates(chunk_logs: FloatArray, chunk_times: FloatArray, *, roundo
 
     def test(d0: int, d1: int, rates: FloatArray, se: FloatArray, s2: FloatArray, off: FloatArray
              ) -> tuple[bool, FloatArray, FloatArray]:
-        """Is the offset of chunks ``d0:d1`` beyond the rate of the chunks after ``d1`` significant?
-
-        The scatter expected under stationarity is the larger of the estimates from all the chunks after
-        ``d1`` and from their second half (a noisier estimate alone would cut stationary runs too often).
-        """
-        t_d = float(times[d0:d1].sum())
-        with np.errstate(invalid="ignore"):
-            var = s2 * t_d + off
-            tail = d1 + (m - d1) // 2
-            if m - tail >= MIN_CHUNKS_SE:
-                _, s2_t, off_t = variogram_stderr(clean[tail:], times[tail:])
-                var = np.fmax(var, s2_t * t_d + off_t)
-            delta = np.where(finite_cols, clean[d0:d1].sum(axis=0) - np.where(finite_cols, rates, 0.0) * t_d, 0.0)
-            sd = np.sqrt(np.maximum(var + (t_d * se) ** 2, 0.0))
-            zval = np.where(sd > 0, np.abs(delta) / np.where(sd > 0, sd, 1.0), np.where(delta != 0, np.inf, 0.0))
-        zval = np.where(finite_cols & np.isfinite(se), zval, 0.0)
-        return bool(np.any((zval > z_crit) & (np.abs(delta) > float(roundoff) * t_d))), delta, zval
+        return _offset_test(clean, times, finite_cols, (z_crit, float(roundoff)), (d0, d1), (rates, se, s2, off))
 
     d = 0
     first = 0

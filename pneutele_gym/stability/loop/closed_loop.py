@@ -20,7 +20,6 @@ from __future__ import annotations
 import copy
 import math
 import time as _time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,14 +33,12 @@ from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import initial_frame, log_norm, qr_update
 from pneutele_gym.stability.core.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLOSED_LOOP_STEP, check_fd_steps
-from pneutele_gym.stability.core.options import MAX_STEPS_DEFAULT
+from pneutele_gym.stability.core.options import MAX_STEPS_DEFAULT, field_values, request_of
 from pneutele_gym.stability.core.record import LyapunovResult
 from pneutele_gym.stability.core.verdict import STOP_MAX_STEPS, STOP_T_FINAL
 from pneutele_gym.stability.loop.options import (
-    CLOSED_LOOP_FD_STEP,
-    CLOSED_LOOP_MAX_SECONDS,
-    CLOSED_LOOP_MIN_HORIZON,
     LoopOptions,
+    LoopRequest,
     flag,
     loop_options,
 )
@@ -427,34 +424,8 @@ def _loop_settings(base: Any, policy: Any, opts: LoopOptions, su: _LoopSetup, st
     return settings
 
 
-def closed_loop_spectrum(
-    env: Any,
-    policy: Any,
-    *,
-    t_final: float | None = None,
-    t_transient: float = 0.0,
-    k: int | None = None,
-    seed: int | None = 0,
-    reset: bool = True,
-    resolution: float | None = None,
-    sequential: bool = True,
-    max_seconds: float = CLOSED_LOOP_MAX_SECONDS,
-    min_horizon: float = CLOSED_LOOP_MIN_HORIZON,
-    fd_step: Any = CLOSED_LOOP_FD_STEP,
-    fd_scheme: str = "forward",
-    qr_interval: int = 1,
-    q0: Any = None,
-    n_records: int = 200,
-    n_batches: int | None = None,
-    tol: float | None = None,
-    deterministic: bool = True,
-    callback: Callable[[float, FloatArray], None] | None = None,
-    backend: str = "auto",
-    tangent: str = "directional",
-    kink_guard: bool = True,
-    resolve: bool = True,
-    substeps: int | None = None,
-) -> LyapunovResult:
+def closed_loop_spectrum(env: Any, policy: Any, *, options: LoopRequest | None = None,
+                         **keywords: Any) -> LyapunovResult:
     """Lyapunov spectrum [1/s] of the sampled closed loop of ``env`` under ``policy``, with a decided verdict.
 
     By default the run is *sequential*: it goes on until the verdict on the largest exponent is decided at
@@ -464,13 +435,14 @@ def closed_loop_spectrum(
     samples); the result says which (``stop_reason``) and is ``"inconclusive"`` when nothing was decided.
     ``sequential=False`` runs exactly to ``t_final`` and judges once.
 
-    By default the verdict is *resolution-checked* (:mod:`pneutele_gym.stability.loop.resolution`): the loop is rebuilt
-    on the same initial state at an evaluator-chosen RK4 substep count (``substeps``, default
-    :data:`~pneutele_gym.stability.loop.resolution.RESOLVED_SUBSTEPS`, never fewer than the environment needs), not the
-    environment's own, and again at twice that count over the same horizon; the verdict is decisive only when both
-    agree (same verdict, overlapping 95 % intervals for every exponent), else finer counts are tried within
-    ``max_seconds`` and the run ends ``"inconclusive"`` with ``stop_reason = "resolution"``. The counts and their
-    exponents are in ``res.resolutions``. ``resolve=False`` (a study tool) runs once at the environment's own count.
+    By default the verdict is *resolution-checked* (:mod:`pneutele_gym.stability.loop.resolution`): the loop is
+    rebuilt on the same initial state at an evaluator-chosen RK4 substep count (``substeps``, default
+    :data:`~pneutele_gym.stability.loop.resolution.RESOLVED_SUBSTEPS`, never fewer than the environment needs),
+    not the environment's own, and again at twice that count over the same horizon; the verdict is decisive only
+    when both agree (same verdict, overlapping 95 % intervals for every exponent), else finer counts are tried
+    within ``max_seconds`` and the run ends ``"inconclusive"`` with ``stop_reason = "resolution"``. The counts and
+    their exponents are in ``res.resolutions``. ``resolve=False`` (a study tool) runs once at the environment's
+    own count.
 
     Args:
         env: e.g. ``gym.make("PneumaticTeleop-v0", scenario="paper-step", action_mode="direct")``. The run may
@@ -478,40 +450,8 @@ def closed_loop_spectrum(
             steps a private copy of the environment whose episode is long enough (environment backend).
         policy: anything with ``predict(obs, deterministic=True)`` (``SMCPolicy``, a loaded policy, a residual);
             the compiled backend calls it on a batch of observations, shape (B, 15), and needs (B, 1) actions.
-        t_final: longest simulated time of the run [s] (from the reset, or from the present state if
-            ``reset=False``), transient included; ``None``: no limit but ``max_seconds`` (sequential only).
-        t_transient: simulated time skipped at the start [s] (frame evolved, nothing accumulated).
-        k: number of exponents (largest first); default all entries of ``get_state()``.
-        seed: seed of the reset (``reset=True``).
-        reset: reset the environment first; otherwise start from its present state and time.
-        resolution: the verdict's resolution [1/s] (default :data:`CLOSED_LOOP_RESOLUTION`); ``tol`` is its
-            old name.
-        sequential: stop as soon as the verdict is decided (default).
-        max_seconds: wall-clock budget [s] (default 60; ``math.inf`` for none), for all the counts together.
-        min_horizon: a sequential run takes no decision look before this accumulation time [s] (default
-            :data:`CLOSED_LOOP_MIN_HORIZON`; shorter looks were found overconfident on these loops). A ``t_final``
-            below it leaves a single look at the end.
-        fd_step: finite-difference step relative to ``state_scales()``; entry j moves by
-            ``fd_step_j * scale_j`` (one per entry allowed by the Jacobian tangents, a scalar for the directional
-            one). Actions are float32: steps below 1e-5 (``jacobians.MIN_CLOSED_LOOP_STEP``) are refused, their
-            quotients being mostly rounding; ``settings["fd_step"]`` reports the steps used.
-        fd_scheme: ``"forward"`` (the default) or ``"central"`` (environment backend only, 2n + 1 steps).
-        qr_interval: samples between re-orthonormalisations.
-        q0: initial frame (n x k); in units of ``state_scales()`` for the directional tangent.
-        n_records: fixed-horizon runs: about this many records (chunks of the accumulation period).
-        n_batches: ignored (kept for old callers).
-        deterministic: passed to ``policy.predict``.
-        callback: called after every record as ``callback(time, running_exponents)`` (e.g. a progress bar).
-        backend: ``"compiled"`` (the k + 1 copies of a sample stepped together by one compiled call,
-            :mod:`pneutele_gym.stability.loop.sampled_loop`), ``"environment"`` (the reference: ``set_state`` and
-            ``step`` of the environment, n + 1 Python-level steps per sample) or ``"auto"`` (compiled when it
-            can run the environment: an ideal loop with a compiled scenario, forward differences).
-        tangent: compiled backend: ``"directional"`` (k + 1 steps per sample along the frame's columns) or
-            ``"jacobian"`` (the reference's n + 1 coordinate steps; same numbers as the environment backend).
-        kink_guard: compiled backend: re-take a difference whose step straddles one of the model's
-            non-differentiable points (backward, else central; counted in ``settings["kink_samples"]``).
-        resolve: check the verdict at two substep counts (default); False: one run at the env's own count.
-        substeps: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
+        options: a :class:`~pneutele_gym.stability.loop.options.LoopRequest` (its defaults when ``None``).
+        **keywords: shorthand for the fields of ``LoopRequest`` (``t_final``, ``k``, ``resolution``, ...).
 
     Returns:
         A :class:`~pneutele_gym.stability.core.record.LyapunovResult` (exponents, ``ci95``, ``verdict``,
@@ -524,14 +464,11 @@ def closed_loop_spectrum(
         NonFiniteError: the state or the Jacobian became non-finite, or the simulation left the physical
             range (the environment's ``FloatingPointError``), with the time and state.
     """
-    opts = loop_options(
-        t_final=t_final, t_transient=t_transient, k=k, seed=seed, reset=reset, resolution=resolution, tol=tol,
-        sequential=sequential, max_seconds=max_seconds, min_horizon=min_horizon, fd_step=fd_step,
-        fd_scheme=fd_scheme, qr_interval=qr_interval, q0=q0, n_records=n_records, n_batches=n_batches,
-        deterministic=deterministic, callback=callback, backend=backend, tangent=tangent, kink_guard=kink_guard)
+    req = request_of(LoopRequest, options, keywords, "closed_loop_spectrum")
+    opts = loop_options(**field_values(req, ("resolve", "substeps")))
     sample_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # a horizon shorter than a period: refused now
-    if not flag(resolve, "resolve"):
+    if not flag(req.resolve, "resolve"):
         return spectrum_once(env, policy, opts)
     from pneutele_gym.stability.loop.resolution import resolved_spectrum
 
-    return resolved_spectrum(env, policy, opts, substeps, spectrum_once)
+    return resolved_spectrum(env, policy, opts, req.substeps, spectrum_once)

@@ -198,3 +198,109 @@ def twin_options(*, t_final: Any, t_transient: Any, perturbation: Any, renorm_in
                        None if seed is None else int(seed), bool(reset), int(direction_seed),
                        positive_int(n_records, "n_records", minimum=16), bool(deterministic), str(backend),
                        budget_seconds(max_seconds))
+
+
+@dataclass(frozen=True)
+class LoopRequest:
+    """The options of :func:`~.closed_loop.closed_loop_spectrum`, one field per keyword (the defaults are the front
+    door's). Pass one as ``options=``, or give the same names as keywords, which are shorthand for the fields
+    (applied over ``options`` when both are given)."""
+
+    #: longest simulated time of the run [s] (from the reset, or from the present state if ``reset=False``),
+    #: transient included; ``None``: no limit but ``max_seconds`` (sequential only).
+    t_final: float | None = None
+    #: simulated time skipped at the start [s] (frame evolved, nothing accumulated).
+    t_transient: float = 0.0
+    #: number of exponents (largest first); default all entries of ``get_state()``.
+    k: int | None = None
+    #: seed of the reset (``reset=True``).
+    seed: int | None = 0
+    #: reset the environment first; otherwise start from its present state and time.
+    reset: bool = True
+    #: the verdict's resolution [1/s] (default :data:`CLOSED_LOOP_RESOLUTION`); ``tol`` is its old name.
+    resolution: float | None = None
+    #: stop as soon as the verdict is decided (default).
+    sequential: bool = True
+    #: wall-clock budget [s] (default 60; ``math.inf`` for none), for all the counts together.
+    max_seconds: float = CLOSED_LOOP_MAX_SECONDS
+    #: a sequential run takes no decision look before this accumulation time [s] (default
+    #: :data:`CLOSED_LOOP_MIN_HORIZON`; shorter looks were found overconfident on these loops). A ``t_final``
+    #: below it leaves a single look at the end.
+    min_horizon: float = CLOSED_LOOP_MIN_HORIZON
+    #: finite-difference step relative to ``state_scales()``; entry j moves by ``fd_step_j * scale_j`` (one per
+    #: entry allowed by the Jacobian tangents, a scalar for the directional one). Actions are float32: steps below
+    #: 1e-5 (``jacobians.MIN_CLOSED_LOOP_STEP``) are refused, their quotients being mostly rounding;
+    #: ``settings["fd_step"]`` reports the steps used.
+    fd_step: Any = CLOSED_LOOP_FD_STEP
+    #: ``"forward"`` (the default) or ``"central"`` (environment backend only, 2n + 1 steps).
+    fd_scheme: str = "forward"
+    #: samples between re-orthonormalisations.
+    qr_interval: int = 1
+    #: initial frame (n x k); in units of ``state_scales()`` for the directional tangent.
+    q0: Any = None
+    #: fixed-horizon runs: about this many records (chunks of the accumulation period).
+    n_records: int = 200
+    #: ignored (kept for old callers).
+    n_batches: int | None = None
+    #: old name of ``resolution``.
+    tol: float | None = None
+    #: passed to ``policy.predict``.
+    deterministic: bool = True
+    #: called after every record as ``callback(time, running_exponents)`` (e.g. a progress bar).
+    callback: Callable[[float, FloatArray], None] | None = None
+    #: ``"compiled"`` (the k + 1 copies of a sample stepped together by one compiled call,
+    #: :mod:`pneutele_gym.stability.loop.sampled_loop`), ``"environment"`` (the reference: ``set_state`` and
+    #: ``step`` of the environment, n + 1 Python-level steps per sample) or ``"auto"`` (compiled when it can run
+    #: the environment: an ideal loop with a compiled scenario, forward differences).
+    backend: str = "auto"
+    #: compiled backend: ``"directional"`` (k + 1 steps per sample along the frame's columns) or ``"jacobian"``
+    #: (the reference's n + 1 coordinate steps; same numbers as the environment backend).
+    tangent: str = "directional"
+    #: compiled backend: re-take a difference whose step straddles one of the model's non-differentiable points
+    #: (backward, else central; counted in ``settings["kink_samples"]``).
+    kink_guard: bool = True
+    #: check the verdict at two substep counts (default); False: one run at the env's own count.
+    resolve: bool = True
+    #: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
+    substeps: int | None = None
+
+    def replace(self, **changes: Any) -> LoopRequest:
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class TwinRequest:
+    """The options of :func:`~.twin.twin_divergence`, one field per keyword (the defaults are the front door's).
+    Pass one as ``options=``, or give the same names as keywords (shorthand, applied over ``options``)."""
+
+    #: simulated time [s], transient included.
+    t_final: float = 100.0
+    #: simulated time skipped first [s] (the twin evolves, nothing is accumulated).
+    t_transient: float = 10.0
+    #: initial and renormalised separation, relative to ``state_scales()`` (scaled norm).
+    perturbation: float = TWIN_PERTURBATION
+    #: samples between renormalisations.
+    renorm_interval: int = TWIN_RENORM
+    #: seed of the reset.
+    seed: int | None = 0
+    #: reset first (else start from the present state and time).
+    reset: bool = True
+    #: seed of the random initial direction of the twin.
+    direction_seed: int = 0
+    #: records of the accumulation period (for the running estimate and the standard error).
+    n_records: int = 256
+    #: passed to ``predict``.
+    deterministic: bool = True
+    #: ``"auto"``, ``"compiled"`` (both trajectories stepped by one compiled call per sample) or
+    #: ``"environment"`` (``set_state`` / ``step`` of the environment).
+    backend: str = "auto"
+    #: wall-clock budget [s] of all the counts together, counted after compilation; a run that reaches it stops
+    #: early with ``stop_reason = "max_seconds"``.
+    max_seconds: float = TWIN_MAX_SECONDS
+    #: check the estimate at two substep counts (default); False: one run at the env's own count.
+    resolve: bool = True
+    #: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
+    substeps: int | None = None
+
+    def replace(self, **changes: Any) -> TwinRequest:
+        return dataclasses.replace(self, **changes)

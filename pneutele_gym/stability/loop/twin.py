@@ -30,11 +30,10 @@ from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 from pneutele_gym.stability.core.engine import RunPlan
 from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
+from pneutele_gym.stability.core.options import field_values, request_of
 from pneutele_gym.stability.loop.options import (
-    TWIN_MAX_SECONDS,
-    TWIN_PERTURBATION,
-    TWIN_RENORM,
     TwinOptions,
+    TwinRequest,
     flag,
     twin_options,
 )
@@ -192,49 +191,22 @@ def twin_once(env: Any, policy: Any, opts: TwinOptions) -> TwinResult:
                       wall_time=_time.perf_counter() - start, stop_reason=stop)
 
 
-def twin_divergence(
-    env: Any, policy: Any,
-    *, t_final: float = 100.0,
-    t_transient: float = 10.0,
-    perturbation: float = TWIN_PERTURBATION,
-    renorm_interval: int = TWIN_RENORM,
-    seed: int | None = 0,
-    reset: bool = True,
-    direction_seed: int = 0,
-    n_records: int = 256,
-    deterministic: bool = True,
-    backend: str = "auto",
-    max_seconds: float = TWIN_MAX_SECONDS,
-    resolve: bool = True,
-    substeps: int | None = None,
-) -> TwinResult:
+def twin_divergence(env: Any, policy: Any, *, options: TwinRequest | None = None, **keywords: Any) -> TwinResult:
     """lambda_1 [1/s] of the sampled loop of ``env`` under ``policy`` from a renormalised twin trajectory.
 
     Like :func:`~pneutele_gym.stability.loop.closed_loop.closed_loop_spectrum`, by default the estimate is
-    resolution-checked (:mod:`pneutele_gym.stability.loop.resolution`): the loop is rebuilt at the evaluator's substep
-    count and at twice it over the same horizon, and the estimate stands when the two 95 % intervals overlap; else
-    finer counts are tried within ``max_seconds`` and ``stop_reason`` is ``"resolution"``. The counts run are in
-    ``resolutions``.
+    resolution-checked (:mod:`pneutele_gym.stability.loop.resolution`): the loop is rebuilt at the evaluator's
+    substep count and at twice it over the same horizon, and the estimate stands when the two 95 % intervals
+    overlap; else finer counts are tried within ``max_seconds`` and ``stop_reason`` is ``"resolution"``. The
+    counts run are in ``resolutions``.
 
     Args:
-        env: the environment (as for :func:`~pneutele_gym.stability.loop.closed_loop.closed_loop_spectrum`; the run
-            may be longer than its episode).
+        env: the environment (as for :func:`~pneutele_gym.stability.loop.closed_loop.closed_loop_spectrum`; the
+            run may be longer than its episode).
         policy: anything with ``predict(obs, deterministic=True)``; called on one observation at a time, as in a
             rollout (both trajectories are then the policy's own).
-        t_final: simulated time [s], transient included.
-        t_transient: simulated time skipped first [s] (the twin evolves, nothing is accumulated).
-        perturbation: initial and renormalised separation, relative to ``state_scales()`` (scaled norm).
-        renorm_interval: samples between renormalisations.
-        seed: seed of the reset; reset: reset first (else start from the present state and time).
-        direction_seed: seed of the random initial direction of the twin.
-        n_records: records of the accumulation period (for the running estimate and the standard error).
-        deterministic: passed to ``predict``.
-        backend: ``"auto"``, ``"compiled"`` (both trajectories stepped by one compiled call per sample) or
-            ``"environment"`` (``set_state`` / ``step`` of the environment).
-        max_seconds: wall-clock budget [s] of all the counts together, counted after compilation; a run that
-            reaches it stops early with ``stop_reason = "max_seconds"``.
-        resolve: check the estimate at two substep counts (default); False: one run at the env's own count.
-        substeps: the first count of the resolution check (default ``RESOLVED_SUBSTEPS``).
+        options: a :class:`~pneutele_gym.stability.loop.options.TwinRequest` (its defaults when ``None``).
+        **keywords: shorthand for the fields of ``TwinRequest`` (``t_final``, ``perturbation``, ...).
 
     Raises:
         ValueError: bad arguments (named), checked before the run.
@@ -242,12 +214,11 @@ def twin_divergence(
     """
     from pneutele_gym.stability.loop.closed_loop import EnvMap
 
-    opts = twin_options(t_final=t_final, t_transient=t_transient, perturbation=perturbation,
-                        renorm_interval=renorm_interval, seed=seed, reset=reset, direction_seed=direction_seed,
-                        n_records=n_records, deterministic=deterministic, backend=backend, max_seconds=max_seconds)
+    req = request_of(TwinRequest, options, keywords, "twin_divergence")
+    opts = twin_options(**field_values(req, ("resolve", "substeps")))
     _twin_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # too short a horizon: refused now
-    if not flag(resolve, "resolve"):
+    if not flag(req.resolve, "resolve"):
         return twin_once(env, policy, opts)
     from pneutele_gym.stability.loop.resolution import resolved_twin
 
-    return resolved_twin(env, policy, opts, substeps, twin_once)
+    return resolved_twin(env, policy, opts, req.substeps, twin_once)
