@@ -8,24 +8,30 @@ initial tangent frame. A bad value raises ValueError naming the argument.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability._common import (
+from pneutele_gym.stability.core.checks import (
     as_scale,
     as_state,
     budget_seconds,
-    initial_frame,
     n_exponents,
     positive_int,
     resolve_resolution,
 )
-from pneutele_gym.stability.jacobians import MIN_REL_STEP, REL_STEP_CENTRAL, REL_STEP_FORWARD, check_fd_steps
+from pneutele_gym.stability.core.frames import initial_frame
+from pneutele_gym.stability.core.jacobians import MIN_REL_STEP, REL_STEP_CENTRAL, REL_STEP_FORWARD, check_fd_steps
 
 FloatArray = npt.NDArray[np.float64]
+
+#: Hard ceiling on integration steps / map iterations in one call (every loop is bounded).
+MAX_STEPS_DEFAULT = 2_000_000_000
+#: Default wall-clock budget of one sequential run [s].
+DEFAULT_MAX_SECONDS = 60.0
 
 
 @dataclass(frozen=True)
@@ -103,3 +109,23 @@ def spectrum_options(
     sc = as_scale(scale, x)
     q = initial_frame(n, kk, q0)
     return SpectrumOptions(x, kk, records, chunk, ceiling, res_val, wall, rel, sc, q)
+
+
+def request_of(record: type[Any], options: Any, keywords: dict[str, Any], front_door: str) -> Any:
+    """The request of one front-door call: ``options`` (default: ``record()``, the documented defaults) with the
+    shorthand ``keywords`` applied over it. A keyword that is no field of ``record`` raises TypeError, as an
+    unknown argument would."""
+    names = {f.name for f in dataclasses.fields(record)}
+    unknown = sorted(set(keywords) - names)
+    if unknown:
+        raise TypeError(f"{front_door}() got an unexpected keyword argument {unknown[0]!r}")
+    if options is None:
+        return record(**keywords)
+    if not isinstance(options, record):
+        raise TypeError(f"{front_door}(): options must be a {record.__name__}, got {type(options).__name__}")
+    return dataclasses.replace(options, **keywords)
+
+
+def field_values(request: Any, leave_out: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A request's fields by name (not copied), for a validator that takes them as keywords."""
+    return {f.name: getattr(request, f.name) for f in dataclasses.fields(request) if f.name not in leave_out}
