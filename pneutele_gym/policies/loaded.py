@@ -1,292 +1,41 @@
-"""Trained policies from files, without running any code stored in them.
+"""Policies loaded from a run folder: :func:`load_policy` (safe files) and its ``trusted=True`` path (SB3's pickles).
 
-:func:`load_policy` reads a training run folder (or one of its weight files) and returns a policy with the
-``predict(obs, deterministic=True)`` interface of :class:`pneutele_gym.control.SMCPolicy`: raw observations of
-``PneumaticTeleop-v0`` in, the frozen training normalization applied, the deterministic action out, with the
-shapes and values stable-baselines3's own ``model.predict`` gives after ``VecNormalize.normalize_obs``.
-
-A run folder in the safe format holds::
-
-    config.yml           algorithm, env_kwargs (action mode, residual scale), hyperparameters (network
-                         architecture, activation, normalize), and a ``policy_files`` entry naming the two below
-    policy.pt            the policy network's weights: a torch state dict, read with ``torch.load(weights_only=True)``
-    normalization.json   the observation statistics (mean, variance, epsilon, clip) as plain numbers, if the run
-                         normalized its observations (an ``.npz`` of the same arrays is read too, without pickle)
-
-Nothing in these files is executed: YAML is read with ``yaml.safe_load``, the weights with torch's weights-only
-unpickler (tensors and plain containers only), the statistics with ``json`` or ``numpy.load(allow_pickle=False)``.
-The network is rebuilt from ``config.yml`` (PPO's Gaussian MLP policy, SAC's and TD3's MLP actors) and its weights
-are loaded into it.
-
-stable-baselines3's own files are different: ``vecnormalize.pkl`` is a pickle and the ``data`` entry of a
-``model.zip`` holds cloudpickled objects, and unpickling either runs whatever code a crafted file asks for. They are
-read only with ``trusted=True`` (see :func:`load_policy`), and :func:`convert_sb3_run` turns a trusted SB3 run into
-the safe format. Without ``trusted=True``, a ``model.zip`` is only ever opened as a zip archive to read its
-``policy.pth`` weights entry with the weights-only unpickler; its ``data`` entry is never read.
-
-Pure numpy and torch: this module imports stable-baselines3 only on the ``trusted=True`` path.
+:func:`load_policy` reads a run folder (or one of its weight files) and returns a :class:`LoadedPolicy`: raw
+observations of ``PneumaticTeleop-v0`` in, the frozen training normalization applied, the deterministic action out,
+with the shapes and values stable-baselines3's own ``model.predict`` gives after ``VecNormalize.normalize_obs``. The
+network is rebuilt from ``config.yml`` (:func:`pneutele_gym.policies.actors.build_actor`) and its weights are loaded
+into it. stable-baselines3 is imported only on the ``trusted=True`` path.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import math
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import yaml
 from torch import nn
 
-CONFIG_FILE = "config.yml"
-WEIGHTS_FILE = "policy.pt"
-NORMALIZATION_FILE = "normalization.json"
-SB3_MODEL_FILE = "model.zip"
-SB3_VECNORM_FILE = "vecnormalize.pkl"
-FORMAT = "pneutele-policy-1"
-ALGOS = ("ppo", "sac", "td3")
-#: ``policy_kwargs`` entries that do not change the deterministic actor network (or only its training).
-_HARMLESS_POLICY_KWARGS = {"net_arch", "activation_fn", "log_std_init", "ortho_init", "optimizer_kwargs",
-                           "optimizer_class", "n_critics", "share_features_extractor", "normalize_images"}
-_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256], "td3": [400, 300]}
-_DEFAULT_ACTIVATION = {"ppo": "tanh", "sac": "relu", "td3": "relu"}
-_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu")
+from pneutele_gym.policies.actors import build_actor, load_weights_into
+from pneutele_gym.policies.files import (
+    ALGOS,
+    CONFIG_FILE,
+    NORMALIZATION_FILE,
+    SB3_MODEL_FILE,
+    SB3_VECNORM_FILE,
+    WEIGHTS_FILE,
+    ObsNormalization,
+    PolicyFileError,
+    read_config,
+    read_normalization,
+    read_weights,
+    save_policy,
+)
+
 #: The environment's default ``residual_scale`` (``PneumaticTeleopEnv``), for runs whose env_kwargs omit it.
 DEFAULT_RESIDUAL_SCALE = 0.2
 
-
-class PolicyFileError(ValueError):
-    """A policy file (or run folder) that cannot be loaded; the message names the file and what is wrong."""
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# Files
-# ----------------------------------------------------------------------------------------------------------------
-
-def read_config(path: str | Path) -> dict[str, Any]:
-    """A run's ``config.yml`` as a mapping (safe YAML); :class:`PolicyFileError` naming the file otherwise."""
-    path = Path(path)
-    try:
-        with path.open() as fh:
-            data = yaml.safe_load(fh)
-    except FileNotFoundError:
-        raise PolicyFileError(f"{path}: no such file (a run folder holds its config.yml)") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise PolicyFileError(f"{path}: not readable YAML ({exc})") from exc
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise PolicyFileError(f"{path}: must hold a mapping (algo: ..., env_kwargs: ...), "
-                              f"but holds a {type(data).__name__}")
-    return data
-
-
-def _torch_load_weights(source: Any, label: str) -> dict[str, Any]:
-    try:
-        state = torch.load(source, map_location="cpu", weights_only=True)
-    except Exception as exc:  # a truncated, corrupt or hostile file: torch raises many kinds
-        raise PolicyFileError(f"{label}: not a readable torch weights file ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(state, Mapping) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
-                                                 for k, v in state.items()):
-        raise PolicyFileError(f"{label}: must hold a state dict (parameter name -> tensor), "
-                              f"got {type(state).__name__}")
-    return dict(state)
-
-
-def read_weights(path: str | Path) -> dict[str, Any]:
-    """The state dict of a ``policy.pt`` (weights-only unpickler), or of the ``policy.pth`` entry of an SB3
-    ``model.zip`` (opened as a zip archive; its pickled ``data`` entry is never read)."""
-    path = Path(path)
-    if not path.is_file():
-        raise PolicyFileError(f"{path}: no such weights file")
-    if path.suffix == ".zip":
-        try:
-            with zipfile.ZipFile(path) as zf:
-                raw = zf.read("policy.pth")
-        except KeyError:
-            raise PolicyFileError(f"{path}: not a readable stable-baselines3 archive (no policy.pth entry: "
-                                  "truncated, or not an SB3 model)") from None
-        except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
-            raise PolicyFileError(f"{path}: not a readable stable-baselines3 archive ({exc})") from exc
-        return _torch_load_weights(io.BytesIO(raw), f"{path} (entry policy.pth)")
-    return _torch_load_weights(path, str(path))
-
-
-class ObsNormalization:
-    """Frozen observation statistics: ``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)``.
-
-    The arithmetic is ``VecNormalize.normalize_obs``'s: float64 statistics, the result cast to float32.
-    """
-
-    def __init__(self, mean: Any, var: Any, epsilon: float = 1e-8, clip_obs: float = 10.0, *,
-                 source: str = "normalization") -> None:
-        self.mean = np.asarray(mean, dtype=np.float64)
-        self.var = np.asarray(var, dtype=np.float64)
-        self.epsilon = float(epsilon)
-        self.clip_obs = float(clip_obs)
-        if self.mean.ndim != 1 or self.mean.shape != self.var.shape or self.mean.size == 0:
-            raise PolicyFileError(f"{source}: obs_mean and obs_var must be vectors of one length, "
-                                  f"got shapes {self.mean.shape} and {self.var.shape}")
-        if not (np.all(np.isfinite(self.mean)) and np.all(np.isfinite(self.var)) and np.all(self.var >= 0)):
-            raise PolicyFileError(f"{source}: obs_mean must be finite and obs_var finite and >= 0")
-        if not (math.isfinite(self.epsilon) and self.epsilon > 0 and math.isfinite(self.clip_obs)
-                and self.clip_obs > 0):
-            raise PolicyFileError(f"{source}: epsilon and clip_obs must be finite and > 0, "
-                                  f"got {self.epsilon!r} and {self.clip_obs!r}")
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        out = np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip_obs, self.clip_obs)
-        return out.astype(np.float32)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"format": FORMAT, "norm_obs": True, "obs_mean": self.mean.tolist(), "obs_var": self.var.tolist(),
-                "epsilon": self.epsilon, "clip_obs": self.clip_obs}
-
-
-def read_normalization(path: str | Path) -> ObsNormalization:
-    """Observation statistics from JSON (``obs_mean``, ``obs_var``, ``epsilon``, ``clip_obs``) or an ``.npz``
-    of the same names (read with ``allow_pickle=False``)."""
-    path = Path(path)
-    if not path.is_file():
-        raise PolicyFileError(f"{path}: no such normalization file")
-    try:
-        if path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as npz:
-                data: dict[str, Any] = {k: npz[k] for k in npz.files}
-        else:
-            data = json.loads(path.read_text())
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise PolicyFileError(f"{path}: not a readable normalization file ({exc})") from exc
-    if not isinstance(data, dict):
-        raise PolicyFileError(f"{path}: must hold a mapping with obs_mean and obs_var, got {type(data).__name__}")
-    missing = [k for k in ("obs_mean", "obs_var") if k not in data]
-    if missing:
-        raise PolicyFileError(f"{path}: missing {missing}")
-    try:
-        return ObsNormalization(data["obs_mean"], data["obs_var"], float(data.get("epsilon", 1e-8)),
-                                float(data.get("clip_obs", 10.0)), source=str(path))
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, PolicyFileError):
-            raise
-        raise PolicyFileError(f"{path}: statistics are not numbers ({exc})") from exc
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# Networks (the deterministic actors of SB3's MLP policies, with SB3's parameter names)
-# ----------------------------------------------------------------------------------------------------------------
-
-def _activation(name: Any, label: str) -> type[nn.Module]:
-    table: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU,
-                                         "leaky_relu": nn.LeakyReLU, "gelu": nn.GELU}
-    if not isinstance(name, str) or name.lower() not in table:
-        raise PolicyFileError(f"{label}: policy_kwargs.activation_fn must be one of {list(_ACTIVATIONS)}, "
-                              f"got {name!r}")
-    return table[name.lower()]
-
-
-def _mlp(sizes: list[int], activation: type[nn.Module], out: int | None = None, squash: bool = False) -> nn.Sequential:
-    """SB3's ``create_mlp``: Linear + activation per hidden layer, then an optional output layer (and tanh)."""
-    layers: list[nn.Module] = []
-    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-        layers += [nn.Linear(a, b), activation()]
-    if out is not None:
-        layers.append(nn.Linear(sizes[-1], out))
-        if squash:
-            layers.append(nn.Tanh())
-    return nn.Sequential(*layers)
-
-
-class _PPOActor(nn.Module):
-    """PPO's ``MlpPolicy`` mean action: ``action_net(mlp_extractor.policy_net(obs))`` (SB3's keys)."""
-
-    def __init__(self, sizes: list[int], activation: type[nn.Module], act_dim: int) -> None:
-        super().__init__()
-        self.mlp_extractor = nn.ModuleDict({"policy_net": _mlp(sizes, activation)})
-        self.action_net = nn.Linear(sizes[-1], act_dim)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.action_net(self.mlp_extractor["policy_net"](obs))
-
-
-class _SACActor(nn.Module):
-    """SAC's deterministic action: ``tanh(actor.mu(actor.latent_pi(obs)))`` (SB3's keys)."""
-
-    def __init__(self, sizes: list[int], activation: type[nn.Module], act_dim: int) -> None:
-        super().__init__()
-        self.actor = nn.ModuleDict({"latent_pi": _mlp(sizes, activation), "mu": nn.Linear(sizes[-1], act_dim)})
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.actor["mu"](self.actor["latent_pi"](obs)))
-
-
-class _TD3Actor(nn.Module):
-    """TD3's action: ``actor.mu(obs)``, an MLP ending in tanh (SB3's keys)."""
-
-    def __init__(self, sizes: list[int], activation: type[nn.Module], act_dim: int) -> None:
-        super().__init__()
-        self.actor = nn.ModuleDict({"mu": _mlp(sizes, activation, act_dim, squash=True)})
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.actor["mu"](obs)
-
-
-_ACTORS: dict[str, type[nn.Module]] = {"ppo": _PPOActor, "sac": _SACActor, "td3": _TD3Actor}
-
-
-def _actor_arch(algo: str, policy_kwargs: Mapping[str, Any], label: str) -> list[int]:
-    arch = policy_kwargs.get("net_arch", _DEFAULT_NET_ARCH[algo])
-    if isinstance(arch, Mapping):
-        if "pi" not in arch:
-            raise PolicyFileError(f"{label}: policy_kwargs.net_arch mapping needs a 'pi' entry, got {dict(arch)}")
-        arch = arch["pi"]
-    if not isinstance(arch, list | tuple) or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0
-                                                      for n in arch):
-        raise PolicyFileError(f"{label}: policy_kwargs.net_arch must be a list of positive layer sizes, "
-                              f"got {arch!r}")
-    return [int(n) for n in arch]
-
-
-def build_actor(algo: str, policy_kwargs: Mapping[str, Any], obs_dim: int, act_dim: int,
-                label: str = "policy_kwargs") -> nn.Module:
-    """The deterministic actor of ``algo``'s SB3 ``MlpPolicy`` as a torch module whose ``state_dict`` keys are
-    the SB3 policy's (``mlp_extractor.policy_net.*`` and ``action_net.*`` for PPO, ``actor.latent_pi.*`` and
-    ``actor.mu.*`` for SAC, ``actor.mu.*`` for TD3); calling it gives the pre-clip (PPO) or squashed (SAC, TD3)
-    action."""
-    if algo not in _ACTORS:
-        raise PolicyFileError(f"{label}: algo {algo!r} is not supported by the safe loader (supported: {ALGOS})")
-    unknown = sorted(set(policy_kwargs) - _HARMLESS_POLICY_KWARGS)
-    if unknown:
-        raise PolicyFileError(f"{label}: policy_kwargs {unknown} are not supported by the safe loader "
-                              f"(supported: {sorted(_HARMLESS_POLICY_KWARGS)})")
-    arch = _actor_arch(algo, policy_kwargs, label)
-    act = _activation(policy_kwargs.get("activation_fn", _DEFAULT_ACTIVATION[algo]), label)
-    return _ACTORS[algo]([obs_dim, *arch], act, act_dim)
-
-
-def _load_into(module: nn.Module, state: dict[str, Any], label: str) -> None:
-    """Copy the entries of ``state`` that ``module`` needs (all of them, with matching shapes) into it."""
-    wanted = module.state_dict()
-    missing = [k for k in wanted if k not in state]
-    if missing:
-        raise PolicyFileError(f"{label}: the weights lack {missing[:4]}{' ...' if len(missing) > 4 else ''} "
-                              "(a different algorithm or architecture than config.yml says?)")
-    bad = [f"{k}: {tuple(state[k].shape)} (config.yml: {tuple(v.shape)})" for k, v in wanted.items()
-           if tuple(state[k].shape) != tuple(v.shape)]
-    if bad:
-        raise PolicyFileError(f"{label}: weight shapes differ from the network config.yml describes: {bad[:3]}")
-    if not all(bool(torch.isfinite(state[k]).all()) for k in wanted):
-        raise PolicyFileError(f"{label}: the weights hold NaN or infinite values")
-    module.load_state_dict({k: state[k].to(v.dtype) for k, v in wanted.items()}, strict=True)
-    module.eval()
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# The policy
-# ----------------------------------------------------------------------------------------------------------------
 
 class LoadedPolicy:
     """A trained policy read from the safe files (see the module docstring).
@@ -357,6 +106,9 @@ class LoadedPolicy:
         obs, _ = self._check(observation)
         return obs if self.normalization is None else self.normalization(obs)
 
+    def reset(self) -> None:
+        """Nothing to forget: the network is a function of the observation alone."""
+
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """The deterministic action for a raw observation ``(obs_dim,)`` or a batch ``(B, obs_dim)``."""
@@ -404,6 +156,7 @@ class TrustedSB3Policy(LoadedPolicy):
         if self.vecnormalize is not None:
             obs = np.asarray(self.vecnormalize.normalize_obs(obs), dtype=np.float32)
         return self.model.predict(obs, state, episode_start, deterministic)
+
 
 
 def _run_folder(path: Path) -> tuple[Path, Path | None]:
@@ -522,7 +275,7 @@ def load_policy(path: str | Path, *, trusted: bool = False, algo: str | None = N
         raise PolicyFileError(f"{weights_path}: weights take {obs_dim} inputs, {label} says "
                               f"observation_dim {files['observation_dim']!r}")
     actor = build_actor(run_algo, policy_kwargs, obs_dim, int(low.size), label)
-    _load_into(actor, state, str(weights_path))
+    load_weights_into(actor, state, str(weights_path))
 
     normalization = None
     norm_name = files.get("normalization", NORMALIZATION_FILE)
@@ -593,46 +346,6 @@ def _vecnormalize_beside(model_path: Path) -> Path | None:
             return candidate
     return plain if plain.exists() else None
 
-
-# ----------------------------------------------------------------------------------------------------------------
-# Saving
-# ----------------------------------------------------------------------------------------------------------------
-
-def save_policy(run_dir: str | Path, model: Any, vecnormalize: Any = None) -> dict[str, Any]:
-    """Write the safe files of an SB3 ``model`` (and its ``VecNormalize``, if any) into ``run_dir``.
-
-    ``policy.pt`` gets ``model.policy.state_dict()``, ``normalization.json`` the observation statistics, and the
-    run's ``config.yml`` (created if absent) a ``policy_files`` entry naming them with the action bounds. Returns
-    that entry. The model and its statistics are only read, never pickled.
-    """
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}
-    torch.save(state, run_dir / WEIGHTS_FILE)
-    space = model.action_space
-    entry: dict[str, Any] = {
-        "format": FORMAT,
-        "weights": WEIGHTS_FILE,
-        "normalization": None,
-        "observation_dim": int(np.prod(model.observation_space.shape)),
-        "action_low": [float(v) for v in np.asarray(space.low).ravel()],
-        "action_high": [float(v) for v in np.asarray(space.high).ravel()],
-    }
-    norm_file = run_dir / NORMALIZATION_FILE
-    if vecnormalize is not None and getattr(vecnormalize, "norm_obs", False):
-        rms = vecnormalize.obs_rms
-        stats = ObsNormalization(rms.mean, rms.var, vecnormalize.epsilon, vecnormalize.clip_obs).to_dict()
-        stats["count"] = float(rms.count)
-        norm_file.write_text(json.dumps(stats, indent=1) + "\n")
-        entry["normalization"] = NORMALIZATION_FILE
-    elif norm_file.exists():
-        norm_file.unlink()  # stale statistics of an earlier run must not be picked up
-    config_path = run_dir / CONFIG_FILE
-    config = read_config(config_path) if config_path.exists() else {}
-    config["policy_files"] = entry
-    with config_path.open("w") as fh:
-        yaml.safe_dump(config, fh, sort_keys=False)
-    return entry
 
 
 def convert_sb3_run(path: str | Path, *, trusted: bool) -> Path:
