@@ -15,9 +15,13 @@ Modules:
 * :mod:`agents.residual`: zero initialization of a policy's last layer, so that residual training starts at SMC.
 * :mod:`agents.envs`: the training vector environment (Monitor, step timing, VecNormalize).
 * :mod:`agents.policy`: loading a saved run (:func:`pneutele_gym.policies.load_policy`) and SB3 models in memory.
-* :mod:`agents.metrics`: episode rollouts and the benchmark metrics.
 * :mod:`agents.callbacks`: stability while learning (lambda_1 of the policy's closed loop every N steps).
 * :mod:`agents.train`, :mod:`agents.evaluate`: the two commands.
+* :mod:`agents.ray_runner`: seed trainings as Ray tasks.
+
+Episodes, metrics, evaluation seeds, the SMC bases and run folders are the library's (``pneutele_gym.envs.rollout``,
+``pneutele_gym.envs.metrics``, ``pneutele_gym.control``, ``pneutele_gym.policies``): ``agents`` imports the
+library, never ``baselines`` (tests/test_house.py).
 """
 
 #: Marks this package as the repository's own (a different installed ``agents`` has no such attribute).

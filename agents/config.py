@@ -29,8 +29,8 @@ everything else    keyword arguments of the algorithm's constructor; ``lin_<x>``
 Two keys are ours: ``zero_init`` (default false) zeroes the last layer of the policy's action head after
 construction (:func:`agents.residual.zero_init_policy`), so that a residual policy starts exactly at its base
 controller; ``base`` (default ``paper-smc``) names that base, the SMC the residual adds to: ``paper-smc`` (the
-paper's gains), ``tuned-smc`` or ``bl-smc`` (the tuned gains of ``baselines/smc_gains.yml`` and
-``baselines/bl_smc_gains.yml``, see :mod:`baselines.smc`); it becomes ``env_kwargs["gains"]`` (so it must not be
+paper's gains), ``tuned-smc`` or ``bl-smc`` (the tuned gains of ``pneutele_gym/control/tuned/smc_gains.yml``
+and ``bl_smc_gains.yml``, see :mod:`pneutele_gym.control.bases`); it becomes ``env_kwargs["gains"]`` (so it must not be
 given together with ``env_kwargs: {gains: ...}``).
 
 ``--hyperparams`` overrides merge into the entry: a mapping given for a key whose entry is a mapping (``env_kwargs``,
@@ -287,7 +287,7 @@ def resolve(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mo
     if base != DEFAULT_BASE:
         if "gains" in env_kwargs:
             raise ValueError(f"entry {key!r}: give either base ({base!r}) or env_kwargs gains, not both")
-        from baselines.smc import base_gains  # the tuned gains ship with the baselines
+        from pneutele_gym.control.bases import base_gains  # the tuned gains ship with the control laws
 
         env_kwargs["gains"] = base_gains(base).to_dict()
     normalize = entry.get("normalize", False)

@@ -13,7 +13,7 @@ docs/learning.md measures the environment's share of training time.
 
 Seeds: sub-environment ``i`` of training seed ``s`` is reset first with seed ``TRAIN_SEED_STRIDE * s + i`` and
 then continues its own random stream, so no two training seeds share episodes and none share the benchmark's
-evaluation seeds (``baselines.suite.EVAL_SEED_BASE`` and up) or the validation episodes of
+evaluation seeds (``pneutele_gym.envs.metrics.EVAL_SEED_BASE`` and up) or the validation episodes of
 :data:`VALIDATION_SEED_BASE`.
 """
 

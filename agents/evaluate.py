@@ -9,7 +9,8 @@ the action mode and residual scale it was trained with. ``--trusted`` loads stab
 (a checkpoint ``checkpoints/<algo>_<n>_steps.zip`` with its VecNormalize ``.pkl``), which runs any code a crafted
 file holds: only for files you made yourself. Episodes are reset with
 seeds ``--seed``, ``--seed + 1``, ...; the default seed base is the benchmark's evaluation base, disjoint from
-every training seed. ``--smc`` adds the SMC reference on the same episodes for comparison.
+every training seed (:data:`pneutele_gym.envs.metrics.EVAL_SEED_BASE`). The metrics are
+:mod:`pneutele_gym.envs.metrics`'. ``--smc`` adds the SMC reference on the same episodes for comparison.
 """
 
 from __future__ import annotations
@@ -17,30 +18,12 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-from agents.config import ENV_ID
-from agents.metrics import METRICS, Policy, episode_metrics, rollout
 from pneutele_gym.control import SMCPolicy
+from pneutele_gym.envs.metrics import EVAL_SEED_BASE, METRICS, evaluate
 from pneutele_gym.policies import PolicyFileError, load_policy
-
-EVAL_SEED_BASE = 900_000  #: first evaluation seed (training seeds are below 1000 * n_seeds)
-
-
-def evaluate(
-    policy: Policy,
-    env_kwargs: dict[str, Any],
-    seeds: list[int],
-) -> list[dict[str, float]]:
-    """Metrics of one deterministic episode of ``policy`` per seed on ``gym.make(ENV_ID, **env_kwargs)``."""
-    env = gym.make(ENV_ID, **env_kwargs)
-    try:
-        return [episode_metrics(rollout(policy, env, seed=s)) for s in seeds]
-    finally:
-        env.close()
 
 
 def format_rows(name: str, rows: list[dict[str, float]], seeds: list[int]) -> str:

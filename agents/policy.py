@@ -1,4 +1,4 @@
-"""Trained policies for the commands of ``agents`` (and ``baselines``): loading a run, and SB3 models in memory.
+"""Trained policies for the commands of ``agents``: loading a run, and SB3 models in memory.
 
 A run directory (or a shipped one under ``agents/trained/``) holds::
 
@@ -42,7 +42,7 @@ ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": T
 MODEL_FILE = SB3_MODEL_FILE
 VECNORM_FILE = SB3_VECNORM_FILE
 __all__ = ["ALGO_CLASSES", "CONFIG_FILE", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORM_FILE", "WEIGHTS_FILE",
-           "LearnedPolicy", "LoadedPolicy", "is_run", "load_vecnormalize", "read_run_config"]
+           "LearnedPolicy", "LoadedPolicy", "load_vecnormalize", "read_run_config"]
 
 
 def load_vecnormalize(path: str | Path, trusted: bool = False) -> VecNormalize:
@@ -71,11 +71,6 @@ def read_run_config(directory: str | Path) -> dict[str, Any]:
     if not path.exists():
         return {}
     return read_config(path)
-
-
-def is_run(folder: Path) -> bool:
-    """Whether ``folder`` is a run folder (it holds a ``config.yml`` and a policy's weights)."""
-    return (folder / CONFIG_FILE).is_file() and ((folder / WEIGHTS_FILE).is_file() or (folder / MODEL_FILE).is_file())
 
 
 class LearnedPolicy(TrustedSB3Policy):

@@ -97,7 +97,6 @@ from agents.envs import (
     make_raw_env,
     make_train_env,
 )
-from agents.metrics import batch_metrics
 from agents.policy import (
     ALGO_CLASSES,
     CONFIG_FILE,
@@ -108,6 +107,7 @@ from agents.policy import (
     read_run_config,
 )
 from agents.residual import zero_init_policy
+from pneutele_gym.envs.metrics import batch_metrics
 from pneutele_gym.policies import save_policy
 from pneutele_gym.scenarios.presets import PRESETS
 

@@ -1,4 +1,5 @@
-"""Reference controllers as policies and the benchmark that compares them with learned ones.
+"""The benchmark suite, the tuning of the classical baselines, and the benchmark that compares them with learned
+controllers.
 
 Run as modules from the repository root (not installed by ``pip install -e .``; a top-level package named
 ``baselines`` collides with an old PyPI package, see docs/learning.md)::
@@ -8,15 +9,20 @@ Run as modules from the repository root (not installed by ``pip install -e .``; 
 
 Modules:
 
-* :mod:`baselines.smc`: the paper's SMC (eqs. 12-21, paper gains) as a policy, and the tuned and boundary-layer
-  SMCs' gains.
-* :mod:`baselines.pid`: PID with velocity feedforward, the controller practitioners try first.
-* :mod:`baselines.tune`: one tuner for all of them: the env's reward on training-mix episodes, one budget.
+* :mod:`baselines.tune`: one tuner for the SMC, the boundary-layer SMC and the PID: the env's reward on
+  training-mix episodes, one budget.
 * :mod:`baselines.suite`: the fixed held-out benchmark scenarios.
 * :mod:`baselines.benchmark`: the benchmark command (Markdown and CSV tables, PNG plots, Lyapunov exponents).
+* :mod:`baselines.score`: the per-scenario score of a benchmark's episodes.
+
+The controllers themselves are the library's: the paper's SMC, its tuned and boundary-layer bases with their
+shipped gains, and the PID (:mod:`pneutele_gym.control`); so are the rollout and the metrics
+(:mod:`pneutele_gym.envs.rollout`, :mod:`pneutele_gym.envs.metrics`). ``baselines`` imports the library, never
+``agents`` (tests/test_house.py).
 
 Pure PPO (no SMC underneath) is trained by ``python -m agents.train --action-mode direct`` and shipped beside the
-residual policy under ``agents/trained/``; the benchmark loads it from there.
+residual policy under ``agents/trained/``; the benchmark loads those runs' files from there
+(:func:`pneutele_gym.policies.load_policy`).
 """
 
 #: Marks this package as the repository's own (the old PyPI ``baselines`` has no such attribute).

@@ -10,10 +10,13 @@
 
 Policies (``--policy``, default all that exist):
 
-* ``smc``: the paper's SMC with the paper's gains (:mod:`baselines.smc`), direct mode: the reference.
-* ``smc-tuned``: the same law with the gains tuned by :mod:`baselines.tune` (``baselines/smc_gains.yml``).
-* ``bl-smc``: the boundary-layer SMC, sat(S / phi), tuned alike (``baselines/bl_smc_gains.yml``).
-* ``pid``: PID + velocity feedforward with the gains tuned alike (``baselines/pid_gains.yml``), direct mode.
+* ``smc``: the paper's SMC with the paper's gains (:class:`pneutele_gym.control.SMCPolicy`), direct mode: the
+  reference.
+* ``smc-tuned``: the same law with the gains tuned by :mod:`baselines.tune`
+  (``pneutele_gym/control/tuned/smc_gains.yml``, :mod:`pneutele_gym.control.bases`).
+* ``bl-smc``: the boundary-layer SMC, sat(S / phi), tuned alike (``pneutele_gym/control/tuned/bl_smc_gains.yml``).
+* ``pid``: PID + velocity feedforward (:mod:`pneutele_gym.control.pid`) with the gains tuned alike
+  (``pneutele_gym/control/tuned/pid_gains.yml``), direct mode.
 * ``ppo-residual``: the shipped residual PPO policies, ``agents/trained/ppo-residual-mixed/seed*/``, in the
   residual mode and scale they were trained with.
 * ``ppo-direct``: the shipped pure PPO policies (no SMC underneath), ``agents/trained/ppo-direct-mixed/seed*/``.
@@ -25,7 +28,7 @@ Policies (``--policy``, default all that exist):
 
 Every policy runs one deterministic episode per (member, scenario, evaluation seed); a learned policy's members
 are its training seeds, so its spread covers training seeds and evaluation seeds. The metrics are those of
-:mod:`agents.metrics`, plus the largest Lyapunov exponent of the closed loop,
+:mod:`pneutele_gym.envs.metrics`, plus the largest Lyapunov exponent of the closed loop,
 ``pneutele_gym.stability.closed_loop_spectrum(env, policy, ...).exponents[0]`` [1/s] with its 95 % interval and
 verdict (a sequential run from the episode's reset: until the verdict is decided at 0.05 1/s, at most
 :data:`LYAPUNOV_SETTINGS`' horizon and wall-time budget, which may outlast the episode), and beside it the
@@ -47,9 +50,10 @@ every policy: master and slave positions, tracking error, contact force, valve c
 the score's ``pareto-<scenario>.png`` and ``pareto.png`` (RMS error against chattering, one point per member).
 
 ``--ray`` (a local Ray instance, ``--ray-cpus`` CPUs) or ``--ray-address`` (a cluster) runs every (scenario,
-policy member) as a Ray task (:mod:`agents.ray_runner`); each task runs :func:`run` on its share, and the results
-are put back in the serial order, so the tables are those of the serial run (tests/test_parallel.py) except where
-a spectrum's wall-time budget (``max_seconds``) cut it, which depends on the machine's speed in either case.
+policy member) as a Ray task (:func:`pneutele_gym.ray_tasks.ray_map`); each task runs :func:`run` on its share, and
+the results are put back in the serial order, so the tables are those of the serial run (tests/test_parallel.py)
+except where a spectrum's wall-time budget (``max_seconds``) cut it, which depends on the machine's speed in either
+case.
 """
 
 from __future__ import annotations
@@ -67,15 +71,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
-from agents.config import ENV_ID
-from agents.metrics import METRICS, Policy, Trace, episode_metrics, rollout
-from agents.policy import is_run
 from baselines import score
-from baselines.pid import PIDPolicy
-from baselines.smc import base_gains, smc_policy
-from baselines.suite import EVAL_SEED_BASE, BenchScenario, suite
-from pneutele_gym.policies import LoadedPolicy, load_policy
+from baselines.suite import BenchScenario, suite
+from pneutele_gym import ENV_ID
+from pneutele_gym.control import PIDPolicy, Policy, SMCPolicy, base_gains
+from pneutele_gym.envs.metrics import EVAL_SEED_BASE, METRICS, Trace, episode_metrics
+from pneutele_gym.envs.rollout import rollout
+from pneutele_gym.policies import LoadedPolicy, is_run, load_policy
 
 REPO = Path(__file__).resolve().parents[1]
 TRAINED = REPO / "agents" / "trained"
@@ -125,10 +127,10 @@ def learned_members(folder: Path) -> list[tuple[str, Policy]]:
 def make_policy(name: str, trained: Path = TRAINED) -> BenchPolicy | None:
     """A benchmark policy by name (None if a learned one has no shipped model)."""
     if name == "smc":
-        return BenchPolicy("smc", [("paper-gains", smc_policy("direct"))], {"action_mode": "direct"})
+        return BenchPolicy("smc", [("paper-gains", SMCPolicy("direct"))], {"action_mode": "direct"})
     if name in TUNED_SMC:
         gains = base_gains(TUNED_SMC[name])
-        return BenchPolicy(name, [("tuned", smc_policy("direct"))], {"action_mode": "direct", "gains": gains})
+        return BenchPolicy(name, [("tuned", SMCPolicy("direct"))], {"action_mode": "direct", "gains": gains})
     if name == "pid":
         return BenchPolicy("pid", [("tuned", PIDPolicy())], {"action_mode": "direct"})
     if name in LEARNED:
@@ -146,38 +148,23 @@ def from_models(name: str, members: list[tuple[str, Policy]]) -> BenchPolicy | N
     return BenchPolicy(name, members, opts[0] if opts else {})
 
 
-def _closed_loop_spectrum() -> Callable[..., Any] | None:
-    try:
-        from pneutele_gym.stability import closed_loop_spectrum  # type: ignore[attr-defined]
-    except ImportError:
-        try:
-            from pneutele_gym.stability.closed_loop import closed_loop_spectrum
-        except ImportError:
-            return None
-    return closed_loop_spectrum  # type: ignore[no-any-return]
-
-
 def largest_lyapunov(env: gym.Env, policy: Policy, seed: int, t_final: float,
                      settings: dict[str, Any]) -> tuple[dict[str, float], str, dict[str, Any]]:
     """The largest Lyapunov exponent [1/s] of ``policy``'s closed loop on ``env`` from the episode reset with
     ``seed``: ``{lyapunov_max, lyapunov_ci_low, lyapunov_ci_high, lyapunov_twin}``, the verdict and the whole
     result as a dict. ``settings`` are :data:`LYAPUNOV_SETTINGS`' (``t_final`` defaults to the episode's
-    ``t_final``); NaN and "n/a" without the evaluator."""
-    nan = {c: math.nan for c in LYAP_COLUMNS}
-    spectrum = _closed_loop_spectrum()
-    if spectrum is None:
-        return nan, "n/a", {}
+    ``t_final``)."""
+    from pneutele_gym.stability import closed_loop_spectrum, twin_divergence
+
     opts = dict(settings)
     twin = bool(opts.pop("twin", False))
     opts.setdefault("t_final", t_final)
-    result = spectrum(env, policy, seed=seed, reset=True, **opts)
+    result = closed_loop_spectrum(env, policy, seed=seed, reset=True, **opts)
     record = result.to_dict()
     ci = np.asarray(result.ci95, dtype=float)[0]
     values = {LYAP: float(np.asarray(result.exponents)[0]), LYAP_LO: float(ci[0]), LYAP_HI: float(ci[1]),
               LYAP_TWIN: math.nan}
     if twin:
-        from pneutele_gym.stability import twin_divergence
-
         total = float(result.settings["t_final"] - result.settings["t_start"])
         try:
             tw = twin_divergence(env, policy, t_final=total, t_transient=min(10.0, 0.1 * total), seed=seed)
@@ -216,7 +203,7 @@ def run(
                 with_lyapunov = lyapunov_members is None or j < lyapunov_members
                 for k, seed in enumerate(seeds):
                     t0 = time.perf_counter()
-                    trace = rollout(policy, env, seed=seed)
+                    trace = Trace.of(rollout(env, policy, seed=seed), env)
                     row: dict[str, Any] = {"policy": bp.name, "member": label, "scenario": bs.name, "seed": seed,
                                            **episode_metrics(trace)}
                     row.update({c: math.nan for c in LYAP_COLUMNS})
@@ -261,9 +248,9 @@ def run_ray(
     address: str | None = None,
     num_cpus: int | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, Trace]]]:
-    """:func:`run` with every (scenario, policy member) a Ray task (agents/ray_runner.py): the same rows, traces
-    and :data:`SPECTRA`, in the same order (each task runs :func:`run` on its share)."""
-    from agents.ray_runner import ray_map
+    """:func:`run` with every (scenario, policy member) a Ray task (:func:`pneutele_gym.ray_tasks.ray_map`): the
+    same rows, traces and :data:`SPECTRA`, in the same order (each task runs :func:`run` on its share)."""
+    from pneutele_gym.ray_tasks import ray_map
 
     units = [(bs, BenchPolicy(bp.name, [member], bp.env_kwargs), seeds,
               lyapunov_seeds if lyapunov_members is None or j < lyapunov_members else 0, lyapunov_settings, verbose)
@@ -271,8 +258,8 @@ def run_ray(
     rows: list[dict[str, Any]] = []
     traces: dict[str, dict[str, Trace]] = {bs.name: {} for bs in scenarios}
     SPECTRA.clear()
-    for (bs, bp, *_), (r, tr, spectra) in zip(units, ray_map(_run_unit, units, address=address, num_cpus=num_cpus),
-                                              strict=True):
+    results = ray_map(_run_unit, units, address=address, num_cpus=num_cpus, working_dir=REPO)
+    for (bs, bp, *_), (r, tr, spectra) in zip(units, results, strict=True):
         rows += r
         SPECTRA.extend(spectra)
         if bp.name not in traces[bs.name] and bp.name in tr[bs.name]:

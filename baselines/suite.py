@@ -3,9 +3,9 @@
 The ``mixed`` training preset (pneutele_gym/scenarios/presets.py) draws periodic motions of 0.02-0.08 m at
 0.1-0.6 Hz, random motions of 0.02-0.06 m in the 0.05-0.6 Hz band, sequences of 3 steps, springs of
 300 N/m - 5 kN/m and human forces of 20-60 N. Every scenario below leaves those ranges in at least one named
-setting, and episodes are reset with seeds from :data:`EVAL_SEED_BASE` (training uses seeds below 1000 per
-training seed, ``agents.envs.TRAIN_SEED_STRIDE``; the gain tuning, :mod:`baselines.tune`, uses 500 and up of the
-mix).
+setting, and episodes are reset with seeds from :data:`pneutele_gym.envs.metrics.EVAL_SEED_BASE` (training uses
+seeds below 1000 per training seed, ``agents.envs.TRAIN_SEED_STRIDE``; the gain tuning, :mod:`baselines.tune`, uses
+500 and up of the mix).
 
 The training mix also randomizes the plant per episode (:data:`TRAINING_SPREADS`: +-10-15 % on mass, friction and
 the valve, smaller on supply pressure and temperature) while every controller keeps the nominal model. The
@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from agents.evaluate import EVAL_SEED_BASE
 from pneutele_gym.params import PlantRandomization, PneumaticParams
 from pneutele_gym.scenarios import (
     Combined,
@@ -31,7 +30,7 @@ from pneutele_gym.scenarios import (
     StepSequence,
 )
 
-__all__ = ["EVAL_SEED_BASE", "BenchScenario", "HELD_OUT", "TINY", "TRAINING_SPREADS", "suite", "training_env_kwargs"]
+__all__ = ["BenchScenario", "HELD_OUT", "TINY", "TRAINING_SPREADS", "suite", "training_env_kwargs"]
 
 #: Plant randomization of the training mix (learners and tuned baselines alike); relative half-widths.
 TRAINING_SPREADS = PlantRandomization(mass=0.1, lugre=0.15, viscous=0.15, discharge=0.1, valve_gain=0.1,

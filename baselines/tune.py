@@ -5,15 +5,16 @@
     python -m baselines.tune --controller pid                  # the PID + feedforward's (k_p, k_d, k_i, k_v)
     python -m baselines.tune --controller smc --workers 2      # two worker processes on the same study
     python -m baselines.tune --controller smc --sampler cmaes  # CMA-ES instead of TPE
-    python -m baselines.tune --controller smc --out baselines/smc_gains.yml    # ship the result
+    python -m baselines.tune --controller smc --out pneutele_gym/control/tuned/smc_gains.yml   # ship the result
 
 Needs Optuna (``pip install -e '.[tune]'``; CMA-ES also needs ``cmaes``, in the same extra). The study lives in
 an SQLite database, ``runs/tune/<name>.db`` (``--name``, default the controller's name; ``--storage URL`` for
 any other Optuna storage, e.g. a PostgreSQL server the workers of a cluster share); running the same name again
 continues the study until it holds ``--budget`` trials (so an interrupted tuning resumes where it stopped), and
 ``optuna-dashboard sqlite:///runs/tune/smc.db`` shows it. The best gains are written to ``runs/tune/<name>.yml``
-unless ``--out`` says otherwise (the shipped gains, ``baselines/smc_gains.yml``, ``bl_smc_gains.yml`` and
-``pid_gains.yml``, were written with ``--out``; docs/learning.md has the commands, budget and timing).
+unless ``--out`` says otherwise (the shipped gains, ``smc_gains.yml``, ``bl_smc_gains.yml`` and ``pid_gains.yml``
+in ``pneutele_gym/control/tuned/``, were written with ``--out``; docs/learning.md has the commands, budget and
+timing).
 
 Objective: the mean per-step reward of ``PneumaticTeleop-v0`` with its default weights (the objective the learned
 policies are trained on) over ``--episodes`` episodes (default 16) of ``--seconds`` (default 5 s) of the training
@@ -56,12 +57,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from baselines.pid import PIDGains, PIDPolicy
 from baselines.suite import training_env_kwargs
-from pneutele_gym.control import SMCPolicy
+from pneutele_gym.control import PIDGains, PIDPolicy, Policy, SMCPolicy
+from pneutele_gym.envs.rollout import rollout_batch
 from pneutele_gym.envs.vector_env import PneumaticTeleopVectorEnv
 from pneutele_gym.params import SMCGains
 
+REPO = Path(__file__).resolve().parents[1]
 TUNE_SEED_BASE = 500  #: seeds of the tuning episodes (draws of the training mix)
 DEFAULT_OUT = Path("runs") / "tune"
 #: The documented tuning (docs/learning.md): 100 trials of 16 episodes of 5 s.
@@ -80,21 +82,21 @@ class Tunable:
     name: str
     bounds: dict[str, tuple[float, float]]
     start: dict[str, float]
-    build: Callable[[dict[str, float]], tuple[dict[str, Any], Any]]  #: gains -> (gym.make options, policy)
+    build: Callable[[dict[str, float]], tuple[dict[str, Any], Policy]]  #: gains -> (gym.make options, policy)
     description: str
 
 
-def _smc(g: dict[str, float]) -> tuple[dict[str, Any], Any]:
+def _smc(g: dict[str, float]) -> tuple[dict[str, Any], Policy]:
     return {"action_mode": "direct", "gains": SMCGains(delta=g["delta"], K_rb=g["K_rb"], a=g["a"])}, \
         SMCPolicy("direct")
 
 
-def _bl_smc(g: dict[str, float]) -> tuple[dict[str, Any], Any]:
+def _bl_smc(g: dict[str, float]) -> tuple[dict[str, Any], Policy]:
     return {"action_mode": "direct", "gains": SMCGains(delta=g["delta"], K_rb=g["K_rb"], phi=g["phi"])}, \
         SMCPolicy("direct")
 
 
-def _pid(g: dict[str, float]) -> tuple[dict[str, Any], Any]:
+def _pid(g: dict[str, float]) -> tuple[dict[str, Any], Policy]:
     return {"action_mode": "direct"}, PIDPolicy(PIDGains(**g))
 
 
@@ -123,17 +125,17 @@ def running_means(tunable: Tunable, gains: dict[str, float], episodes: int, seco
         raise ValueError(f"episodes and block must be >= 1, got {episodes}, {block}")
     env_kwargs, policy = tunable.build(gains)
     total, done, steps = 0.0, 0, 0
+
+    def add(rewards: np.ndarray, info: dict[str, Any]) -> None:
+        nonlocal total
+        total += float(rewards.sum())
+
     while done < episodes:
         n = min(block, episodes - done)
         venv = PneumaticTeleopVectorEnv(num_envs=n, episode_seconds=seconds,
                                         **{**training_env_kwargs(), **env_kwargs})
         try:
-            obs, _ = venv.reset(seed=[seed_base + done + k for k in range(n)])
-            for _ in range(venv.max_steps):
-                action, _ = policy.predict(obs)
-                obs, rew, _, _, _ = venv.step(action)
-                total += float(rew.sum())
-            steps += n * venv.max_steps
+            steps += n * rollout_batch(venv, policy, [seed_base + done + k for k in range(n)], add)
         except FloatingPointError as exc:
             raise EpisodeFailed(f"an episode of seeds {seed_base + done}..{seed_base + done + n - 1} left the "
                                 f"physical range with {gains}: {exc}") from exc
@@ -407,10 +409,10 @@ def main(argv: list[str] | None = None) -> int:
     common = (spec, name, url, args.budget)
     extra = (prune, args.quiet, args.prune_startup, PRUNE_WARMUP_BLOCKS)
     if args.ray or args.ray_address:
-        from agents.ray_runner import ray_map
+        from pneutele_gym.ray_tasks import ray_map
 
         ray_map(_worker, [(*common, args.search_seed + i, *extra) for i in range(args.workers)],
-                address=args.ray_address)
+                address=args.ray_address, working_dir=REPO)
     elif args.workers > 1:
         import multiprocessing as mp
 

@@ -12,9 +12,11 @@ from gymnasium.envs.registration import register, registry
 from pneutele_gym.params import PAPER_GAINS, PAPER_PARAMS, PneumaticParams, SMCGains
 
 __version__ = "0.1.0"
+#: The environment's registered name (``gym.make(ENV_ID, ...)``).
+ENV_ID = "PneumaticTeleop-v0"
 
-if "PneumaticTeleop-v0" not in registry:
-    register(id="PneumaticTeleop-v0", entry_point="pneutele_gym.envs.teleop_env:PneumaticTeleopEnv",
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="pneutele_gym.envs.teleop_env:PneumaticTeleopEnv",
              vector_entry_point="pneutele_gym.envs.vector_env:PneumaticTeleopVectorEnv")
 
-__all__ = ["PneumaticParams", "SMCGains", "PAPER_PARAMS", "PAPER_GAINS", "__version__"]
+__all__ = ["ENV_ID", "PneumaticParams", "SMCGains", "PAPER_PARAMS", "PAPER_GAINS", "__version__"]

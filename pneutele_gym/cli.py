@@ -21,25 +21,29 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pneutele_gym.outputs import IMAGE_SUFFIXES
 
+if TYPE_CHECKING:
+    from pneutele_gym.control.policy import Policy
 
-def run_episode(env_kwargs: dict[str, Any], policy: Any, seed: int) -> dict[str, np.ndarray]:
-    """One deterministic episode of ``policy`` (anything with ``predict``) on ``PneumaticTeleop-v0``.
+
+def run_episode(env_kwargs: dict[str, Any], policy: Policy, seed: int) -> dict[str, np.ndarray]:
+    """One deterministic episode of ``policy`` on ``PneumaticTeleop-v0``
+    (:func:`pneutele_gym.envs.rollout.rollout`).
 
     Returns the time series of every ``info`` signal (sample 0 is the reset state, whose ``u_applied`` is the
     SMC command at t = 0) and ``reward`` (the return, one entry).
     """
     import gymnasium as gym
 
-    import pneutele_gym  # noqa: F401
+    from pneutele_gym import ENV_ID
     from pneutele_gym.envs.rollout import rollout
 
-    env = gym.make("PneumaticTeleop-v0", **env_kwargs)
+    env = gym.make(ENV_ID, **env_kwargs)
     episode = rollout(env, policy, seed=seed)
     env.close()
     series = dict(episode.info)

@@ -81,11 +81,11 @@ STEPS: dict[str, tuple[str, str | None]] = {
     "benchmark": ("import sys; sys.path.insert(0, os.getcwd())\n"
                   "import gymnasium as gym, pneutele_gym\n"
                   "from baselines.benchmark import make_policy\nfrom baselines.suite import suite\n"
-                  "from agents.metrics import rollout\n"
+                  "from pneutele_gym.envs.rollout import rollout\n"
                   "bs = suite('held-out')[0]; bp = make_policy('smc')\n"
                   "env = gym.make('PneumaticTeleop-v0', scenario=bs.scenario, episode_seconds=bs.seconds,"
                   " **{**bp.env_kwargs, **bs.env_kwargs})\n"
-                  "rollout(bp.members[0][1], env, seed=0)", "direct"),
+                  "rollout(env, bp.members[0][1], seed=0)", "direct"),
     "lorenz": ("from pneutele_gym.stability import lyapunov_spectrum, systems as S\n"
                "lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 1010.0, dt=0.01, jacobian=S.lorenz_jacobian,"
                " t_transient=10.0)", None),

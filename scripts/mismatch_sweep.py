@@ -35,11 +35,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import gymnasium as gym  # noqa: E402
 
-from agents.config import ENV_ID  # noqa: E402
-from agents.metrics import episode_metrics, rollout  # noqa: E402
 from baselines import benchmark  # noqa: E402
 from baselines.score import mean_interval  # noqa: E402
-from baselines.suite import EVAL_SEED_BASE, HELD_OUT, mismatched_plant  # noqa: E402
+from baselines.suite import HELD_OUT, mismatched_plant  # noqa: E402
+from pneutele_gym import ENV_ID  # noqa: E402
+from pneutele_gym.envs.metrics import EVAL_SEED_BASE, Trace, episode_metrics  # noqa: E402
+from pneutele_gym.envs.rollout import rollout  # noqa: E402
 from pneutele_gym.params import PneumaticParams  # noqa: E402
 
 NOMINAL = PneumaticParams()
@@ -72,7 +73,7 @@ def sweep_point(bp: benchmark.BenchPolicy, axis: str, factor: float, seeds: list
         for _, policy in bp.members:
             for seed in seeds:
                 try:
-                    m = episode_metrics(rollout(policy, env, seed=seed))
+                    m = episode_metrics(Trace.of(rollout(env, policy, seed=seed), env))
                 except FloatingPointError as exc:  # an episode that left the physical range: said, not dropped
                     raise RuntimeError(f"{bp.name} on {axis} x{factor:g}, seed {seed}: {exc}") from exc
                 rewards.append(m["mean_reward"])

@@ -46,9 +46,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pneutele_gym  # noqa: E402,F401  (registers the environment)
-from baselines.smc import base_gains  # noqa: E402
 from baselines.suite import HELD_OUT  # noqa: E402
-from pneutele_gym.control import SMCPolicy  # noqa: E402
+from pneutele_gym.control import SMCPolicy, base_gains  # noqa: E402
 from pneutele_gym.physics.state import X_P1, X_P2, X_VS, X_XM, X_XS, X_Z  # noqa: E402
 
 ENV_ID = "PneumaticTeleop-v0"
@@ -152,8 +151,9 @@ def step_bound(env: gym.Env, seed: int, i: int, check: bool = True) -> dict[str,
 
 def measured(names: tuple[str, ...], seeds: list[int]) -> dict[str, tuple[float, float]]:
     """(mean reward, mean (e / 1 mm)^2) per step of benchmark policies on the scenario's benchmark episodes."""
-    from agents.metrics import rollout
     from baselines.benchmark import make_policy
+    from pneutele_gym.envs.metrics import Trace
+    from pneutele_gym.envs.rollout import rollout
 
     out = {}
     for name in names:
@@ -165,7 +165,7 @@ def measured(names: tuple[str, ...], seeds: list[int]) -> dict[str, tuple[float,
         rew, trk = [], []
         for _label, pol in bp.members:
             for s in seeds:
-                tr = rollout(pol, env, seed=s)
+                tr = Trace.of(rollout(env, pol, seed=s), env)
                 rew.append(float(np.mean(tr.rewards)))
                 trk.append(float(np.mean((1e3 * tr["e"]) ** 2)))
         env.close()

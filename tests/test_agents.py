@@ -15,11 +15,12 @@ import pneutele_gym  # noqa: F401
 from agents.config import LinearSchedule, load_config, parse_override
 from agents.envs import env_seconds, make_train_env
 from agents.evaluate import main as evaluate_main
-from agents.metrics import Trace, episode_metrics, rollout
 from agents.policy import LearnedPolicy, load_vecnormalize, read_run_config
 from agents.train import build_model, train
 from agents.train import main as train_main
 from pneutele_gym.control import SMCPolicy
+from pneutele_gym.envs.metrics import Trace, batch_metrics, episode_metrics
+from pneutele_gym.envs.rollout import rollout
 from pneutele_gym.params import SMCGains
 from pneutele_gym.policies import PolicyFileError, load_policy, save_policy
 from pneutele_gym.scenarios.presets import PRESETS
@@ -78,8 +79,9 @@ def test_zero_initialized_ppo_is_smc_in_closed_loop(make_env):
     model = build_model(cfg, venv, seed=0, tensorboard_log=None, verbose=0)
     policy = LearnedPolicy(model, venv, cfg.env_kwargs)
     kw = {"scenario": "stiff-spring", "episode_seconds": 0.2}
-    learned = rollout(policy, make_env(action_mode="residual", **kw), seed=1)
-    smc = rollout(SMCPolicy("direct"), make_env(action_mode="direct", **kw), seed=1)
+    env_learned, env_smc = make_env(action_mode="residual", **kw), make_env(action_mode="direct", **kw)
+    learned = Trace.of(rollout(env_learned, policy, seed=1), env_learned)
+    smc = Trace.of(rollout(env_smc, SMCPolicy("direct"), seed=1), env_smc)
     for k in learned.signals:
         assert np.array_equal(learned[k], smc[k]), k
     venv.close()
@@ -242,9 +244,11 @@ def test_zero_initialized_ppo_on_the_tuned_base_is_the_tuned_smc():
     model = build_model(cfg, venv, seed=0, tensorboard_log=None, verbose=0)
     policy = LearnedPolicy(model, venv, cfg.env_kwargs)
     kw = {"scenario": "soft-spring", "episode_seconds": 0.2, "gains": cfg.env_kwargs["gains"]}
-    learned = rollout(policy, gym.make("PneumaticTeleop-v0", **policy.eval_env_kwargs(), **{
-        k: v for k, v in kw.items() if k != "gains"}), seed=1)
-    smc = rollout(SMCPolicy("direct"), gym.make("PneumaticTeleop-v0", action_mode="direct", **kw), seed=1)
+    env_learned = gym.make("PneumaticTeleop-v0", **policy.eval_env_kwargs(), **{
+        k: v for k, v in kw.items() if k != "gains"})
+    env_smc = gym.make("PneumaticTeleop-v0", action_mode="direct", **kw)
+    learned = Trace.of(rollout(env_learned, policy, seed=1), env_learned)
+    smc = Trace.of(rollout(env_smc, SMCPolicy("direct"), seed=1), env_smc)
     for k in learned.signals:
         assert np.array_equal(learned[k], smc[k]), k
     venv.close()
@@ -334,12 +338,11 @@ def test_validation_line_and_tensorboard_scalars(tmp_path: Path, capsys):
 
 def test_validation_metrics_equal_the_episode_metrics():
     """The validation's batched metrics are episode_metrics of single-env rollouts, averaged."""
-    from agents.metrics import batch_metrics
-
     kw = {"scenario": "mixed", "action_mode": "direct"}
     m = batch_metrics(SMCPolicy("direct"), kw, [800_000, 800_001], 0.1)
-    singles = [episode_metrics(rollout(SMCPolicy("direct"), gym.make("PneumaticTeleop-v0", episode_seconds=0.1,
-                                                                      **kw), seed=s)) for s in (800_000, 800_001)]
+    envs = [gym.make("PneumaticTeleop-v0", episode_seconds=0.1, **kw) for _ in range(2)]
+    singles = [episode_metrics(Trace.of(rollout(e, SMCPolicy("direct"), seed=s), e))
+               for e, s in zip(envs, (800_000, 800_001), strict=True)]
     for key in ("mean_reward", "rms_error", "chattering"):
         assert m[key] == pytest.approx(np.mean([s[key] for s in singles]), rel=1e-9), key
 
@@ -382,7 +385,6 @@ def test_validation_scores_the_policy_after_each_update_and_the_final_one():
     the last update instead."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.metrics import batch_metrics
     from agents.train import ValidationCallback
 
     cfg = load_config("ppo", overrides=dict(TINY))

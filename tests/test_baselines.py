@@ -14,13 +14,14 @@ import yaml
 import pneutele_gym  # noqa: F401
 from agents.config import load_config
 from agents.envs import make_train_env
-from agents.metrics import episode_metrics, rollout
 from agents.train import build_model
 from baselines import benchmark, tune
-from baselines.pid import PIDGains, PIDPolicy, load_gains
-from baselines.smc import BL_SMC_GAINS_FILE, SMC_GAINS_FILE, base_gains, load_smc_gains
-from baselines.suite import EVAL_SEED_BASE, HELD_OUT, TRAINING_SPREADS, suite, training_env_kwargs
+from baselines.suite import HELD_OUT, TRAINING_SPREADS, suite, training_env_kwargs
+from pneutele_gym.control.bases import BL_SMC_GAINS_FILE, SMC_GAINS_FILE, base_gains, load_smc_gains
+from pneutele_gym.control.pid import PIDGains, PIDPolicy, load_pid_gains
+from pneutele_gym.envs.metrics import EVAL_SEED_BASE, Trace, episode_metrics
 from pneutele_gym.envs.observation import N_OBS, OBS_INDEX
+from pneutele_gym.envs.rollout import rollout
 from pneutele_gym.params import RANDOMIZED_FIELDS, PneumaticParams, SMCGains
 from pneutele_gym.policies import save_policy
 from pneutele_gym.scenarios import ConstantForce, FreeSpace, Scenario
@@ -52,7 +53,7 @@ def test_pid_holds_rest_at_rest(make_env):
     chamber pressures: an equilibrium with e = 0, so the PID commands neutral and nothing moves."""
     scen = Scenario(ConstantForce(PneumaticParams().k_m * 0.2), FreeSpace(), start=0.2)
     env = make_env(scenario=scen, action_mode="direct", episode_seconds=0.1)
-    trace = rollout(PIDPolicy(PIDGains(k_p=100.0, k_d=1.0, k_i=100.0, k_v=1.4)), env, seed=0)
+    trace = Trace.of(rollout(env, PIDPolicy(PIDGains(k_p=100.0, k_d=1.0, k_i=100.0, k_v=1.4)), seed=0), env)
     assert np.all(trace["u_applied"] == 5.0)
     assert np.all(trace["e"] == 0.0) and np.all(trace["x_s"] == 0.2)
 
@@ -76,7 +77,7 @@ def test_tuning_writes_loadable_gains_of_its_best_point(tmp_path: Path, monkeypa
         for name, (lo, hi) in tune.TUNABLES[controller].bounds.items():
             assert lo <= p[name] <= hi
     if controller == "pid":
-        assert load_gains(out) == PIDGains(**record["gains"])
+        assert load_pid_gains(out) == PIDGains(**record["gains"])
     else:
         g = load_smc_gains(out)
         assert g.boundary_layer == (controller == "bl-smc")
@@ -127,7 +128,7 @@ def test_tuning_objective_is_the_mean_reward_of_single_env_episodes():
     rewards = []
     for k in range(2):
         env = gym.make("PneumaticTeleop-v0", action_mode="direct", episode_seconds=0.1, **training_env_kwargs())
-        rewards.extend(rollout(PIDPolicy(PIDGains(**gains)), env, seed=tune.TUNE_SEED_BASE + k).rewards)
+        rewards.extend(rollout(env, PIDPolicy(PIDGains(**gains)), seed=tune.TUNE_SEED_BASE + k).rewards)
     assert j == pytest.approx(float(np.mean(rewards)), rel=1e-12)
 
 
@@ -232,14 +233,13 @@ def test_benchmark_rows_match_a_direct_rollout(make_env):
     rows, traces = benchmark.run(bs, [policy], [900_123], lyapunov_seeds=0, log=lambda s: None)
     env = make_env(scenario=bs[0].scenario, episode_seconds=bs[0].seconds,
                    action_mode="direct")
-    ref = episode_metrics(rollout(policy.members[0][1], env, seed=900_123))
+    ref = episode_metrics(Trace.of(rollout(env, policy.members[0][1], seed=900_123), env))
     assert {k: rows[0][k] for k in ref} == ref
     assert set(traces[bs[0].name]) == {"smc"}
 
 
 def test_pid_predict_checks_the_observation_as_the_smc_does():
     """Both decode the observation through ObservationPolicy.predict: one shape and finiteness check."""
-    from baselines.pid import PIDPolicy
     from pneutele_gym.control import SMCPolicy
 
     for policy in (PIDPolicy(), SMCPolicy()):
@@ -274,7 +274,7 @@ def test_steps_bound_lies_below_what_real_controllers_pay_in_the_same_window():
         assert share > 0.0
         for gains in (base_gains("tuned-smc"), None):  # None: the paper's gains
             e = sb.make_env(gains)
-            trace = rollout(SMCPolicy("direct"), e, seed=seed)
+            trace = Trace.of(rollout(e, SMCPolicy("direct"), seed=seed), e)
             t = trace["t"]
             window = (t > t_step) & (t <= t_step + sb.WINDOW + 1e-9)
             paid = float(np.sum((1e3 * trace["e"][window]) ** 2))

@@ -67,10 +67,10 @@ def test_lyapunov_members_limits_the_spectra_to_the_first_members():
     """``lyapunov_members=1``: only a policy's first member gets the exponent; the episodes are the same."""
     import math
 
-    from baselines.smc import smc_policy
     from baselines.suite import suite
+    from pneutele_gym.control import SMCPolicy
 
-    two = benchmark.BenchPolicy("smc-twice", [("a", smc_policy()), ("b", smc_policy())], {"action_mode": "direct"})
+    two = benchmark.BenchPolicy("smc-twice", [("a", SMCPolicy()), ("b", SMCPolicy())], {"action_mode": "direct"})
     scen = suite("tiny")[:1]
     rows, _ = benchmark.run(scen, [two], [900000], 1, benchmark.LYAPUNOV_SETTINGS["tiny"], log=lambda s: None,
                             lyapunov_members=1)

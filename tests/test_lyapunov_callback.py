@@ -17,8 +17,8 @@ from agents.config import load_config
 from agents.envs import make_train_env
 from agents.train import build_model
 from agents.train import main as train_main
-from baselines.smc import base_gains
 from pneutele_gym.control import SMCPolicy
+from pneutele_gym.control.bases import base_gains
 from pneutele_gym.policies import load_policy
 from pneutele_gym.stability import NonFiniteError, closed_loop_spectrum
 

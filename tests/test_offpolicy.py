@@ -12,7 +12,7 @@ from sb3_runs import observations, payload_bytes, plant_payload_in_zip, sb3_run
 
 from agents.config import load_config
 from agents.train import main as train_main
-from baselines.smc import base_gains
+from pneutele_gym.control.bases import base_gains
 from pneutele_gym.policies import LoadedPolicy, PolicyFileError, TrustedSB3Policy, load_policy
 
 torch.set_num_threads(1)

@@ -106,11 +106,10 @@ def test_the_convergence_studys_commands_are_the_loop_by_hand():
 
 
 def test_the_benchmarks_trace_is_the_loop_by_hand(make_env):
-    from agents.metrics import SIGNALS
-    from agents.metrics import rollout as metrics_rollout
+    from pneutele_gym.envs.metrics import SIGNALS, Trace
 
     env = make_env(scenario="mixed", episode_seconds=0.2)
-    trace = metrics_rollout(RandomPolicy(9), env, seed=5, max_steps=60)
+    trace = Trace.of(rollout(env, RandomPolicy(9), seed=5, max_steps=60), env)
     _, infos, _, rewards, _, _ = by_hand(env, RandomPolicy(9), seed=5, max_steps=60)
     assert trace.rewards.tolist() == rewards
     for key in SIGNALS:

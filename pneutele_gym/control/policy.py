@@ -1,8 +1,15 @@
-"""The base of the policies that compute their action from the environment's observation, decoded by name."""
+"""What a policy is (:class:`Policy`), and the base of the policies that compute their action from the
+environment's observation, decoded by name (:class:`ObservationPolicy`: the SMC, the PID).
+
+:class:`Policy` is the one type every caller that takes a policy names: the rollout and the metrics
+(:mod:`pneutele_gym.envs.rollout`, :mod:`pneutele_gym.envs.metrics`), the stability evaluator's closed loop, the
+``pneutele`` command, the benchmark, the tuner and training's callbacks. It is stable-baselines3's interface, so an
+SB3 model is a policy too (it has no ``reset``: the rollout calls ``reset`` where there is one).
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -23,6 +30,17 @@ def check_observation(observation: Any) -> np.ndarray:
     return obs
 
 
+class Policy(Protocol):
+    """A policy: ``predict`` as stable-baselines3's (observation or batch in, ``(action, state)`` out) and
+    ``reset`` before an episode (forget any memory; the policies of this package have none)."""
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]: ...
+
+    def reset(self) -> None: ...
+
+
 class ObservationPolicy:
     """A policy with the stable-baselines3 ``predict`` interface whose action is a function of the observation
     (layout :data:`pneutele_gym.layout.OBSERVATION`): subclasses implement :meth:`act`."""
@@ -30,6 +48,9 @@ class ObservationPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions in [-1, 1], shape ``obs.shape[:-1]``, for checked float64 observations (one or a batch)."""
         raise NotImplementedError
+
+    def reset(self) -> None:
+        """Nothing to forget: the action is a function of the observation alone."""
 
     def predict(
         self,

@@ -11,7 +11,8 @@ the valve opening (about 0.7 m/s per volt on this rig, docs/learning.md), so k_v
 the flow the master's motion needs and leaves the feedback only the error. Every term uses the observation alone
 (no hidden state), at the same 500 Hz as SMC; the action is u / 5 V clipped to [-1, 1] (``direct`` mode).
 
-The shipped gains (``baselines/pid_gains.yml``) come from :mod:`baselines.tune` (``--controller pid``).
+The shipped gains (``pneutele_gym/control/tuned/pid_gains.yml``, package data) come from the repository's tuner,
+``python -m baselines.tune --controller pid``.
 """
 
 from __future__ import annotations
@@ -23,10 +24,12 @@ import numpy as np
 import yaml
 
 from pneutele_gym.control.policy import ObservationPolicy
-from pneutele_gym.envs.observation import OBS_INDEX, obs_offset_scale
+from pneutele_gym.layout import OBSERVATION_NAMES, OBSERVATION_SCALING, index
 from pneutele_gym.params import PneumaticParams, check_finite, check_nonnegative
 
-GAINS_FILE = Path(__file__).resolve().parent / "pid_gains.yml"
+PID_GAINS_FILE = Path(__file__).resolve().parent / "tuned" / "pid_gains.yml"
+#: The observation entries the law reads, in the order of its weights.
+_TERMS = ("e", "e_dot", "int_e", "v_m")
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,7 @@ class PIDGains:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
-def load_gains(path: str | Path = GAINS_FILE) -> PIDGains:
+def load_pid_gains(path: str | Path = PID_GAINS_FILE) -> PIDGains:
     """The tuned gains from ``pid_gains.yml`` (key ``gains``)."""
     with Path(path).open() as fh:
         data = yaml.safe_load(fh) or {}
@@ -60,7 +63,7 @@ class PIDPolicy(ObservationPolicy):
     """PID + velocity feedforward with SB3's ``predict`` interface, for ``action_mode="direct"``.
 
     Args:
-        gains: the controller gains (default: the tuned ones of ``pid_gains.yml`` if present).
+        gains: the controller gains (default: the tuned ones of :data:`PID_GAINS_FILE` if present).
         params: the plant parameters of the environment (to undo its observation scaling).
     """
 
@@ -68,22 +71,24 @@ class PIDPolicy(ObservationPolicy):
 
     def __init__(self, gains: PIDGains | None = None, params: PneumaticParams | None = None) -> None:
         if gains is None:
-            gains = load_gains() if GAINS_FILE.exists() else PIDGains()
+            gains = load_pid_gains() if PID_GAINS_FILE.exists() else PIDGains()
         self.gains = gains
         self.params = params if params is not None else PneumaticParams()
-        offset, scale = obs_offset_scale(self.params)
-        self._offset = offset.astype(np.float64)
-        self._scale = scale.astype(np.float64)
+        # (offset, scale) of the entries read: the observation's scaling for these parameters (layout.py)
+        offset, scale = zip(*(OBSERVATION_SCALING[name](self.params) for name in _TERMS), strict=True)
+        self._offset = np.array(offset, dtype=np.float64)
+        self._scale = np.array(scale, dtype=np.float64)
         g = gains
         # u [V] = w . physical(obs); a linear map of the observation, so no float reordering between calls.
-        self._idx = np.array([OBS_INDEX["e"], OBS_INDEX["e_dot"], OBS_INDEX["int_e"], OBS_INDEX["v_m"]])
+        obs_index = index(OBSERVATION_NAMES)
+        self._idx = np.array([obs_index[name] for name in _TERMS])
         self._w = np.array([-g.k_p, -g.k_d, -g.k_i, g.k_v])
         self._u_max = float(self.params.u_max)
 
     def command(self, observation: np.ndarray) -> np.ndarray:
         """The unsaturated valve command about neutral [V] for observations of shape (15,) or (n, 15)."""
         obs = np.asarray(observation, dtype=np.float64)
-        phys = obs[..., self._idx] * self._scale[self._idx] + self._offset[self._idx]
+        phys = obs[..., self._idx] * self._scale + self._offset
         return phys @ self._w
 
     def act(self, obs: np.ndarray) -> np.ndarray:

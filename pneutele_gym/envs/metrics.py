@@ -1,9 +1,8 @@
-"""Episode rollouts of a policy on ``PneumaticTeleop-v0`` and the benchmark's metrics.
+"""The evaluation metrics of an episode of ``PneumaticTeleop-v0``, and the evaluation seeds.
 
-A policy is anything with SB3's ``predict(obs, state, episode_start, deterministic)``: ``SMCPolicy``,
-``baselines.pid.PIDPolicy``, :class:`agents.policy.LearnedPolicy`, or an SB3 model itself.
-
-Metrics of one episode (signals from ``info``, sampled at the end of every 2 ms step):
+An episode is run by :func:`pneutele_gym.envs.rollout.rollout`; :meth:`Trace.of` keeps its signals (the steps'
+values, without the reset's) and :func:`episode_metrics` reduces them. Signals come from ``info``, sampled at the
+end of every 2 ms step:
 
 =================  ===========  ======================================================================
 ``rms_error``      mm           RMS of the tracking error e = x_s - x_m
@@ -17,18 +16,27 @@ Metrics of one episode (signals from ``info``, sampled at the end of every 2 ms 
 ``stop_hits``      steps        number of 2 ms steps in which an end stop was hit
 ``mean_reward``    1            mean per-step reward of the env's default weights
 =================  ===========  ======================================================================
+
+:func:`evaluate` gives the metrics of one episode per seed; :func:`batch_metrics` three of them (mean reward, RMS
+error, chattering) over episodes run as the copies of the native vector environment (training's validation).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
-from pneutele_gym.envs.rollout import rollout as run_rollout
+from pneutele_gym import ENV_ID
+from pneutele_gym.control.policy import Policy
+from pneutele_gym.envs.rollout import Rollout, rollout, rollout_batch
+
+#: First evaluation seed: the benchmark's held-out episodes and ``agents.evaluate`` start here, far above every
+#: training seed (training uses seeds below 1000 per training seed) and the tuner's (500 and up).
+EVAL_SEED_BASE = 900_000
 
 METRICS: tuple[tuple[str, str, str], ...] = (
     ("rms_error", "mm", "RMS tracking error"),
@@ -40,12 +48,6 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("mean_reward", "1", "mean reward per step"),
 )
 SIGNALS = ("t", "x_m", "x_s", "x_d", "e", "F_ext", "F_m", "F_env_master", "u_smc", "u_applied", "stop_hits")
-
-
-class Policy(Protocol):
-    def predict(
-        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
-    ) -> tuple[np.ndarray, Any]: ...
 
 
 @dataclass
@@ -60,14 +62,13 @@ class Trace:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
 
-
-def rollout(policy: Policy, env: gym.Env, seed: int | None = None, max_steps: int | None = None) -> Trace:
-    """Run one episode of ``policy`` on ``env`` (reset with ``seed``) and record its signals
-    (:func:`pneutele_gym.envs.rollout.rollout`, the steps' values without the reset's)."""
-    episode = run_rollout(env, policy, seed=seed, max_steps=max_steps)
-    base = env.unwrapped
-    return Trace({k: episode.info[k][1:].astype(np.float64) for k in SIGNALS}, episode.rewards,
-                 float(base.params.K_fs), float(base.dt))
+    @classmethod
+    def of(cls, episode: Rollout, env: gym.Env) -> Trace:
+        """The :data:`SIGNALS` of ``episode`` (run on ``env``, wrapped or not): the steps' values, without the
+        reset's, as float64."""
+        base: Any = env.unwrapped
+        return cls({k: episode.info[k][1:].astype(np.float64) for k in SIGNALS}, episode.rewards,
+                   float(base.params.K_fs), float(base.dt))
 
 
 def episode_metrics(trace: Trace) -> dict[str, float]:
@@ -88,30 +89,42 @@ def episode_metrics(trace: Trace) -> dict[str, float]:
     }
 
 
+def evaluate(policy: Policy, env_kwargs: dict[str, Any], seeds: Sequence[int]) -> list[dict[str, float]]:
+    """Metrics of one deterministic episode of ``policy`` per seed on ``gym.make(ENV_ID, **env_kwargs)``."""
+    env = gym.make(ENV_ID, **env_kwargs)
+    try:
+        return [episode_metrics(Trace.of(rollout(env, policy, seed=s), env)) for s in seeds]
+    finally:
+        env.close()
+
+
 def batch_metrics(policy: Policy, env_kwargs: dict[str, Any], seeds: list[int], seconds: float) -> dict[str, float]:
     """Mean reward, RMS error [mm] and chattering [V/s] of ``policy`` (deterministic) over one episode per seed,
     the episodes run as copies of the native vector environment (equal to single environments with those seeds).
 
     The definitions are :func:`episode_metrics`' (``mean_reward``, ``rms_error``, ``chattering``), averaged over
-    the episodes. The validation line of ``agents.train`` uses it.
+    the episodes. Training's validation line uses it.
     """
     from pneutele_gym.envs.vector_env import PneumaticTeleopVectorEnv
 
     venv = PneumaticTeleopVectorEnv(num_envs=len(seeds), **{**env_kwargs, "episode_seconds": seconds})
     try:
-        obs, info = venv.reset(seed=list(seeds))
         n = len(seeds)
-        u_prev = np.full(n, 5.0)  # the command before the first step is the 5 V neutral
         e2, tv, rew = np.zeros(n), np.zeros(n), np.zeros(n)
-        for _ in range(venv.max_steps):
-            action, _ = policy.predict(obs, deterministic=True)
-            obs, r, _, _, info = venv.step(action)
+        u_prev = np.full(n, 5.0)  # the command before the first step is the 5 V neutral
+
+        def add(r: np.ndarray, info: dict[str, Any]) -> None:
+            nonlocal e2, tv, rew, u_prev
             e2 += info["e"] ** 2
             tv += np.abs(info["u_applied"] - u_prev)
             u_prev = info["u_applied"]
             rew += r
-        steps = venv.max_steps
+
+        steps = rollout_batch(venv, policy, seeds, add)
         return {"mean_reward": float(np.mean(rew / steps)), "rms_error": float(np.mean(np.sqrt(e2 / steps)) * 1e3),
                 "chattering": float(np.mean(tv / (steps * venv.dt)))}
     finally:
         venv.close()
+
+
+__all__ = ["EVAL_SEED_BASE", "METRICS", "SIGNALS", "Trace", "batch_metrics", "episode_metrics", "evaluate"]
