@@ -1,10 +1,10 @@
 """What a policy is (:class:`Policy`), and the base of the policies that compute their action from the
 environment's observation, decoded by name (:class:`ObservationPolicy`: the SMC, the PID).
 
-:class:`Policy` is the one type every caller that takes a policy names: the rollout and the metrics
-(:mod:`pneutele_gym.envs.rollout`, :mod:`pneutele_gym.envs.metrics`), the stability evaluator's closed loop, the
-``pneutele`` command, the benchmark, the tuner and training's callbacks. It is stable-baselines3's interface, so an
-SB3 model is a policy too (it has no ``reset``: the rollout calls ``reset`` where there is one).
+:class:`Policy` is the type a policy is taken as: by the rollout and the metrics (:mod:`pneutele_gym.envs.rollout`,
+:mod:`pneutele_gym.envs.metrics`), the ``pneutele`` command, the benchmark and the tuner; the stability evaluator's
+closed loop and training's callbacks take any such object too. It is stable-baselines3's interface, so an SB3 model
+is a policy as well (it has no ``reset``: the rollout calls ``reset`` where there is one).
 """
 
 from __future__ import annotations
