@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-seconds", type=float, default=10.0)
     parser.add_argument("--smc", action="store_true", help="also run the SMC reference on the same episodes")
     args = parser.parse_args(argv)
-    from pneutele_gym.envs.teleop_env import EPISODE_SECONDS_MAX
+    from pneutele_gym.envs.config import EPISODE_SECONDS_MAX
     from pneutele_gym.scenarios import PRESETS
 
     if args.episodes < 1:

@@ -238,7 +238,7 @@ def _map(ap: argparse.ArgumentParser, args: argparse.Namespace, axes: dict[str, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    from pneutele_gym.envs.teleop_env import EPISODE_SECONDS_MAX
+    from pneutele_gym.envs.config import EPISODE_SECONDS_MAX
     from pneutele_gym.scenarios import PRESETS
 
     fmt = argparse.ArgumentDefaultsHelpFormatter

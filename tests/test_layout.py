@@ -12,9 +12,8 @@ import pytest
 import pneutele_gym  # noqa: F401  (registers the environment)
 from pneutele_gym import layout
 from pneutele_gym.control import smc
-from pneutele_gym.envs import kernel
+from pneutele_gym.envs import ACTION_MODES, PneumaticTeleopEnv, kernel
 from pneutele_gym.envs.observation import OBS_FIELDS, OBS_NAMES, obs_offset_scale
-from pneutele_gym.envs.teleop_env import ACTION_MODES, PneumaticTeleopEnv
 from pneutele_gym.estimation import EST
 from pneutele_gym.params import PneumaticParams, SMCGains
 from pneutele_gym.physics import state

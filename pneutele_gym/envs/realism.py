@@ -23,25 +23,44 @@ loop and rejects these options.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numba import njit
 
 from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
 from pneutele_gym.envs.channel import Channel, Link
+from pneutele_gym.envs.config import TeleopConfig, check_realism
+from pneutele_gym.envs.kernel import INFO_NAMES, SIG, CopyBuffers, Drive, StepModel
 from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
-from pneutele_gym.params import P_K_fs, P_K_v, P_u_max
+from pneutele_gym.params import P_K_fs, P_K_v, P_u_max, PneumaticParams
 from pneutele_gym.physics.integrator import EXT_A, EXT_DA, EXT_DH, EXT_DR, EXT_FE, EXT_FH, EXT_H, EXT_R
 from pneutele_gym.physics.loads import S_FM_VALUE, sample_loads
 from pneutele_gym.physics.plant import plant_rhs_at
 from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS
 
-if TYPE_CHECKING:
-    from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv
 
-OBSERVATION_MODES = ("true", "estimated")
+class LoopHost(Protocol):
+    """What the loop reads of the environment it runs in (:class:`~pneutele_gym.envs.PneumaticTeleopEnv`'s public
+    analysis interface): its clock, records, generator and plant parameters, and the refresh of its signals."""
+
+    dt: float
+    params: PneumaticParams
+
+    @property
+    def sample(self) -> int: ...
+    @property
+    def buffers(self) -> CopyBuffers: ...
+    @property
+    def drive(self) -> Drive: ...
+    @property
+    def model(self) -> StepModel: ...
+    @property
+    def np_random(self) -> np.random.Generator: ...
+    def refresh_signals(self) -> None: ...
+
+
 _MASTER = slice(3, 7)  # x_m, v_m, a_m, j_m in the estimate vector
 
 
@@ -80,14 +99,19 @@ def true_signals(t, buf, drive, dx, out):
 class RealisticLoop:
     """The measured, estimated and transmitted signals of one environment (see the module docstring)."""
 
-    def __init__(self, env: PneumaticTeleopEnv, sensors: SensorModel | None, estimator: EstimatorSettings | None,
-                 channel: Channel, observation: str) -> None:
-        if sensors is not None and not isinstance(sensors, SensorModel):
-            raise TypeError(f"sensors must be a SensorModel or None, got {type(sensors).__name__}")
-        if estimator is not None and not isinstance(estimator, EstimatorSettings):
-            raise TypeError(f"estimator must be an EstimatorSettings or None, got {type(estimator).__name__}")
-        if observation not in OBSERVATION_MODES:
-            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
+    def __init__(self, env: LoopHost, sensors: SensorModel | None = None, estimator: EstimatorSettings | None = None,
+                 channel: Channel | None = None, observation: str = "true", *,
+                 config: TeleopConfig | None = None) -> None:
+        """The loop of ``env`` with the given instruments, filter settings, channel and observation mode, or with
+        those of ``config`` (a :class:`~pneutele_gym.envs.config.TeleopConfig`, already validated)."""
+        if config is not None:
+            if sensors is not None or estimator is not None or channel is not None or observation != "true":
+                raise ValueError("pass either config or sensors, estimator, channel and observation, not both")
+            sensors, estimator, channel, observation = (config.sensors, config.estimator, config.channel,
+                                                        config.observation)
+        else:
+            check_realism(sensors, estimator, channel, observation)
+        channel = Channel() if channel is None else channel
         self.env = env
         self.sensors = sensors
         self.channel = channel
@@ -161,12 +185,11 @@ class RealisticLoop:
         self.u_smc = min(max(u, -umax), umax)
         self.S = S
         self.view = view
-        self._apply()
+        self.apply()
 
-    def _apply(self) -> None:
-        """Put the controller's command (and view) into the env's signals and observation."""
-        from pneutele_gym.envs.kernel import INFO_NAMES, SIG
-
+    def apply(self) -> None:
+        """Put the controller's command (and view) into the env's signals and observation (after the env's own
+        refresh, which it runs)."""
         env = self.env
         buf, drive, model = env.buffers, env.drive, env.model
         # the true signals at this instant under the rendered force just set (master acceleration), keeping the

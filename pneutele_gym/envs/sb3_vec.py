@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from pneutele_gym.envs.config import TeleopConfig
 from pneutele_gym.envs.kernel import INFO_NAMES
 from pneutele_gym.envs.vector_env import PneumaticTeleopVectorEnv
 
@@ -36,11 +37,13 @@ class SB3VecEnv(VecEnv):
     """An SB3 ``VecEnv`` of ``num_envs`` copies of ``PneumaticTeleop-v0``, stepped by the native vector env.
 
     Args:
-        venv: an existing :class:`PneumaticTeleopVectorEnv` to adapt; otherwise one is built from ``num_envs``
-            and ``env_kwargs`` (the single environment's keyword arguments).
+        venv: an existing :class:`PneumaticTeleopVectorEnv` to adapt; otherwise one is built from ``num_envs``,
+            ``config`` and ``env_kwargs``.
         num_envs: number of copies (when ``venv`` is not given).
         info_keys: keys of the environment's info to copy into each copy's ``infos`` dict every step.
-        **env_kwargs: keyword arguments of ``PneumaticTeleop-v0`` (``scenario``, ``action_mode``, ...).
+        config: the copies' :class:`~pneutele_gym.envs.config.TeleopConfig` (when ``venv`` is not given).
+        **env_kwargs: keyword arguments of ``PneumaticTeleop-v0`` (``scenario``, ``action_mode``, ...): the fields
+            of the config, or, with ``config``, the fields replaced in it.
 
     Seeding follows SB3: ``seed(s)`` makes the next ``reset()`` seed copy ``i`` with ``s + i``. All copies share
     one configuration: ``get_attr`` and ``env_method`` read from and call the single environment that holds it
@@ -53,12 +56,13 @@ class SB3VecEnv(VecEnv):
         *,
         num_envs: int | None = None,
         info_keys: Sequence[str] = (),
+        config: TeleopConfig | None = None,
         **env_kwargs: Any,
     ) -> None:
         if venv is None:
-            venv = PneumaticTeleopVectorEnv(num_envs=1 if num_envs is None else num_envs, **env_kwargs)
-        elif num_envs is not None or env_kwargs:
-            raise ValueError("pass either venv or num_envs and environment keyword arguments, not both")
+            venv = PneumaticTeleopVectorEnv(num_envs=1 if num_envs is None else num_envs, config=config, **env_kwargs)
+        elif num_envs is not None or config is not None or env_kwargs:
+            raise ValueError("pass either venv or num_envs, a config and environment keyword arguments, not both")
         if not isinstance(venv, PneumaticTeleopVectorEnv):
             raise TypeError(f"venv must be a PneumaticTeleopVectorEnv, got {type(venv).__name__}")
         unknown = [k for k in info_keys if k not in INFO_NAMES]

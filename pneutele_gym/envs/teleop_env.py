@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 import math
 from typing import Any
 
@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pneutele_gym.envs.channel import Channel
+from pneutele_gym.envs.config import CONTROL_PERIOD, RENDER_MODES, REWARD_SCALES, TeleopConfig, make_config
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
     CopyBuffers,
@@ -21,40 +21,21 @@ from pneutele_gym.envs.kernel import (
     new_buffers,
     step_config,
 )
-from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_bounds, obs_offset_scale
+from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_offset_scale
 from pneutele_gym.envs.realism import RealisticLoop
-from pneutele_gym.estimation import EstimatorSettings, SensorModel
 from pneutele_gym.layout import LOOP_STATE
-from pneutele_gym.params import (
-    RANDOMIZED_FIELDS,
-    PlantRandomization,
-    PneumaticParams,
-    SMCGains,
-    check_finite,
-    check_in_range,
-    check_nonnegative,
-    check_positive,
-)
-from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, required_substeps, stiffness_rates
+from pneutele_gym.params import PneumaticParams, check_finite
 from pneutele_gym.physics.jit import compiled_entry
 from pneutele_gym.physics.loads import S_FM_HELD
 from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
-from pneutele_gym.scenarios.operators import Operator, make_operator
-from pneutele_gym.scenarios.presets import make_scenario
 from pneutele_gym.scenarios.scenario import Realization, Scenario
 
-CONTROL_PERIOD = 0.002  #: [s] the rig's 500 Hz sampling
-ACTION_MODES = ("direct", "residual")
-DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "chattering": 0.02, "transparency": 0.0}
-#: Reference magnitudes that make each reward term dimensionless: 1 mm, 1 V per sample, 1 N.
-REWARD_SCALES = {"tracking": 1e-3, "chattering": 1.0, "transparency": 1.0}
 _FD_EPS = 1e-6  # [s] central-difference step for the rates of users' force functions
-#: Allowed ranges of the environment's options (docs/environment.md).
-EPISODE_SECONDS_MAX = 1.0e5  #: [s] about 28 h, 5e7 steps
-RESIDUAL_SCALE_MAX = 2.0  #: a residual of +-1 then spans the whole 0-10 V range from any SMC command
-REWARD_WEIGHT_MAX = 1.0e6  #: keeps every reward term finite for any state inside the observation bounds
 SET_STATE_MARGIN = 0.01  #: relative margin of set_state's x_s and u_prev checks (finite-difference perturbations)
 _NO_PROFILE = np.array([np.nan, 0.0, 0.0])  # packed profile whose value is NaN (no intended position)
+#: Options :meth:`PneumaticTeleopEnv.with_config` may change while keeping the present episode: they change how the
+#: loop is integrated, acted on, rewarded or drawn, not what the episode's plant, scenario and loop memory are.
+EPISODE_KEEPING_FIELDS = frozenset({"substeps", "action_mode", "residual_scale", "reward_weights", "render_mode"})
 
 
 def pack_intended(real: Realization) -> np.ndarray:
@@ -86,15 +67,6 @@ def sample_python_forces(
         dext[col] = rate
 
 
-def spring_launch_speed(p: PneumaticParams, stiffness: float, compression: float) -> float:
-    """The largest piston speed [m/s] a spring of ``stiffness`` compressed by ``compression`` at the start can
-    give, with the pneumatic force's own (energy: M v^2 / 2 <= K d^2 / 2 + what the cylinder adds, whose speed
-    is :func:`~pneutele_gym.physics.integrator.stiffness_rates`' min(f / B, sqrt(2 f L / M)), f = A (P_s - P_a))."""
-    f_max = p.A * (p.P_s - p.P_a)
-    v_pneumatic = min(f_max / p.B, math.sqrt(2.0 * f_max * p.L / p.M))
-    return math.sqrt(stiffness * compression**2 / p.M + v_pneumatic**2)
-
-
 def check_action_array(action: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     """``action`` as a float64 array of exactly ``shape``, from an array or (nested) list of real numbers.
 
@@ -115,49 +87,6 @@ def check_action_array(action: Any, shape: tuple[int, ...], name: str) -> np.nda
 def obs_inside_bounds(obs: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
     """True if every entry of ``obs`` lies in [low, high] (False for NaN)."""
     return bool(np.all((obs >= low) & (obs <= high)))
-
-
-def _from_mapping(name: str, value: Any, cls: Any) -> Any:
-    """``cls(**value)`` for a mapping (YAML configs), else ``value`` unchanged; unknown fields are named."""
-    if not isinstance(value, dict):
-        return value
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(value) - known
-    if unknown:
-        raise ValueError(f"{name}: unknown field(s) {sorted(unknown)}; known: {sorted(known)}")
-    return cls(**value)
-
-
-def check_spreads(spreads: PlantRandomization, params: PneumaticParams) -> None:
-    """Refuse, at construction, spreads that can draw a plant outside the parameters' ranges.
-
-    Each entry's extreme factors 1 - s and 1 + s are applied to ``params`` (alone, then all entries together at
-    either end); a plant a reset could draw but the parameters refuse raises ``ValueError`` naming the entry,
-    ``plant_randomization.<entry>``, rather than the derived parameter in the middle of a later episode.
-    """
-    from pneutele_gym.params import RANDOMIZED_FIELDS
-
-    nonzero = {name: float(v) for name, v in spreads.to_dict().items() if v > 0.0}
-
-    def draw(factors: dict[str, float]) -> None:
-        changes = {f: getattr(params, f) * k for name, k in factors.items() for f in RANDOMIZED_FIELDS[name]}
-        params.replace(**changes)
-
-    for name, s in nonzero.items():
-        for k in (1.0 - s, 1.0 + s):
-            try:
-                draw({name: k})
-            except ValueError as exc:
-                fields_ = ", ".join(RANDOMIZED_FIELDS[name])
-                raise ValueError(f"plant_randomization.{name} = {s:g} can draw {fields_} x {k:g}, which the plant "
-                                 f"parameters refuse ({exc}); lower the spread or change params") from None
-    for k_sign in (-1.0, 1.0):
-        try:
-            draw({name: 1.0 + k_sign * s for name, s in nonzero.items()})
-        except ValueError as exc:
-            raise ValueError(f"plant_randomization {nonzero} can draw, with every entry at its "
-                             f"{'lower' if k_sign < 0 else 'upper'} end together, a plant the parameters refuse "
-                             f"({exc})") from None
 
 
 class PneumaticTeleopEnv(gym.Env):
@@ -241,7 +170,12 @@ class PneumaticTeleopEnv(gym.Env):
     gym.make("PneumaticTeleop-v0", scenario="mixed", operator=None, episode_seconds=10.0,
              action_mode="residual", residual_scale=0.2, reward_weights=None, params=None, gains=None,
              controller_params=None, plant_randomization=None, substeps=None)
+    gym.make("PneumaticTeleop-v0", config=TeleopConfig(scenario="mixed", ...))  # the same options as one record
     ```
+
+    Every keyword is a field of :class:`pneutele_gym.envs.config.TeleopConfig`, which validates them once; with
+    ``config=`` the keywords given besides it replace its fields. ``env.config`` is the record the environment
+    was made from, and :meth:`with_config` makes a changed copy (after a reset, one that continues the episode).
 
     * ``scenario``: a preset name (``paper-step``, ``soft-spring``, ``stiff-spring``, ``human-force``,
       ``free-space``, ``mixed``) or a ``pneutele_gym.scenarios.Scenario``.
@@ -294,210 +228,101 @@ class PneumaticTeleopEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 50}
 
-    def __init__(
-        self,
-        scenario: str | Scenario = "mixed",
-        operator: str | Operator | None = None,
-        *,
-        episode_seconds: float = 10.0,
-        action_mode: str = "residual",
-        residual_scale: float = 0.2,
-        reward_weights: dict[str, float] | None = None,
-        params: PneumaticParams | None = None,
-        gains: SMCGains | None = None,
-        substeps: int | None = None,
-        render_mode: str | None = None,
-        sensors: SensorModel | None = None,
-        estimator: EstimatorSettings | None = None,
-        channel: Channel | None = None,
-        observation: str = "true",
-        controller_params: PneumaticParams | None = None,
-        plant_randomization: PlantRandomization | dict[str, float] | None = None,
-        observe: str | None = None,
-    ) -> None:
-        if observe is not None:
-            raise TypeError(f"observe={observe!r}: the option is now called observation= (observe() is the method "
-                            "that returns the present observation)")
-        self.scenario = make_scenario(scenario)
-        self.operator_override = None if operator is None else make_operator(operator)
-        check_positive("episode_seconds", episode_seconds)
-        self.episode_seconds = check_in_range("episode_seconds", episode_seconds, 0.0, EPISODE_SECONDS_MAX, "s")
-        if self.episode_seconds < CONTROL_PERIOD:
-            # an episode is a whole number of 2 ms steps, and the scenario's random motions are drawn for the
-            # episode's span: a shorter one would run a step its motion was never drawn for
-            raise ValueError(f"episode_seconds must be at least one control period ({CONTROL_PERIOD} s): an episode "
-                             f"is a whole number of steps; got {self.episode_seconds!r}")
-        self.max_steps = max(1, int(round(self.episode_seconds / CONTROL_PERIOD)))
-        if action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
-        self.action_mode = action_mode
-        check_positive("residual_scale", residual_scale)
-        self.residual_scale = check_in_range("residual_scale", residual_scale, 0.0, RESIDUAL_SCALE_MAX)
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        if reward_weights is not None:
-            if not isinstance(reward_weights, dict):
-                raise TypeError(f"reward_weights must be a dict, got {type(reward_weights).__name__}")
-            unknown = set(reward_weights) - set(weights)
-            if unknown:
-                raise ValueError(f"unknown reward weight(s) {sorted(unknown)}; known: {sorted(weights)}")
-            for k, v in reward_weights.items():
-                check_nonnegative(f"reward_weights[{k!r}]", v)
-                weights[k] = check_in_range(f"reward_weights[{k!r}]", v, 0.0, REWARD_WEIGHT_MAX)
-        self.reward_weights = weights
-        params = _from_mapping("params", params, PneumaticParams)
-        gains = _from_mapping("gains", gains, SMCGains)
-        controller_params = _from_mapping("controller_params", controller_params, PneumaticParams)
-        if params is not None and not isinstance(params, PneumaticParams):
-            raise TypeError(f"params must be a PneumaticParams, got {type(params).__name__}")
-        if gains is not None and not isinstance(gains, SMCGains):
-            raise TypeError(f"gains must be an SMCGains, got {type(gains).__name__}")
-        if controller_params is not None and not isinstance(controller_params, PneumaticParams):
-            raise TypeError(f"controller_params must be a PneumaticParams, got {type(controller_params).__name__}")
-        self.params = params if params is not None else PneumaticParams()
-        self.gains = gains if gains is not None else SMCGains()
+    def __init__(self, config: TeleopConfig | None = None, **options: Any) -> None:
+        """Made from ``config`` (a :class:`~pneutele_gym.envs.config.TeleopConfig`) with ``options`` replaced in
+        it, or from the keyword ``options`` alone (the fields of the config; validated there)."""
+        cfg = self._config = make_config(config, **options)
+        self.scenario, self.operator_override = cfg.scenario_object, cfg.operator_object
+        self.episode_seconds, self.max_steps = cfg.episode_seconds, cfg.max_steps
+        self.action_mode, self.residual_scale = cfg.action_mode, cfg.residual_scale
+        self.reward_weights = cfg.reward_weights.as_dict()
+        self.params, self.gains = cfg.params, cfg.gains
         #: The SMC's model of the plant (the plant's own parameters unless given).
-        self.controller_params = controller_params if controller_params is not None else self.params
+        self.controller_params = cfg.model_params
         #: Relative spreads of the plant drawn per episode (None: the plant is ``params`` in every episode).
-        self.plant_randomization = (None if plant_randomization is None
-                                    else PlantRandomization.from_mapping(plant_randomization))
-        if self.plant_randomization is not None:
-            check_spreads(self.plant_randomization, self.params)
+        self.plant_randomization = cfg.plant_randomization
         #: The plant of the present episode (``params`` unless ``plant_randomization`` draws another).
         self.plant_params = self.params
-        if substeps is not None and (isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer))
-                                     or substeps < 1):
-            raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
-        self.scenario.check_params(self.params)
-        if self.operator_override is not None:
-            own = self.operator_override.start_position()
-            if own is not None and not 0.0 <= own <= self.params.L:
-                raise ValueError(f"operator start position {own!r} m is outside the stroke [0, {self.params.L}] m")
-            self.operator_override.check_params(self.params)
-        self.substeps = self._choose_substeps(substeps)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            supported = self.metadata["render_modes"]
-            raise ValueError(f"render_mode {render_mode!r} is not supported; supported: {supported}")
-        self.render_mode = render_mode
+        self.substeps = n = cfg.resolved_substeps
+        self.render_mode = cfg.render_mode
+        self.channel, self.sensors = cfg.channel, cfg.sensors
+        self.dt = CONTROL_PERIOD
         self._renderer: Any = None
         self._last_info: dict[str, Any] = {}
-        self.dt = CONTROL_PERIOD
-
         self._nominal_par = self.params.as_array()
-        offset, scale = obs_offset_scale(self.controller_params)
-        low, high = self._observation_bounds(0.0)
+        low, high = cfg.observation_bounds(0.0)
         #: what set_state admits: the Box widened by its margin on x_s and u_prev (finite-difference perturbations)
-        self._state_low, self._state_high = self._observation_bounds(SET_STATE_MARGIN)
+        self._state_low, self._state_high = cfg.observation_bounds(SET_STATE_MARGIN)
         self.observation_space = spaces.Box(low, high, (N_OBS,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        offset, scale = obs_offset_scale(self.controller_params)
         self._model = StepModel(
             cpar=self.controller_params.as_array(), gains=self.gains.as_array(),
             cfg=step_config(self.dt, self.action_mode, self.residual_scale, self.reward_weights, REWARD_SCALES),
-            n_sub=int(self.substeps), obs_offset=offset, obs_scale=scale, obs_low=low, obs_high=high,
+            n_sub=int(n), obs_offset=offset, obs_scale=scale, obs_low=low, obs_high=high,
         )
-        self._buf = new_buffers(self.substeps)
-        # short names for the arrays of the buffers (the same arrays)
-        self._x, self._ctl, self._sig, self._obs = self._buf.x, self._buf.ctl, self._buf.sig, self._buf.obs
-        self._info_row, self._ext, self._dext = self._buf.info, self._buf.ext, self._buf.dext
+        self._use_buffers(new_buffers(n))
         self._drive = Drive(self._nominal_par, np.zeros(0), _NO_PROFILE)
         self._step_fn: Any = None  # copy_step / copy_refresh compiled for the types of the records (reset)
         self._refresh_fn: Any = None
-        self._stage_offsets = np.arange(2 * self.substeps + 1) * (0.5 * self.dt / self.substeps)
         self._k = 0
         self._real: Realization | None = None
-        if channel is not None and not isinstance(channel, Channel):
-            raise TypeError(f"channel must be a Channel or None, got {type(channel).__name__}")
-        self.channel = channel if channel is not None else Channel()
-        self.sensors = sensors
-        if estimator is not None and sensors is None:
-            raise ValueError("estimator settings need sensors=SensorModel(...)")
-        realistic = sensors is not None or not self.channel.is_ideal or observation != "true"
-        self._realism = RealisticLoop(self, sensors, estimator, self.channel, observation) if realistic else None
+        self._realism = RealisticLoop(self, config=cfg) if cfg.realistic else None
         #: Whether the force rendered to the operator is the value the realistic loop delivered through the
         #: channel and holds for the period (its every sample writes it), rather than K_fs F_ext of the present
         #: state: set in each episode's packed scenario (``physics.loads.S_FM_HELD``) when the episode is drawn.
         self.rendered_force_held = self._realism is not None
 
-    def _observation_bounds(self, margin: float) -> tuple[np.ndarray, np.ndarray]:
-        """The observation Box's bounds: the physical ranges of the plant under the controller's scaling
-        (:func:`~pneutele_gym.envs.observation.obs_bounds`), for ``params`` and, under ``plant_randomization``,
-        for every plant the spreads can draw. Each entry's range depends on at most one randomized field (the
-        pressures on P_s, the spool on K_v), so the largest bound over the plants with one spread at either end
-        is the largest over all draws."""
-        plants = [self.params]
-        spreads = self.plant_randomization
-        if spreads is not None:
-            for name, group in RANDOMIZED_FIELDS.items():
-                s = float(getattr(spreads, name))
-                if s > 0.0:
-                    plants += [self.params.replace(**{f: getattr(self.params, f) * (1.0 + sign * s) for f in group})
-                               for sign in (-1.0, 1.0)]
-        high = np.max([obs_bounds(p, self.controller_params, margin, self.gains.delta)[1] for p in plants], axis=0)
-        return -high, high
+    def _use_buffers(self, buf: CopyBuffers) -> None:
+        """Take ``buf`` as the compiled step's buffers (and the RK4 stage times of its substep count)."""
+        self._buf = buf
+        # short names for the arrays of the buffers (the same arrays)
+        self._x, self._ctl, self._sig, self._obs = buf.x, buf.ctl, buf.sig, buf.obs
+        self._info_row, self._ext, self._dext = buf.info, buf.ext, buf.dext
+        self._stage_offsets = np.arange(2 * self.substeps + 1) * (0.5 * self.dt / self.substeps)
 
-    def _choose_substeps(self, substeps: int | None) -> int:
-        """``substeps``, or the default (``DEFAULT_SUBSTEPS``) raised to what the stiffness of the parameters and the
-        scenario needs."""
-        loads = self.scenario.load_bounds()
-        if self.operator_override is not None:
-            loads["grip_stiffness"], loads["grip_damping"] = self.operator_override.grip()
-        rates = self._stiffest_rates(loads)
-        need, which = required_substeps(CONTROL_PERIOD, rates)
-        rate, names = rates[which]
-        why = (f"the fastest rate of the equations, the {which} ({rate:.3g} 1/s, set by {names}), needs "
-               f"{need} RK4 substeps per {CONTROL_PERIOD * 1e3:g} ms")
-        if need > MAX_SUBSTEPS:
-            raise ValueError(f"these parameters are too stiff to simulate: {why} (at most {MAX_SUBSTEPS}); "
-                             "change the parameters named")
-        if substeps is None:
-            return max(DEFAULT_SUBSTEPS, need)
-        if substeps < need:
-            raise ValueError(f"substeps = {substeps} is too few: {why}")
-        return int(substeps)
+    @property
+    def config(self) -> TeleopConfig:
+        """The options this environment was made from (``gym.make(id, config=env.config)`` makes its twin)."""
+        return self._config
 
-    def _stiffest_rates(self, loads: dict[str, float]) -> dict[str, tuple[float, str]]:
-        """The rates of :func:`~pneutele_gym.physics.integrator.stiffness_rates` for ``params``, or, under
-        ``plant_randomization``, each rate at the stiffest plant the spreads can draw for it.
+    def with_config(self, **changes: Any) -> PneumaticTeleopEnv:
+        """A new environment made from ``config.replace(**changes)``; this one is not changed.
 
-        Every rate is monotone in each parameter, so its largest value over the box of draws lies at the corner
-        where each spread's factor (1 - s or 1 + s) is the one that raises it, whatever the other factors are.
+        Before the first reset it is simply that environment. After a reset it continues the present episode
+        from where this one is: the same realized scenario, plant, random generator state, sample, loop state and
+        realistic-loop memory, so ``env.with_config(substeps=n)`` is the same sampled loop integrated at ``n`` RK4
+        substeps (the stability evaluator's resolution check). Mid-episode only the options that keep the
+        episode meaningful may change (``EPISODE_KEEPING_FIELDS``: substeps, action_mode, residual_scale,
+        reward_weights, render_mode); any other raises ``ValueError``.
         """
-        own = None if self.operator_override is None else self.operator_override.start_position()
-        K, d, what = self.scenario.spring_preload(own)
+        new = type(self)(config=self._config.replace(**changes))
+        if self._real is not None:
+            others = sorted(set(changes) - EPISODE_KEEPING_FIELDS)
+            if others:
+                raise ValueError(f"with_config after reset() keeps the present episode, which {others} would change; "
+                                 f"make a new environment instead: PneumaticTeleopEnv(config=env.config.replace(...))")
+            new._continue_episode(self)
+        return new
 
-        def rates_of(p: PneumaticParams) -> dict[str, tuple[float, str]]:
-            out = stiffness_rates(p, **loads)
-            if K > 0.0 and d > 0.0:
-                # a spring compressed at the start holds K d^2 / 2, which can launch the piston far faster than
-                # the pneumatic force alone: the bristles' rate sigma_0 v / F_c at that speed
-                v = spring_launch_speed(p, K, d)
-                rate = p.sigma_0 * v / p.F_c
-                if rate > out["bristles"][0]:
-                    out["bristles"] = (rate, f"sigma_0, F_c, M and {what}, compressed {d:.4g} m at the start "
-                                             f"({K * d:.4g} N), which can launch the piston at {v:.4g} m/s")
-            return out
-
-        nominal = rates_of(self.params)
-        spreads = self.plant_randomization
-        if spreads is None or spreads.is_zero:
-            return nominal
-        groups = [(fields, float(getattr(spreads, name))) for name, fields in RANDOMIZED_FIELDS.items()
-                  if getattr(spreads, name) > 0.0]
-
-        def scaled(p: PneumaticParams, fields: tuple[str, ...], factor: float) -> PneumaticParams:
-            return p.replace(**{f: getattr(p, f) * factor for f in fields})
-
-        # For each group, the two one-sided rate dictionaries (from the nominal plant).
-        sides = [(rates_of(scaled(self.params, f, 1.0 - s)), rates_of(scaled(self.params, f, 1.0 + s)))
-                 for f, s in groups]
-        worst = {}
-        for key in nominal:
-            corner = self.params
-            for (fields, s), (low, high) in zip(groups, sides, strict=True):
-                corner = scaled(corner, fields, 1.0 + s if high[key][0] > low[key][0] else 1.0 - s)
-            worst[key] = rates_of(corner)[key]
-        return worst
+    def _continue_episode(self, other: PneumaticTeleopEnv) -> None:
+        """Take over ``other``'s present episode (see :meth:`with_config`): copies of its generator, plant and
+        episode arrays, its loop state and sample; the signals and observation recomputed at this substep count."""
+        self._np_random = copy.deepcopy(other._np_random)
+        self._np_random_seed = other._np_random_seed
+        self._real, self.plant_params, self._k = other._real, other.plant_params, other._k
+        self._drive = Drive(*(a.copy() for a in other._drive))
+        for name in ("x", "ctl", "sig", "obs", "info", "dext"):
+            getattr(self._buf, name)[...] = getattr(other._buf, name)
+        self._last_info = dict(other._last_info)
+        self._bind_kernels()
+        self.refresh_signals()
+        if other._realism is not None:
+            # the loop's memory (filter, channel contents, controller integral), bound to this env
+            self._realism = copy.deepcopy(other._realism, {id(other): self})
+            self._realism.apply()
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -20,6 +20,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numba import prange
 
+from pneutele_gym.envs.config import TeleopConfig, make_config
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
     N_INFO,
@@ -312,7 +313,8 @@ class PneumaticTeleopVectorEnv(VectorEnv):
 
     ``num_envs``, ``threads`` (above) and every keyword argument of the single environment (``scenario, operator,
     episode_seconds, action_mode, residual_scale, reward_weights, params, gains, controller_params,
-    plant_randomization, substeps``); ``render_mode`` must be ``None``. With ``plant_randomization`` each copy
+    plant_randomization, substeps``), or ``config=`` a :class:`~pneutele_gym.envs.config.TeleopConfig` (with
+    keywords besides it replacing its fields); ``render_mode`` must be ``None``. With ``plant_randomization`` each copy
     draws its own plant per episode from its own generator, as a single environment with that copy's seed does.
 
     ## Version History
@@ -323,16 +325,18 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, *, threads: str | bool = "auto",
-                 **kwargs: Any) -> None:
+                 config: TeleopConfig | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not any(threads is m or (isinstance(m, str) and threads == m) for m in THREAD_MODES):
             raise ValueError(f"threads must be 'auto', True or False, got {threads!r}")
-        if render_mode is not None:
-            raise ValueError(f"the vector environment does not render; render_mode must be None, got {render_mode!r}")
+        cfg = make_config(config, **kwargs)
+        if render_mode is not None or cfg.render_mode is not None:
+            raise ValueError("the vector environment does not render; render_mode must be None, got "
+                             f"{render_mode if render_mode is not None else cfg.render_mode!r}")
         #: The single environment that validates the options and draws each copy's scenario.
-        self.template = PneumaticTeleopEnv(**kwargs)
-        self._init_args = (num_envs, threads, dict(kwargs))  # what __setstate__ rebuilds the env from
+        self.template = PneumaticTeleopEnv(config=cfg)
+        self._init_args = (num_envs, threads, cfg)  # what __setstate__ rebuilds the env from
         env = self.template
         if env.realism is not None:
             raise ValueError(
@@ -402,8 +406,8 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     def __setstate__(self, pickled: dict[str, Any]) -> None:
         """Rebuild the env from its configuration (the compiled kernels, and the views its buffers share), then
         restore every copy's state: an unpickled env steps on exactly as the original would."""
-        num_envs, threads, kwargs = pickled["init_args"]
-        self.__init__(num_envs, None, threads=threads, **kwargs)  # type: ignore[misc]
+        num_envs, threads, config = pickled["init_args"]
+        self.__init__(num_envs, None, threads=threads, config=config)  # type: ignore[misc]
         for name, saved in pickled["state"].items():
             fresh: Any = self.__dict__.get(name)
             if isinstance(saved, np.ndarray) and isinstance(fresh, np.ndarray) and saved.shape == fresh.shape:
@@ -646,6 +650,11 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         )
 
     # ------------------------------------------------------------------ access
+    @property
+    def config(self) -> TeleopConfig:
+        """The options every copy was made from (those of :attr:`template`)."""
+        return self.template.config
+
     @property
     def realizations(self) -> list[Realization | None]:
         """The realized scenario of each copy's present episode."""

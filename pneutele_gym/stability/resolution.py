@@ -19,7 +19,6 @@ the refined runs cost about twice as much per sample; each refined run repeats t
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import time as _time
@@ -63,29 +62,14 @@ def starting_count(base: Any, substeps: int | None) -> int:
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
         start = int(substeps)
-    need = int(base._choose_substeps(None))  # the default count raised to what the stiffness needs
+    need = int(base.config.auto_substeps)  # the default count raised to what the stiffness needs
     return min(max(start, need), MAX_RESOLVED_SUBSTEPS)
 
 
 def loop_at_substeps(base: Any, n: int) -> Any:
     """A copy of the reset, unwrapped environment ``base`` (same scenario realization, state, time and episode)
     whose integrator takes ``n`` RK4 substeps per control period; ``base`` itself is not changed."""
-    from pneutele_gym.envs.kernel import new_buffers
-
-    work = copy.deepcopy(base)
-    old = work.buffers
-    buf = new_buffers(int(n))
-    for name in ("x", "ctl", "sig", "obs", "info", "dext"):
-        getattr(buf, name)[...] = getattr(old, name)
-    work.substeps = int(n)
-    work._model = work._model._replace(n_sub=int(n))
-    work._buf = buf
-    work._x, work._ctl, work._sig, work._obs = buf.x, buf.ctl, buf.sig, buf.obs
-    work._info_row, work._ext, work._dext = buf.info, buf.ext, buf.dext
-    work._stage_offsets = np.arange(2 * int(n) + 1) * (0.5 * work.dt / int(n))
-    work._bind_kernels()
-    work.refresh_signals()
-    return work
+    return base.with_config(substeps=int(n))
 
 
 def intervals_agree(a: LyapunovResult, b: LyapunovResult) -> bool:
