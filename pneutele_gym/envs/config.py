@@ -273,23 +273,23 @@ class TeleopConfig:
     @property
     def scenario_object(self) -> Scenario:
         """The scenario (a preset name looked up)."""
-        return self._scenario  # type: ignore[attr-defined,no-any-return]
+        return self._scenario  # type: ignore[attr-defined]
 
     @property
     def operator_object(self) -> Operator | None:
         """The overriding operator (a name made into an :class:`~pneutele_gym.scenarios.Operator`), or None."""
-        return self._operator  # type: ignore[attr-defined,no-any-return]
+        return self._operator  # type: ignore[attr-defined]
 
     @property
     def resolved_substeps(self) -> int:
         """The RK4 substeps per period the environment takes: ``substeps``, or :attr:`auto_substeps`."""
-        return self._substeps  # type: ignore[attr-defined,no-any-return]
+        return self._substeps  # type: ignore[attr-defined]
 
     @property
     def auto_substeps(self) -> int:
         """The count ``substeps=None`` takes: the default (``DEFAULT_SUBSTEPS``) raised to what the stiffness of
         the parameters and the scenario needs (the fewest substeps an explicit count may have, if more than 3)."""
-        return self._auto_substeps  # type: ignore[attr-defined,no-any-return]
+        return self._auto_substeps  # type: ignore[attr-defined]
 
     @property
     def model_params(self) -> PneumaticParams:
