@@ -1,4 +1,14 @@
-"""Stability while learning: the largest Lyapunov exponent of the current policy's closed loop, every N steps.
+"""The callbacks of a training run, in one module, and :func:`build_callbacks`, which assembles a run's.
+
+* :class:`LyapunovCallback`: stability while learning (below);
+* :class:`ValidationCallback`: the deterministic policy on fixed validation episodes every ``--eval-freq`` steps;
+* :class:`RolloutRewardCallback`: ``rollout/step_reward_mean``, the mean per-step training reward of each rollout;
+* :class:`ZeroInitCallback`: :func:`agents.residual.zero_init_policy` at the start of training, for trainers that
+  build the model themselves (rl-zoo3's ``callback:`` key);
+* SB3's ``CheckpointCallback``, writing into the run folder's ``checkpoints/``
+  (:class:`pneutele_gym.runs.RunFolder`).
+
+Stability while learning: the largest Lyapunov exponent of the current policy's closed loop, every N steps.
 
 :class:`LyapunovCallback` (``python -m agents.train --lyapunov-freq N``) evaluates, at the start of training, every
 ``N`` environment steps (at the first rollout start at or after each multiple of N, i.e. right after a gradient
@@ -44,10 +54,22 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.config import ENV_ID
+from agents.config import (
+    DEFAULT_LYAPUNOV_MAX_SECONDS,
+    DEFAULT_LYAPUNOV_SCENARIO,
+    DEFAULT_LYAPUNOV_SECONDS,
+    ENV_ID,
+    RunConfig,
+    TrainSpec,
+)
+from agents.envs import VALIDATION_SEED_BASE
+from agents.metrics import batch_metrics
+from agents.residual import zero_init_policy
 from pneutele_gym.policies import LoadedPolicy, ObsNormalization, build_actor
+from pneutele_gym.runs import RunFolder
 from pneutele_gym.scenarios.presets import PRESETS
 from pneutele_gym.stability import NonFiniteError, closed_loop_spectrum
 from pneutele_gym.stability.result import (
@@ -65,9 +87,6 @@ VERDICT_CODES: dict[str, int] = {VERDICT_INCONCLUSIVE: -1, VERDICT_EXP_STABLE: 0
 #: The options of the training environment that define the evaluated loop (the rest are training-only draws or
 #: non-ideal measurement, left out; see the module docstring).
 LOOP_KWARGS = ("action_mode", "residual_scale", "params", "gains", "controller_params", "substeps")
-DEFAULT_SCENARIO = "paper-step"
-DEFAULT_T_FINAL = 300.0  #: longest simulated horizon of one evaluation [s]
-DEFAULT_MAX_SECONDS = 20.0  #: wall-clock budget of one evaluation [s]
 DEFAULT_SEED = 0  #: seed of the scenario's reset (the same loop at every evaluation)
 
 
@@ -156,8 +175,8 @@ class LyapunovCallback(BaseCallback):
     """
 
     def __init__(self, env_kwargs: Mapping[str, Any], policy_kwargs: Mapping[str, Any], algo: str, every: int,
-                 scenario: str = DEFAULT_SCENARIO, t_final: float = DEFAULT_T_FINAL,
-                 max_seconds: float = DEFAULT_MAX_SECONDS, seed: int = DEFAULT_SEED, t_transient: float = 0.0,
+                 scenario: str = DEFAULT_LYAPUNOV_SCENARIO, t_final: float = DEFAULT_LYAPUNOV_SECONDS,
+                 max_seconds: float = DEFAULT_LYAPUNOV_MAX_SECONDS, seed: int = DEFAULT_SEED, t_transient: float = 0.0,
                  log: Callable[[str], Any] = print, **evaluator_kwargs: Any) -> None:
         super().__init__()
         if isinstance(every, bool) or not isinstance(every, int | np.integer) or every <= 0:
@@ -242,3 +261,125 @@ class LyapunovCallback(BaseCallback):
             self._evaluate()
             self._last = int(self.num_timesteps)
 
+
+
+class RolloutRewardCallback(BaseCallback):
+    """Logs ``rollout/step_reward_mean``: the mean per-step training reward of each rollout before VecNormalize
+    (the environment's, or its log transform with ``reward_log_scale``), visible from the first rollout on, long
+    before the first 10 s episode ends."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._sum = 0.0
+        self._n = 0
+
+    def _on_rollout_start(self) -> None:
+        self._sum, self._n = 0.0, 0
+
+    def _on_step(self) -> bool:
+        env = self.training_env
+        rewards = env.get_original_reward() if isinstance(env, VecNormalize) else self.locals.get("rewards")
+        if rewards is not None:
+            r = np.asarray(rewards, dtype=np.float64)
+            self._sum += float(r.sum())
+            self._n += r.size
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self._n:
+            self.logger.record("rollout/step_reward_mean", self._sum / self._n)
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every`` steps (and at the start): the deterministic policy on fixed validation episodes; prints a
+    line and records ``eval/mean_reward``, ``eval/rms_error_mm``, ``eval/chattering_V_per_s``."""
+
+    def __init__(self, env_kwargs: Mapping[str, Any], every: int, episodes: int, seconds: float,
+                 log: Callable[[str], Any] = print) -> None:
+        super().__init__()
+        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k != "episode_seconds"}
+        self.every = int(every)
+        self.seeds = [VALIDATION_SEED_BASE + k for k in range(episodes)]
+        self.seconds = float(seconds)
+        self.log = log
+        self._next = 0
+        self.history: list[dict[str, float]] = []
+
+    def _evaluate(self) -> None:
+        from agents.policy import LearnedPolicy
+
+        env = self.training_env
+        policy = LearnedPolicy(self.model, env if isinstance(env, VecNormalize) else None, self.env_kwargs)
+        m = batch_metrics(policy, self.env_kwargs, self.seeds, self.seconds)
+        steps = int(self.num_timesteps)
+        self.history.append({"timesteps": steps, **m})
+        self.log(f"eval {steps}: reward {m['mean_reward']:.5f}, RMS error {m['rms_error']:.4f} mm, "
+                 f"chattering {m['chattering']:.1f} V/s ({len(self.seeds)} validation episodes of "
+                 f"{self.seconds:g} s)")
+        self.logger.record("eval/mean_reward", m["mean_reward"])
+        self.logger.record("eval/rms_error_mm", m["rms_error"])
+        self.logger.record("eval/chattering_V_per_s", m["chattering"])
+        # written now: SAC and TD3 dump their logs only every few episodes (log_interval), and a later evaluation
+        # would overwrite these values before that
+        self.logger.dump(steps)
+
+    def _on_training_start(self) -> None:
+        self._evaluate()  # the starting point (for a zero-initialized residual: its base controller)
+        self._next = int(self.num_timesteps) + self.every
+
+    def _on_rollout_start(self) -> None:
+        # A rollout starts right after an update: the policy scored is the one the last update produced (scoring
+        # inside _on_step would score the policy of the rollout being collected, the one before the next update).
+        if self.num_timesteps >= self._next:
+            self._evaluate()
+            while self._next <= self.num_timesteps:
+                self._next += self.every
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        # the final policy, the one the run saves (unless the last look already scored it)
+        if not self.history or self.history[-1]["timesteps"] != int(self.num_timesteps):
+            self._evaluate()
+
+
+class ZeroInitCallback(BaseCallback):
+    """:func:`agents.residual.zero_init_policy` at the start of training, as a stable-baselines3 callback: what
+    ``zero_init: true`` does in ``agents.train``, for trainers that build the model themselves (rl-zoo3's
+    ``callback:`` key in ``agents/hyperparams/*.yml``). ``log_std_init`` defaults to the model's
+    ``policy_kwargs`` entry. It acts only on a fresh model (``num_timesteps == 0``), never on one that continues
+    training."""
+
+    def __init__(self, log_std_init: float | None = None) -> None:
+        super().__init__()
+        self.log_std_init = log_std_init
+
+    def _on_training_start(self) -> None:
+        if int(self.model.num_timesteps) == 0:
+            std = self.log_std_init
+            if std is None:
+                std = (getattr(self.model, "policy_kwargs", None) or {}).get("log_std_init")
+            zero_init_policy(self.model, std)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def build_callbacks(spec: TrainSpec, cfg: RunConfig, folder: RunFolder) -> CallbackList:
+    """The callbacks of ``spec``'s run (``cfg`` its resolved settings) writing into ``folder``: checkpoints every
+    ``spec.save_every`` steps, the rollout reward, and, if asked for, validation and stability while learning."""
+    callbacks: list[BaseCallback] = [CheckpointCallback(
+        save_freq=max(spec.save_every // cfg.n_envs, 1),
+        save_path=str(folder.checkpoints),
+        name_prefix=cfg.algo,
+        save_replay_buffer=cfg.algo in ("sac", "td3"),
+        save_vecnormalize=cfg.normalize is not None,
+    ), RolloutRewardCallback()]
+    if spec.eval_every > 0:
+        callbacks.append(ValidationCallback(cfg.env_kwargs, spec.eval_every, spec.eval_episodes, spec.eval_seconds))
+    if spec.lyapunov_every > 0:
+        callbacks.append(LyapunovCallback(cfg.env_kwargs, cfg.policy_kwargs, cfg.algo, spec.lyapunov_every,
+                                          scenario=spec.lyapunov_scenario, t_final=spec.lyapunov_seconds,
+                                          max_seconds=spec.lyapunov_max_seconds))
+    return CallbackList(callbacks)

@@ -46,13 +46,17 @@ only: nothing read from a file is ever evaluated. rl-zoo3's ``callback``, ``env_
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from pneutele_gym.outputs import RUNS
 
 ENV_ID = "PneumaticTeleop-v0"
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -370,3 +374,263 @@ def build_policy_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
             raise ValueError(f"unknown activation_fn {act!r}; known: {sorted(table)}")
         out["activation_fn"] = table[act.lower()]
     return out
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# A training run as data
+# ----------------------------------------------------------------------------------------------------------------
+
+#: The stability-while-learning defaults (:class:`agents.callbacks.LyapunovCallback`).
+DEFAULT_LYAPUNOV_SCENARIO = "paper-step"
+DEFAULT_LYAPUNOV_SECONDS = 300.0  #: longest simulated horizon of one evaluation [s]
+DEFAULT_LYAPUNOV_MAX_SECONDS = 20.0  #: wall-clock budget of one evaluation [s]
+
+
+class TrainSpecError(ValueError):
+    """A :class:`TrainSpec` field with a bad value (the message names the field, ``field`` holds its name)."""
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much a run trains, and on what: ``n_timesteps`` environment steps over ``n_envs`` copies of the
+    native (``vec_env="native"``) or SB3's ``DummyVecEnv`` (``"dummy"``) training vector environment."""
+
+    n_timesteps: int
+    n_envs: int
+    vec_env: str
+
+
+def resolve_entry(algo: str, key: str, entry: dict[str, Any], scenario: str, action_mode: str) -> RunConfig:
+    """:func:`resolve`, also for the form a run records: a ``base`` together with ``env_kwargs.gains`` means
+    the gains that base had when the run started (a run resumed later keeps them, whatever the tuned files
+    say today); a hyperparameter file must give one of the two (:func:`load_config` refuses both)."""
+    base = entry.get("base")
+    if base is None or base == DEFAULT_BASE or "gains" not in (entry.get("env_kwargs") or {}):
+        return resolve(algo, key, entry, scenario, action_mode)
+    cfg = resolve(algo, key, {k: v for k, v in entry.items() if k != "base"}, scenario, action_mode)
+    cfg.base = str(base)
+    cfg.raw = entry
+    return cfg
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """Everything one ``python -m agents.train`` invocation decides, validated once: a frozen record.
+
+    The problem and its settings (what ``config.yml`` records):
+
+    * ``algo``: ``ppo``, ``sac`` or ``td3``; ``scenario``, ``action_mode``: the YAML key
+      ``PneumaticTeleop-v0/<scenario>/<action_mode>``;
+    * ``hyperparams``: the resolved entry of ``agents/hyperparams/<algo>.yml`` with the overrides applied (the
+      module docstring lists its keys; ``base`` is the SMC under the residual, ``env_kwargs`` the options of
+      ``gym.make``); read as :attr:`base`, :attr:`env_kwargs` (the ``gym.make`` keyword arguments, a plain
+      mapping), :attr:`budget` and :attr:`config` (the :class:`RunConfig` the trainer uses);
+    * ``seeds``: the training seeds (>= 0), trained in turn (one run folder each).
+
+    Where it goes: ``log_folder`` (default ``runs``; the run folder is
+    ``<log_folder>/<algo>/<scenario>-<mode>[-<base>][-finetuned]/seed<k>``, or the next free ``seed<k>-2``, ...),
+    or ``run_dir`` (one seed only); ``overwrite`` replaces a run there instead. How it starts: ``init_from``
+    (a run folder's safe files, fine-tuning) or ``resume`` (a checkpoint of this run, unpickled: ``trusted``
+    must say the files are yours). What it watches: checkpoints every ``save_every`` steps, validation every
+    ``eval_every`` steps (0: off) on ``eval_episodes`` episodes of ``eval_seconds``, lambda_1 every
+    ``lyapunov_every`` steps (0: off) on ``lyapunov_scenario`` within ``lyapunov_seconds`` simulated and
+    ``lyapunov_max_seconds`` wall seconds. How it reports: ``progress_bar``, ``tensorboard``, ``verbose``;
+    ``command`` is the command line recorded in ``config.yml``.
+
+    Build it with :meth:`from_hyperparams` (the YAML file and overrides), :meth:`resuming` (a checkpoint),
+    :meth:`from_dict` / :meth:`from_yaml` (a spec written by :meth:`to_dict` / :meth:`to_yaml`), and change it
+    with :meth:`replace` or :meth:`with_hyperparams`. A bad value raises :class:`TrainSpecError` naming the
+    field; a bad hyperparameter the ``ValueError`` of :func:`resolve` naming the key.
+    """
+
+    algo: str
+    hyperparams: dict[str, Any]
+    scenario: str = "mixed"
+    action_mode: str = "residual"
+    seeds: tuple[int, ...] = (0,)
+    log_folder: Path = RUNS
+    run_dir: Path | None = None
+    overwrite: bool = False
+    init_from: Path | None = None
+    resume: Path | None = None
+    trusted: bool = False
+    save_every: int = 50_000
+    eval_every: int = 0
+    eval_episodes: int = 4
+    eval_seconds: float = 4.0
+    lyapunov_every: int = 0
+    lyapunov_scenario: str = DEFAULT_LYAPUNOV_SCENARIO
+    lyapunov_seconds: float = DEFAULT_LYAPUNOV_SECONDS
+    lyapunov_max_seconds: float = DEFAULT_LYAPUNOV_MAX_SECONDS
+    progress_bar: bool = True
+    tensorboard: bool = True
+    verbose: int = 0
+    command: str | None = None
+    _config: RunConfig = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("log_folder", "run_dir", "init_from", "resume"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, Path(value))
+        if isinstance(self.seeds, int | str) or not self.seeds:
+            raise TrainSpecError(f"TrainSpec.seeds must be a non-empty sequence of seeds, got {self.seeds!r}",
+                                 "seeds")
+        object.__setattr__(self, "seeds", tuple(self.seeds))
+        object.__setattr__(self, "hyperparams", copy.deepcopy(dict(self.hyperparams)))
+        self._check()
+        object.__setattr__(self, "_config", resolve_entry(self.algo, self.key, copy.deepcopy(self.hyperparams),
+                                                          self.scenario, self.action_mode))
+
+    def _check(self) -> None:
+        from pneutele_gym.scenarios.presets import PRESETS
+
+        def bad(name: str, why: str) -> TrainSpecError:
+            return TrainSpecError(f"TrainSpec.{name} {why}, got {getattr(self, name)!r}", name)
+
+        if self.algo not in ALGOS:
+            raise bad("algo", f"must be one of {ALGOS}")
+        if self.action_mode not in ("residual", "direct"):
+            raise bad("action_mode", "must be 'residual' or 'direct'")
+        if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in self.seeds):
+            raise bad("seeds", "must be integers >= 0")
+        if self.run_dir is not None and len(self.seeds) > 1:
+            raise bad("run_dir", f"takes a single seed (seeds {list(self.seeds)})")
+        if self.resume is not None and self.init_from is not None:
+            raise bad("init_from", "starts a fresh run; it cannot be combined with resume")
+        for name, low in (("save_every", 1), ("eval_every", 0), ("eval_episodes", 1), ("lyapunov_every", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise bad(name, f"must be an integer >= {low}")
+        for name in ("eval_seconds", "lyapunov_seconds", "lyapunov_max_seconds"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value)
+                                                                                     and value > 0):
+                raise bad(name, "must be a finite number > 0")
+        if self.lyapunov_scenario not in PRESETS:
+            raise bad("lyapunov_scenario", f"must be one of {sorted(PRESETS)}")
+
+    # ------------------------------------------------------------------------------------------ read as
+    @property
+    def key(self) -> str:
+        """The YAML key ``PneumaticTeleop-v0/<scenario>/<action_mode>``."""
+        return config_key(self.scenario, self.action_mode)
+
+    @property
+    def config(self) -> RunConfig:
+        """The resolved settings the trainer uses (a fresh copy: changing it changes no spec)."""
+        return copy.deepcopy(self._config)
+
+    @property
+    def base(self) -> str:
+        """The SMC under the residual: ``paper-smc``, ``tuned-smc`` or ``bl-smc``."""
+        return self._config.base
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of ``gym.make("PneumaticTeleop-v0", ...)`` (the base's gains among them)."""
+        return copy.deepcopy(self._config.env_kwargs)
+
+    @property
+    def budget(self) -> Budget:
+        return Budget(self._config.n_timesteps, self._config.n_envs, self._config.vec_env)
+
+    # ------------------------------------------------------------------------------------------ built from
+    @classmethod
+    def from_hyperparams(cls, algo: str = "ppo", scenario: str = "mixed", action_mode: str = "residual",
+                         overrides: dict[str, Any] | None = None, directory: Path | None = None,
+                         **options: Any) -> TrainSpec:
+        """The spec of ``agents/hyperparams/<algo>.yml`` (or ``directory``'s) for ``scenario`` and
+        ``action_mode`` with ``overrides`` merged in (:func:`load_config`), and the other fields from
+        ``options``."""
+        cfg = load_config(algo, scenario, action_mode, overrides, directory)
+        return cls(algo=algo, hyperparams=cfg.raw, scenario=scenario, action_mode=action_mode, **options)
+
+    @classmethod
+    def resuming(cls, checkpoint: Path, n_timesteps: int | None = None, **options: Any) -> TrainSpec:
+        """The spec that continues the run of ``checkpoint`` (``<run>/checkpoints/<algo>_<n>_steps.zip``) with
+        the settings of its ``config.yml``, its seed, and ``n_timesteps`` in total if given (a larger budget)."""
+        from agents.policy import read_run_config
+        from pneutele_gym.runs import RunFolder
+
+        run, _, _ = RunFolder.of_checkpoint(checkpoint)
+        record = read_run_config(run.path)
+        if not record:
+            raise FileNotFoundError(f"{run.path} has no {run.config.name}")
+        hyperparams = recorded_hyperparams(record)
+        if n_timesteps is not None:
+            hyperparams["n_timesteps"] = n_timesteps
+        env = record["env_kwargs"]
+        return cls(algo=record["algo"], hyperparams=hyperparams, scenario=env["scenario"],
+                   action_mode=env["action_mode"], seeds=(int(record["seed"]),), resume=Path(checkpoint),
+                   **options)
+
+    def replace(self, **changes: Any) -> TrainSpec:
+        """A copy with ``changes`` (validated as a new spec)."""
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
+        unknown = sorted(set(changes) - set(fields))
+        if unknown:
+            raise TrainSpecError(f"TrainSpec has no field {unknown[0]!r}; fields: {sorted(fields)}", unknown[0])
+        return TrainSpec(**{**fields, **changes})
+
+    def with_hyperparams(self, overrides: dict[str, Any]) -> TrainSpec:
+        """A copy with ``overrides`` merged into the hyperparameters (:func:`merge_overrides`)."""
+        return self.replace(hyperparams=merge_overrides(self.hyperparams, overrides))
+
+    def for_seed(self, seed: int) -> TrainSpec:
+        """The spec of one of its runs."""
+        return self.replace(seeds=(seed,))
+
+    # ------------------------------------------------------------------------------------------ as data
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as plain YAML data (paths as strings, seeds as a list); :meth:`from_dict` reads it back."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if not f.init:
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, Path):
+                value = str(value)
+            elif isinstance(value, tuple):
+                value = list(value)
+            out[f.name] = copy.deepcopy(value)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainSpec:
+        """A spec from :meth:`to_dict`'s form; an unknown field raises :class:`TrainSpecError` naming it."""
+        known = {f.name for f in dataclasses.fields(cls) if f.init}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise TrainSpecError(f"TrainSpec has no field {unknown[0]!r}; fields: {sorted(known)}", unknown[0])
+        for name in ("algo", "hyperparams"):
+            if name not in data:
+                raise TrainSpecError(f"TrainSpec.{name} is required", name)
+        return cls(**dict(data))
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+
+    @classmethod
+    def from_yaml(cls, text: str) -> TrainSpec:
+        data = yaml.safe_load(text)
+        if not isinstance(data, Mapping):
+            raise TrainSpecError(f"a TrainSpec in YAML is a mapping of its fields, got {type(data).__name__}")
+        return cls.from_dict(data)
+
+
+def recorded_hyperparams(record: Mapping[str, Any]) -> dict[str, Any]:
+    """The hyperparameters of a run's ``config.yml`` record, its base's gains as the run started with them
+    (the form :func:`resolve_entry` reads; today's tuned files do not change a resumed run)."""
+    env_kwargs = record["env_kwargs"]
+    hyperparams = dict(record["hyperparams"])
+    base = hyperparams.pop("base", None)
+    if base is not None and "gains" in env_kwargs:
+        hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), "gains": env_kwargs["gains"]}
+    if base is not None:
+        hyperparams["base"] = base
+    return hyperparams

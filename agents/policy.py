@@ -26,23 +26,11 @@ from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from pneutele_gym.policies import (
-    CONFIG_FILE,
-    NORMALIZATION_FILE,
-    SB3_MODEL_FILE,
-    SB3_VECNORM_FILE,
-    WEIGHTS_FILE,
-    LoadedPolicy,
-    TrustedSB3Policy,
-    load_policy,
-    read_config,
-)
+from pneutele_gym.policies import LoadedPolicy, TrustedSB3Policy, load_policy, read_config
+from pneutele_gym.runs import RunFolder
 
 ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
-MODEL_FILE = SB3_MODEL_FILE
-VECNORM_FILE = SB3_VECNORM_FILE
-__all__ = ["ALGO_CLASSES", "CONFIG_FILE", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORM_FILE", "WEIGHTS_FILE",
-           "LearnedPolicy", "LoadedPolicy", "is_run", "load_vecnormalize", "read_run_config"]
+__all__ = ["ALGO_CLASSES", "LearnedPolicy", "LoadedPolicy", "load_vecnormalize", "read_run_config"]
 
 
 def load_vecnormalize(path: str | Path, trusted: bool = False) -> VecNormalize:
@@ -67,15 +55,10 @@ def load_vecnormalize(path: str | Path, trusted: bool = False) -> VecNormalize:
 
 def read_run_config(directory: str | Path) -> dict[str, Any]:
     """The ``config.yml`` of a run directory (empty dict if there is none; an error naming it if not a mapping)."""
-    path = Path(directory) / CONFIG_FILE
+    path = RunFolder(Path(directory)).config
     if not path.exists():
         return {}
     return read_config(path)
-
-
-def is_run(folder: Path) -> bool:
-    """Whether ``folder`` is a run folder (it holds a ``config.yml`` and a policy's weights)."""
-    return (folder / CONFIG_FILE).is_file() and ((folder / WEIGHTS_FILE).is_file() or (folder / MODEL_FILE).is_file())
 
 
 class LearnedPolicy(TrustedSB3Policy):

@@ -51,26 +51,26 @@ def ray_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], address: st
             ray.shutdown()
 
 
-def _train_one(cfg: Any, seed: int, kwargs: dict[str, Any], threads: int) -> str:
+def _train_one(spec: Any, threads: int) -> Any:
     import torch
 
     from agents.train import train
 
     torch.set_num_threads(max(1, threads))
-    return str(train(cfg, seed, **kwargs))
+    return train(spec)
 
 
-def train_seeds(cfg: Any, seeds: Sequence[int], kwargs: dict[str, Any], address: str | None = None,
-                threads: int = 1) -> list[Path]:
-    """``agents.train.train(cfg, seed, **kwargs)`` for every seed as Ray tasks; the run directories, in order.
+def train_seeds(spec: Any, address: str | None = None, threads: int = 1) -> list[Any]:
+    """``agents.train.train`` for every seed of the ``agents.config.TrainSpec`` as Ray tasks; the run folders
+    (``pneutele_gym.runs.RunFolder``), in order.
 
     Each run is the same as a local one with that seed (the seed decides everything a run draws). The run
-    folders are written by the tasks where they run: on a cluster, ``kwargs["log_folder"]`` must be a folder every
+    folders are written by the tasks where they run: on a cluster, ``spec.log_folder`` must be a folder every
     node shares (a network file system), or the runs stay on the nodes that trained them.
     """
-    kwargs = {**kwargs, "progress_bar": False}  # tasks' bars would interleave
+    spec = spec.replace(progress_bar=False)  # tasks' bars would interleave
     if address is None:  # a local instance: the folders are the driver's, whatever the workers' directory
-        kwargs.update({k: Path(v).resolve() for k, v in kwargs.items()
-                       if k in ("log_folder", "run_dir", "init_from") and v is not None})
-    return [Path(p) for p in ray_map(_train_one, [(cfg, s, kwargs, threads) for s in seeds], address=address,
-                                     cpus_per_task=max(1, threads))]
+        spec = spec.replace(**{k: Path(v).resolve() for k in ("log_folder", "run_dir", "init_from")
+                               if (v := getattr(spec, k)) is not None})
+    return list(ray_map(_train_one, [(spec.for_seed(s), threads) for s in spec.seeds], address=address,
+                        cpus_per_task=max(1, threads)))

@@ -5,7 +5,8 @@ policy whose deterministic action is exactly 0 therefore *is* SMC, bit for bit (
 :func:`zero_init_policy` makes a freshly built SB3 model such a policy: the last linear layer of its action head
 gets zero weights and bias, so the mean action is 0 for every observation, and the exploration noise starts at
 the configured standard deviation. Training then starts from the SMC closed loop and moves away from it only as
-far as the returns reward.
+far as the returns reward. (:class:`agents.callbacks.ZeroInitCallback` does the same as a callback, for trainers that
+build the model themselves.)
 
 The hidden layers keep their random initialization: with a zero last layer, the gradient with respect to that
 layer is nonzero (it is the hidden features times the advantage-weighted score), so learning proceeds normally.
@@ -17,7 +18,6 @@ import math
 from typing import Any
 
 import torch
-from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
 
@@ -79,24 +79,3 @@ def initial_action_std(model: Any) -> float:
     if isinstance(layer, nn.Linear):
         return float(torch.exp(layer.bias).mean())
     return math.nan
-
-
-class ZeroInitCallback(BaseCallback):
-    """:func:`zero_init_policy` at the start of training, as a stable-baselines3 callback: what ``zero_init: true``
-    does in ``agents.train``, for trainers that build the model themselves (rl-zoo3's ``callback:`` key in
-    ``agents/hyperparams/*.yml``). ``log_std_init`` defaults to the model's ``policy_kwargs`` entry. It acts
-    only on a fresh model (``num_timesteps == 0``), never on one that continues training."""
-
-    def __init__(self, log_std_init: float | None = None) -> None:
-        super().__init__()
-        self.log_std_init = log_std_init
-
-    def _on_training_start(self) -> None:
-        if int(self.model.num_timesteps) == 0:
-            std = self.log_std_init
-            if std is None:
-                std = (getattr(self.model, "policy_kwargs", None) or {}).get("log_std_init")
-            zero_init_policy(self.model, std)
-
-    def _on_step(self) -> bool:
-        return True

@@ -70,12 +70,12 @@ import numpy as np
 import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
 from agents.config import ENV_ID
 from agents.metrics import METRICS, Policy, Trace, episode_metrics, rollout
-from agents.policy import is_run
 from baselines import score
 from baselines.pid import PIDPolicy
 from baselines.smc import base_gains, smc_policy
 from baselines.suite import EVAL_SEED_BASE, BenchScenario, suite
 from pneutele_gym.policies import LoadedPolicy, load_policy
+from pneutele_gym.runs import RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 TRAINED = REPO / "agents" / "trained"
@@ -117,9 +117,10 @@ class BenchPolicy:
 
 def learned_members(folder: Path) -> list[tuple[str, Policy]]:
     """Every run under ``folder`` (``folder`` itself, or its sub-folders ``folder/*/``) as (label, policy)."""
-    if is_run(folder):
+    if RunFolder(folder).holds_run():
         return [(folder.name, load_policy(folder))]
-    return [(d.name, load_policy(d)) for d in sorted(folder.iterdir()) if is_run(d)] if folder.is_dir() else []
+    return ([(d.name, load_policy(d)) for d in sorted(folder.iterdir()) if RunFolder(d).holds_run()]
+            if folder.is_dir() else [])
 
 
 def make_policy(name: str, trained: Path = TRAINED) -> BenchPolicy | None:

@@ -42,11 +42,8 @@ import torch
 import yaml
 from torch import nn
 
-CONFIG_FILE = "config.yml"
-WEIGHTS_FILE = "policy.pt"
-NORMALIZATION_FILE = "normalization.json"
-SB3_MODEL_FILE = "model.zip"
-SB3_VECNORM_FILE = "vecnormalize.pkl"
+from pneutele_gym.runs import CONFIG_FILE, NORMALIZATION_FILE, SB3_MODEL_FILE, SB3_VECNORM_FILE, WEIGHTS_FILE, RunFolder
+
 FORMAT = "pneutele-policy-1"
 ALGOS = ("ppo", "sac", "td3")
 #: ``policy_kwargs`` entries that do not change the deterministic actor network (or only its training).
@@ -408,14 +405,11 @@ class TrustedSB3Policy(LoadedPolicy):
 
 def _run_folder(path: Path) -> tuple[Path, Path | None]:
     """(folder holding config.yml, the weights file given or None for "the folder's own")."""
-    if path.is_dir():
-        return path, None
-    if not path.exists():
-        raise PolicyFileError(f"{path}: no such file or folder")
-    folder = path.parent
-    if folder.name == "checkpoints" and not (folder / CONFIG_FILE).exists():
-        folder = folder.parent  # a checkpoint of a run: the run's config.yml is one level up
-    return folder, path
+    try:
+        run, given = RunFolder.locate(path)
+    except FileNotFoundError as exc:
+        raise PolicyFileError(str(exc)) from None
+    return run.path, given
 
 
 def _runs_hint(folder: Path) -> str:

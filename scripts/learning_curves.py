@@ -32,8 +32,10 @@ def scalars(run: Path) -> dict[str, tuple[list[int], list[float]]]:
     """The scalars of TAGS in a run's ``tb/`` folder (every events file below it)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+    from pneutele_gym.runs import RunFolder
+
     out: dict[str, tuple[list[int], list[float]]] = {}
-    for events in sorted((run / "tb").rglob("events.out.tfevents.*")):
+    for events in sorted(RunFolder(run).tb.rglob("events.out.tfevents.*")):
         acc = EventAccumulator(str(events))
         acc.Reload()
         for tag, _ in TAGS:

@@ -12,7 +12,7 @@ import torch
 import yaml
 
 import pneutele_gym  # noqa: F401
-from agents.config import LinearSchedule, load_config, parse_override
+from agents.config import LinearSchedule, TrainSpec, load_config, parse_override
 from agents.envs import env_seconds, make_train_env
 from agents.evaluate import main as evaluate_main
 from agents.metrics import Trace, episode_metrics, rollout
@@ -118,12 +118,14 @@ def test_train_smoke_writes_run_and_evaluates(tmp_path: Path, capsys):
 
 @pytest.mark.heavy
 def test_resume_continues_timesteps_and_vecnormalize(tmp_path: Path):
-    cfg = load_config("ppo", overrides=dict(TINY))
-    run_dir = train(cfg, seed=1, run_dir=tmp_path / "run", save_every=128, progress_bar=False, tensorboard=False)
+    spec = TrainSpec.from_hyperparams("ppo", overrides=dict(TINY), seeds=(1,), run_dir=tmp_path / "run",
+                                      save_every=128, progress_bar=False, tensorboard=False)
+    cfg = spec.config
+    run_dir = train(spec).path
     ckpt = run_dir / "checkpoints" / "ppo_128_steps.zip"
     saved = load_vecnormalize(run_dir / "checkpoints" / "ppo_vecnormalize_128_steps.pkl", trusted=True)
     (run_dir / "policy.pt").unlink()
-    train(cfg, seed=1, resume=ckpt, save_every=128, progress_bar=False, tensorboard=False, trusted=True)
+    train(TrainSpec.resuming(ckpt, save_every=128, progress_bar=False, tensorboard=False, trusted=True))
     assert load_policy(run_dir).normalization is not None
     timing = json.loads((run_dir / "timing.json").read_text())
     assert timing["segments"][-1]["start_timesteps"] == 128  # continued from 128, stopped at the budget
@@ -382,8 +384,8 @@ def test_validation_scores_the_policy_after_each_update_and_the_final_one():
     the last update instead."""
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from agents.callbacks import ValidationCallback
     from agents.metrics import batch_metrics
-    from agents.train import ValidationCallback
 
     cfg = load_config("ppo", overrides=dict(TINY))
     venv = make_train_env(cfg, seed=3)
@@ -402,8 +404,10 @@ def test_validation_scores_the_policy_after_each_update_and_the_final_one():
 def test_init_from_starts_a_fresh_run_at_the_given_runs_policy(tmp_path: Path):
     from agents.train import init_from_run
 
-    cfg = load_config("ppo", overrides=dict(TINY))
-    source = train(cfg, seed=4, run_dir=tmp_path / "a", save_every=256, progress_bar=False, tensorboard=False)
+    spec = TrainSpec.from_hyperparams("ppo", overrides=dict(TINY), seeds=(4,), run_dir=tmp_path / "a",
+                                      save_every=256, progress_bar=False, tensorboard=False)
+    cfg = spec.config
+    source = train(spec).path
     venv = make_train_env(cfg, seed=9)
     model = build_model(cfg, venv, seed=9, tensorboard_log=None, verbose=0)
     init_from_run(model, venv, source)

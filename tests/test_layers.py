@@ -8,7 +8,7 @@ names. ``from pkg import name`` is an edge to the submodule ``pkg.name`` when th
 
 Layers, lowest first (a module may import its own layer and the ones below):
 
-    params, layout, outputs -> physics -> scenarios -> control, estimation -> envs, policies
+    params, layout, outputs, runs -> physics -> scenarios -> control, estimation -> envs, policies
     -> analysis, stability -> cli
 
 ``pneutele_gym/__init__`` (which registers the environment by name and imports only ``params``) belongs to
@@ -28,6 +28,7 @@ LAYERS: dict[str, int] = {
     "params": 0,
     "layout": 0,  # the leaf that declares every array layout by name
     "outputs": 0,  # output-path checks of the commands (imports nothing of the package)
+    "runs": 0,  # where a training run's files live (imports only outputs)
     "physics": 1,
     "scenarios": 2,
     "control": 3,

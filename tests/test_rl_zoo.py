@@ -52,7 +52,7 @@ def test_the_zoo_entry_holds_only_keys_rl_zoo3_knows(algo):
     assert isinstance(kw["net_arch"], list)
     assert isinstance(entry["normalize"], (bool, dict))
     assert {"scenario", "action_mode"} <= set(entry["env_kwargs"])
-    assert entry["callback"] == "agents.residual.ZeroInitCallback"
+    assert entry["callback"] == "agents.callbacks.ZeroInitCallback"
     for value in entry.values():
         if isinstance(value, str) and value.startswith("lin_"):
             float(value[4:])

@@ -5,7 +5,7 @@
 #     python -m rl_zoo3.train --algo ppo --env PneumaticTeleop-v0 --gym-packages pneutele_gym \
 #         --conf-file agents/hyperparams/ppo.yml
 #   (from the repository root) trains the mixed/residual configuration on SB3's DummyVecEnv, zero-initialized by
-#   the callback agents.residual.ZeroInitCallback.
+#   the callback agents.callbacks.ZeroInitCallback.
 # * The section `pneutele` holds the project's own keys, one entry per configuration
 #   `PneumaticTeleop-v0/<scenario>/<action_mode>`, each on top of the rl-zoo3 entry (mappings merge key by key):
 #     python -m agents.train --algo ppo --scenario mixed --seed 0
@@ -45,7 +45,7 @@ PneumaticTeleop-v0:
     action_mode: residual
     plant_randomization: {mass: 0.1, lugre: 0.15, viscous: 0.15, discharge: 0.1, valve_gain: 0.1, valve_tau: 0.15,
                           dead_volume: 0.1, supply_pressure: 0.05, temperature: 0.03}
-  callback: agents.residual.ZeroInitCallback
+  callback: agents.callbacks.ZeroInitCallback
   n_steps: 64
   batch_size: 4096
   n_epochs: 5

@@ -18,7 +18,7 @@ PneumaticTeleop-v0:
   policy: MlpPolicy
   n_envs: 16
   normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
-  callback: agents.residual.ZeroInitCallback
+  callback: agents.callbacks.ZeroInitCallback
   env_kwargs:
     scenario: mixed
     action_mode: residual
