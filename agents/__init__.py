@@ -11,13 +11,16 @@ package is called ``baselines``). docs/learning.md explains the choice.
 
 Modules:
 
-* :mod:`agents.config`: the rl-zoo3-style YAML hyperparameters (``agents/hyperparams/<algo>.yml``).
+* :mod:`agents.config`: the rl-zoo3-style YAML hyperparameters (``agents/hyperparams/<algo>.yml``) and
+  :class:`~agents.config.TrainSpec`, a training run as a frozen, validated record.
 * :mod:`agents.residual`: zero initialization of a policy's last layer, so that residual training starts at SMC.
 * :mod:`agents.envs`: the training vector environment (Monitor, step timing, VecNormalize).
 * :mod:`agents.policy`: loading a saved run (:func:`pneutele_gym.policies.load_policy`) and SB3 models in memory.
 * :mod:`agents.metrics`: episode rollouts and the benchmark metrics.
-* :mod:`agents.callbacks`: stability while learning (lambda_1 of the policy's closed loop every N steps).
-* :mod:`agents.train`, :mod:`agents.evaluate`: the two commands.
+* :mod:`agents.callbacks`: a run's callbacks: checkpoints, validation, the rollout reward, stability while learning
+  (lambda_1 of the policy's closed loop every N steps), zero initialization for rl-zoo3.
+* :mod:`agents.train`, :mod:`agents.evaluate`: the two commands (``agents.train.train(spec)`` returns the run's
+  :class:`pneutele_gym.runs.RunFolder`).
 """
 
 #: Marks this package as the repository's own (a different installed ``agents`` has no such attribute).

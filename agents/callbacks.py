@@ -165,10 +165,10 @@ class LyapunovCallback(BaseCallback):
         scenario: a preset name (:data:`pneutele_gym.scenarios.presets.PRESETS`).
         t_final: longest simulated horizon of one evaluation [s].
         max_seconds: wall-clock budget of one evaluation [s].
-        seed: seed of the scenario's reset.
-        t_transient: simulated time skipped before accumulating [s].
         log: where the line goes (default ``print``).
-        evaluator_kwargs: further keyword arguments of ``closed_loop_spectrum`` (e.g. ``sequential=False``).
+        evaluator_kwargs: further keyword arguments of ``closed_loop_spectrum``: ``seed`` (of the scenario's
+            reset, default :data:`DEFAULT_SEED`), ``t_transient`` (simulated time skipped before accumulating [s],
+            default 0, below ``t_final``), ``sequential``, ...
 
     ``history`` holds one record per evaluation (steps, lambda_1, ci_low, ci_high, verdict, horizon, stop reason,
     wall time). Raises ``ValueError`` naming the argument for bad settings, before any training.
@@ -176,8 +176,8 @@ class LyapunovCallback(BaseCallback):
 
     def __init__(self, env_kwargs: Mapping[str, Any], policy_kwargs: Mapping[str, Any], algo: str, every: int,
                  scenario: str = DEFAULT_LYAPUNOV_SCENARIO, t_final: float = DEFAULT_LYAPUNOV_SECONDS,
-                 max_seconds: float = DEFAULT_LYAPUNOV_MAX_SECONDS, seed: int = DEFAULT_SEED, t_transient: float = 0.0,
-                 log: Callable[[str], Any] = print, **evaluator_kwargs: Any) -> None:
+                 max_seconds: float = DEFAULT_LYAPUNOV_MAX_SECONDS, log: Callable[[str], Any] = print,
+                 **evaluator_kwargs: Any) -> None:
         super().__init__()
         if isinstance(every, bool) or not isinstance(every, int | np.integer) or every <= 0:
             raise ValueError(f"lyapunov_freq must be a positive number of environment steps, got {every!r}")
@@ -187,11 +187,12 @@ class LyapunovCallback(BaseCallback):
         self.scenario = scenario
         self.t_final = _positive("lyapunov_t_final", t_final)
         self.max_seconds = _positive("lyapunov_max_seconds", max_seconds)
+        t_transient = evaluator_kwargs.pop("t_transient", 0.0)
         if not (math.isfinite(float(t_transient)) and 0 <= float(t_transient) < self.t_final):
             raise ValueError(f"lyapunov t_transient must be >= 0 and below t_final ({self.t_final}), "
                              f"got {t_transient!r}")
         self.t_transient = float(t_transient)
-        self.seed = int(seed)
+        self.seed = int(evaluator_kwargs.pop("seed", DEFAULT_SEED))
         self.algo = algo
         self.policy_kwargs = dict(policy_kwargs)
         self.env_kwargs = loop_env_kwargs(env_kwargs, scenario)

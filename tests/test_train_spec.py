@@ -63,7 +63,7 @@ def test_contradictions_and_unknown_fields_are_named():
 def test_the_spec_is_frozen_and_reads_as_the_resolved_config():
     spec = _spec(seeds=(3,))
     with pytest.raises(AttributeError):
-        spec.algo = "sac"  # type: ignore[misc]
+        spec.algo = "sac"  # type: ignore[misc]  # frozen: this assignment is the error tested
     cfg = load_config("ppo", overrides=dict(TINY))
     assert spec.budget == Budget(256, 2, "native")
     assert spec.env_kwargs == cfg.env_kwargs and spec.config.raw == cfg.raw and spec.base == "paper-smc"
@@ -172,6 +172,7 @@ def test_fresh_folders_never_collide_and_stay_under_the_root(tmp_path: Path):
 
 
 # ---------------------------------------------------------------------------------------------- train(spec)
+@pytest.mark.heavy
 def test_train_writes_exactly_the_run_folders_files_and_loads(tmp_path: Path):
     spec = _spec(seeds=(0,), log_folder=tmp_path / "runs", save_every=128)
     run = train(spec)
