@@ -16,7 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from agents.config import TrainSpec
+    from pneutele_gym.runs import RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 #: What a cluster's workers do not need of the repository.
@@ -51,7 +55,7 @@ def ray_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], address: st
             ray.shutdown()
 
 
-def _train_one(spec: Any, threads: int) -> Any:
+def _train_one(spec: TrainSpec, threads: int) -> RunFolder:
     import torch
 
     from agents.train import train
@@ -60,7 +64,7 @@ def _train_one(spec: Any, threads: int) -> Any:
     return train(spec)
 
 
-def train_seeds(spec: Any, address: str | None = None, threads: int = 1) -> list[Any]:
+def train_seeds(spec: TrainSpec, address: str | None = None, threads: int = 1) -> list[RunFolder]:
     """``agents.train.train`` for every seed of the ``agents.config.TrainSpec`` as Ray tasks; the run folders
     (``pneutele_gym.runs.RunFolder``), in order.
 
