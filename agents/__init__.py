@@ -11,16 +11,19 @@ package is called ``baselines``). docs/learning.md explains the choice.
 
 Modules:
 
-* :mod:`agents.config`: the rl-zoo3-style YAML hyperparameters (``agents/hyperparams/<algo>.yml``).
+* :mod:`agents.config`: the rl-zoo3-style YAML hyperparameters (``agents/hyperparams/<algo>.yml``) and
+  :class:`~agents.config.TrainSpec`, a training run as a frozen, validated record.
 * :mod:`agents.residual`: zero initialization of a policy's last layer, so that residual training starts at SMC.
 * :mod:`agents.envs`: the training vector environment (Monitor, step timing, VecNormalize).
 * :mod:`agents.policy`: loading a saved run (:func:`pneutele_gym.policies.load_policy`) and SB3 models in memory.
-* :mod:`agents.callbacks`: stability while learning (lambda_1 of the policy's closed loop every N steps).
-* :mod:`agents.train`, :mod:`agents.evaluate`: the two commands.
+* :mod:`agents.callbacks`: a run's callbacks: checkpoints, validation, the rollout reward, stability while learning
+  (lambda_1 of the policy's closed loop every N steps), zero initialization for rl-zoo3.
+* :mod:`agents.train`, :mod:`agents.evaluate`: the two commands (``agents.train.train(spec)`` returns the run's
+  :class:`pneutele_gym.runs.RunFolder`).
 * :mod:`agents.ray_runner`: seed trainings as Ray tasks.
 
 Episodes, metrics, evaluation seeds, the SMC bases and run folders are the library's (``pneutele_gym.envs.rollout``,
-``pneutele_gym.envs.metrics``, ``pneutele_gym.control``, ``pneutele_gym.policies``): ``agents`` imports the
+``pneutele_gym.envs.metrics``, ``pneutele_gym.control``, ``pneutele_gym.runs``): ``agents`` imports the
 library, never ``baselines`` (tests/test_house.py).
 """
 

@@ -50,10 +50,10 @@ every policy: master and slave positions, tracking error, contact force, valve c
 the score's ``pareto-<scenario>.png`` and ``pareto.png`` (RMS error against chattering, one point per member).
 
 ``--ray`` (a local Ray instance, ``--ray-cpus`` CPUs) or ``--ray-address`` (a cluster) runs every (scenario,
-policy member) as a Ray task (:func:`pneutele_gym.ray_tasks.ray_map`); each task runs :func:`run` on its share, and
-the results are put back in the serial order, so the tables are those of the serial run (tests/baselines/test_parallel.py)
-except where a spectrum's wall-time budget (``max_seconds``) cut it, which depends on the machine's speed in either
-case.
+policy member) as a Ray task (:func:`pneutele_gym.ray_tasks.ray_map`); each task runs :func:`run` on its share,
+and the results are put back in the serial order, so the tables are those of the serial run
+(tests/baselines/test_parallel.py) except where a spectrum's wall-time budget (``max_seconds``) cut it, which
+depends on the machine's speed in either case.
 """
 
 from __future__ import annotations
@@ -77,7 +77,8 @@ from pneutele_gym import ENV_ID
 from pneutele_gym.control import PIDPolicy, Policy, SMCPolicy, base_gains
 from pneutele_gym.envs.metrics import EVAL_SEED_BASE, METRICS, Trace, episode_metrics
 from pneutele_gym.envs.rollout import rollout
-from pneutele_gym.policies import LoadedPolicy, is_run, load_policy
+from pneutele_gym.policies import LoadedPolicy, load_policy
+from pneutele_gym.runs import RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
 TRAINED = REPO / "agents" / "trained"
@@ -119,9 +120,10 @@ class BenchPolicy:
 
 def learned_members(folder: Path) -> list[tuple[str, Policy]]:
     """Every run under ``folder`` (``folder`` itself, or its sub-folders ``folder/*/``) as (label, policy)."""
-    if is_run(folder):
+    if RunFolder(folder).holds_run():
         return [(folder.name, load_policy(folder))]
-    return [(d.name, load_policy(d)) for d in sorted(folder.iterdir()) if is_run(d)] if folder.is_dir() else []
+    return ([(d.name, load_policy(d)) for d in sorted(folder.iterdir()) if RunFolder(d).holds_run()]
+            if folder.is_dir() else [])
 
 
 def make_policy(name: str, trained: Path = TRAINED) -> BenchPolicy | None:

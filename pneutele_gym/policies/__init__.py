@@ -34,15 +34,9 @@ Modules: :mod:`~pneutele_gym.policies.files` (the safe files: reading, writing, 
 from pneutele_gym.policies.actors import build_actor, load_weights_into
 from pneutele_gym.policies.files import (
     ALGOS,
-    CONFIG_FILE,
     FORMAT,
-    NORMALIZATION_FILE,
-    SB3_MODEL_FILE,
-    SB3_VECNORM_FILE,
-    WEIGHTS_FILE,
     ObsNormalization,
     PolicyFileError,
-    is_run,
     read_config,
     read_normalization,
     read_weights,
@@ -55,10 +49,11 @@ from pneutele_gym.policies.loaded import (
     convert_sb3_run,
     load_policy,
 )
+from pneutele_gym.runs import CONFIG_FILE, NORMALIZATION_FILE, SB3_MODEL_FILE, SB3_VECNORM_FILE, WEIGHTS_FILE
 
 __all__ = [
     "ALGOS", "CONFIG_FILE", "DEFAULT_RESIDUAL_SCALE", "FORMAT", "NORMALIZATION_FILE", "SB3_MODEL_FILE",
     "SB3_VECNORM_FILE", "WEIGHTS_FILE", "LoadedPolicy", "ObsNormalization", "PolicyFileError", "TrustedSB3Policy",
-    "build_actor", "convert_sb3_run", "is_run", "load_policy", "load_weights_into", "read_config",
+    "build_actor", "convert_sb3_run", "load_policy", "load_weights_into", "read_config",
     "read_normalization", "read_weights", "save_policy",
 ]

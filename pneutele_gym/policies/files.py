@@ -20,11 +20,8 @@ import numpy as np
 import torch
 import yaml
 
-CONFIG_FILE = "config.yml"
-WEIGHTS_FILE = "policy.pt"
-NORMALIZATION_FILE = "normalization.json"
-SB3_MODEL_FILE = "model.zip"
-SB3_VECNORM_FILE = "vecnormalize.pkl"
+from pneutele_gym.runs import CONFIG_FILE, NORMALIZATION_FILE, WEIGHTS_FILE
+
 FORMAT = "pneutele-policy-1"
 ALGOS = ("ppo", "sac", "td3")
 
@@ -141,11 +138,6 @@ def read_normalization(path: str | Path) -> ObsNormalization:
         raise PolicyFileError(f"{path}: statistics are not numbers ({exc})") from exc
 
 
-
-def is_run(folder: Path) -> bool:
-    """Whether ``folder`` is a run folder (it holds a ``config.yml`` and a policy's weights)."""
-    return (folder / CONFIG_FILE).is_file() and ((folder / WEIGHTS_FILE).is_file()
-                                                 or (folder / SB3_MODEL_FILE).is_file())
 
 
 def save_policy(run_dir: str | Path, model: Any, vecnormalize: Any = None) -> dict[str, Any]:

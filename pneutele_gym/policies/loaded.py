@@ -20,17 +20,20 @@ from torch import nn
 from pneutele_gym.policies.actors import build_actor, load_weights_into
 from pneutele_gym.policies.files import (
     ALGOS,
-    CONFIG_FILE,
-    NORMALIZATION_FILE,
-    SB3_MODEL_FILE,
-    SB3_VECNORM_FILE,
-    WEIGHTS_FILE,
     ObsNormalization,
     PolicyFileError,
     read_config,
     read_normalization,
     read_weights,
     save_policy,
+)
+from pneutele_gym.runs import (
+    CONFIG_FILE,
+    NORMALIZATION_FILE,
+    SB3_MODEL_FILE,
+    SB3_VECNORM_FILE,
+    WEIGHTS_FILE,
+    RunFolder,
 )
 
 #: The environment's default ``residual_scale`` (``PneumaticTeleopEnv``), for runs whose env_kwargs omit it.
@@ -161,14 +164,11 @@ class TrustedSB3Policy(LoadedPolicy):
 
 def _run_folder(path: Path) -> tuple[Path, Path | None]:
     """(folder holding config.yml, the weights file given or None for "the folder's own")."""
-    if path.is_dir():
-        return path, None
-    if not path.exists():
-        raise PolicyFileError(f"{path}: no such file or folder")
-    folder = path.parent
-    if folder.name == "checkpoints" and not (folder / CONFIG_FILE).exists():
-        folder = folder.parent  # a checkpoint of a run: the run's config.yml is one level up
-    return folder, path
+    try:
+        run, given = RunFolder.locate(path)
+    except FileNotFoundError as exc:
+        raise PolicyFileError(str(exc)) from None
+    return run.path, given
 
 
 def _runs_hint(folder: Path) -> str:

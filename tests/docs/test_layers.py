@@ -8,7 +8,7 @@ names. ``from pkg import name`` is an edge to the submodule ``pkg.name`` when th
 
 Layers, lowest first (a module may import its own layer and the ones below):
 
-    params, layout, outputs, ray_tasks -> physics -> scenarios -> control, estimation -> envs, policies
+    params, layout, outputs, ray_tasks, runs -> physics -> scenarios -> control, estimation -> envs, policies
     -> stability -> cli
 
 ``pneutele_gym/__init__`` (which registers the environment by name and imports only ``params``) belongs to
@@ -37,6 +37,7 @@ LAYERS: dict[str, int] = {
     "layout": 0,  # the leaf that declares every array layout by name
     "outputs": 0,  # output-path checks of the commands (imports nothing of the package)
     "ray_tasks": 0,  # Ray tasks of the commands (imports nothing of the package)
+    "runs": 0,  # where a training run's files live (imports only outputs)
     "physics": 1,
     "scenarios": 2,
     "control": 3,
@@ -240,10 +241,7 @@ def folder_cycles(graph: dict[str, set[str]]) -> dict[str, list[str]]:
 
 #: Folders whose modules still name each other (in annotations only), with why.
 #: ``test_folder_allow_list_is_still_needed`` fails when an entry is no longer used.
-ALLOWED_FOLDER_CYCLES: set[str] = {
-    # envs/realism.py and envs/teleop_env.py name each other's classes in annotations (the env's rework owns it)
-    f"{PACKAGE}.envs",
-}
+ALLOWED_FOLDER_CYCLES: set[str] = set()
 
 
 def test_folder_cycle_finder_sees_a_cycle_inside_a_folder_only():
