@@ -1,20 +1,32 @@
-"""Every vector layout of the compiled code, declared once by name.
+"""Every vector layout of the compiled code, declared once by name, and the index constants generated from it.
 
-The kernels work on flat float64 arrays; this module says what each entry of each of them is. The index
-constants elsewhere (``physics.state.X_*``, ``envs.kernel.SIG`` and its ``_S_*``, ``envs.kernel.C_*``,
-``control.smc.G_*``, ``estimation.EST``, ``envs.observation.OBS_INDEX``) are generated from these tables, the
-observation kernel loops over :data:`OBSERVATION`, and the observation tables of the environment's docstring and
-of docs/environment.md are tested equal to it. Adding a state or an observation entry touches this module, the
-physics block that computes it, and the docs.
+The kernels work on flat float64 arrays; this module says what each entry of each of them is. The index constants
+the compiled code reads (``X_*`` of the plant state, ``P_*`` of the parameters, ``SIG_*`` of the signals,
+``INFO_*`` of the info row, ``OBS_*`` of the observation, ``EST_*`` of the estimate, ``C_*`` of the step
+configuration, ``G_*`` of the gains, and each layout's length) live in the generated module
+:mod:`pneutele_gym._indices`: one constant per entry, named from the entry by its vocabulary's rule
+(:data:`VOCABULARIES`), written as plain ``NAME: Final = 3`` lines so numba folds them as constants and linters and
+editors see them. After a change of a layout here or of the fields of :class:`pneutele_gym.params.PneumaticParams`,
+regenerate it::
 
-It imports nothing from the package (every layer may import it). The plant parameters' layout ``P_*`` is
-generated from the fields of :class:`pneutele_gym.params.PneumaticParams`.
+    python -m pneutele_gym.layout --write
+
+(``tests/test_layout.py`` fails while the file differs from what this writes.) The observation kernel loops over
+:data:`OBSERVATION`, and the observation tables of the environment's docstring and of docs/environment.md are tested
+equal to it. Adding a state or an observation entry touches this module, the physics block that computes it, and
+the docs, then the regeneration.
+
+At import it imports nothing from the package (every layer may import it); only the generator reads the
+parameters' layout, the fields of :class:`pneutele_gym.params.PneumaticParams` and its derived quantities.
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 from collections.abc import Callable
-from typing import Any
+from pathlib import Path
+from typing import Any, NamedTuple
 
 
 def index(names: tuple[str, ...]) -> dict[str, int]:
@@ -143,7 +155,114 @@ GAINS: tuple[str, ...] = ("delta", "K_rb", "a", "phi")
 #: The estimator's output and the exact sampled signals in its layout (``estimation.EST``).
 ESTIMATE: tuple[str, ...] = ("x_s", "v_s", "a_s", "x_m", "v_m", "a_m", "j_m", "P1", "P2", "F_ext", "dF_ext")
 
+class Vocabulary(NamedTuple):
+    """The index constants of one layout: ``prefix + rule(name)`` for each entry, and ``length`` its length."""
+
+    prefix: str  #: e.g. ``"X_"``
+    length: str  #: name of the layout's length, e.g. ``"NX"``
+    rule: str  #: ``"symbol"``, ``"word"`` or ``"field"`` (:data:`RULES`)
+    names: tuple[str, ...]  #: the entries, in array order
+    what: str  #: one line for the generated module
+
+
+#: How an entry's declared name becomes its constant's suffix. ``symbol``: a physical symbol, the subscript's
+#: underscore dropped and upper case (``x_s`` -> ``XS``, ``F_env_master`` -> ``FENVMASTER``); ``word``: a name in
+#: words, upper case (``residual_scale`` -> ``RESIDUAL_SCALE``); ``field``: the field's name as it is (the
+#: parameters, whose names differ by case only: ``b`` and ``B``, ``A`` and ``P_a``).
+RULES: dict[str, Callable[[str], str]] = {
+    "symbol": lambda n: n.replace("_", "").upper(),
+    "word": str.upper,
+    "field": lambda n: n,
+}
+
+
+def _param_names() -> tuple[str, ...]:
+    """The parameters' array layout: the fields of ``PneumaticParams``, then its derived quantities."""
+    from pneutele_gym import params  # the generator only: this module imports nothing of the package at import
+
+    return params.PARAM_LAYOUT
+
+
+def vocabularies() -> dict[str, Vocabulary]:
+    """Every index vocabulary of the compiled code, by layout, each with its one naming rule."""
+    return {
+        "state": Vocabulary("X_", "NX", "symbol", STATE_NAMES, "the plant state (STATE)"),
+        "params": Vocabulary("P_", "N_PARAMS", "field", _param_names(),
+                             "the parameters (PneumaticParams.as_array(): its fields, then params.DERIVED)"),
+        "signals": Vocabulary("SIG_", "N_SIG", "symbol", SIGNAL_NAMES, "the signals of a copy (SIGNALS)"),
+        "info": Vocabulary("INFO_", "N_INFO", "symbol", INFO_NAMES, "the info row (INFO_NAMES)"),
+        "observation": Vocabulary("OBS_", "N_OBS", "symbol", OBSERVATION_NAMES, "the observation (OBSERVATION)"),
+        "estimate": Vocabulary("EST_", "N_EST", "symbol", ESTIMATE, "the estimator's output (ESTIMATE)"),
+        "config": Vocabulary("C_", "N_CFG", "word", CONFIG, "the per-step configuration of a copy (CONFIG)"),
+        "gains": Vocabulary("G_", "N_GAINS", "word", GAINS, "the SMC's gains (SMCGains.as_array(), GAINS)"),
+    }
+
+
+def constants(voc: dict[str, Vocabulary] | None = None) -> dict[str, int]:
+    """``{constant: value}`` of every vocabulary (the entries' indices and each layout's length), in the generated
+    module's order; ValueError if two entries of the package get the same name."""
+    out: dict[str, int] = {}
+    for v in (vocabularies() if voc is None else voc).values():
+        rule = RULES[v.rule]
+        for name, i in [(v.prefix + rule(n), i) for i, n in enumerate(v.names)] + [(v.length, len(v.names))]:
+            if not name.isidentifier() or name in out:
+                raise ValueError(f"index constant {name!r} ({v.what}) is not a new identifier")
+            out[name] = i
+    return out
+
+
+GENERATED = Path(__file__).with_name("_indices.py")  #: the generated module
+
+
+def render() -> str:
+    """The text of :data:`GENERATED` for the present layouts."""
+    voc = vocabularies()
+    values = constants(voc)
+    lines = [
+        '"""Index constants of every vector layout of the compiled code. GENERATED: do not edit.',
+        "",
+        "Written by ``python -m pneutele_gym.layout --write`` from the layouts of :mod:`pneutele_gym.layout` and the",
+        "fields of :class:`pneutele_gym.params.PneumaticParams`; ``tests/test_layout.py`` fails when this file differs",
+        "from what the generator writes. One constant per entry, named by its vocabulary's rule",
+        "(:data:`pneutele_gym.layout.RULES`), and each layout's length. Plain module-level ints, which numba folds",
+        "into the compiled code as constants.",
+        '"""',
+        "",
+        "from typing import Final",
+    ]
+    for v in voc.values():
+        rule = RULES[v.rule]
+        lines += ["", f"# {v.what}: {v.prefix}<{v.rule}>"]
+        lines += [f"{v.prefix + rule(n)}: Final = {values[v.prefix + rule(n)]}  # {n}" for n in v.names]
+        lines.append(f"{v.length}: Final = {values[v.length]}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pneutele_gym.layout [--write | --check]``: print, write or check the generated module."""
+    ap = argparse.ArgumentParser(prog="python -m pneutele_gym.layout", description=main.__doc__)
+    group = ap.add_mutually_exclusive_group()
+    group.add_argument("--write", action="store_true", help=f"write {GENERATED.name} next to this module")
+    group.add_argument("--check", action="store_true", help=f"exit 1 if {GENERATED.name} is not up to date")
+    args = ap.parse_args(argv)
+    text = render()
+    if args.write:
+        GENERATED.write_text(text, encoding="utf-8")
+        print(f"wrote {GENERATED}")
+    elif args.check:
+        same = GENERATED.is_file() and GENERATED.read_text(encoding="utf-8") == text
+        print(f"{GENERATED} is {'up to date' if same else 'out of date: run python -m pneutele_gym.layout --write'}")
+        return 0 if same else 1
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 __all__ = [
     "index", "STATE", "STATE_NAMES", "LOOP_STATE", "OBSERVATION_SCALING", "SIGNALS", "SIGNAL_NAMES", "INFO_NAMES",
-    "OBSERVATION", "OBSERVATION_NAMES", "CONFIG", "GAINS", "ESTIMATE",
+    "OBSERVATION", "OBSERVATION_NAMES", "CONFIG", "GAINS", "ESTIMATE", "Vocabulary", "RULES", "vocabularies",
+    "constants", "render", "GENERATED", "main",
 ]
+
+if __name__ == "__main__":
+    raise SystemExit(main())

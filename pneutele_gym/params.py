@@ -8,7 +8,8 @@ checked when an instance is built, so a bad value fails where it is made, never 
 :class:`SMCGains` holds the sliding mode controller's gains (section 3 of the paper).
 
 Numba kernels never see these objects: :meth:`PneumaticParams.as_array` packs them into one float64 array
-whose layout is given by the module-level ``P_*`` indices, the single place where the mapping is made.
+whose layout is :data:`PARAM_LAYOUT` (the fields, then the derived quantities), the single place where the mapping
+is made; the kernels' index constants ``P_<field>`` are generated from it (:mod:`pneutele_gym._indices`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 
 __all__ = [
     "PneumaticParams", "SMCGains", "PlantRandomization", "PAPER_PARAMS", "PAPER_GAINS", "PARAM_RANGES", "GAIN_RANGES",
-    "check_finite", "check_positive", "check_in_range", "check_int",
+    "PARAM_LAYOUT", "DERIVED", "check_finite", "check_positive", "check_in_range", "check_int",
 ]
 
 
@@ -235,13 +236,13 @@ class PneumaticParams:
         return 1.0 / self.v_sv
 
     def as_array(self) -> np.ndarray:
-        """Pack into the float64 array the compiled kernels read (layout: the ``P_*`` indices).
+        """Pack into the float64 array the compiled kernels read (layout: :data:`PARAM_LAYOUT`, indices ``P_*``).
 
         The fields, then the derived quantities (:data:`DERIVED`: ``gamma_bar``, ``sqrt_T`` and the constants of
         the right-hand side, ``choked_gain`` ... ``inv_v_sv``), computed here from the fields, so an array always
         agrees with the object it packs.
         """
-        out = np.empty(N_PARAMS, dtype=np.float64)
+        out = np.empty(len(_INDEX), dtype=np.float64)
         for name, idx in _INDEX.items():
             out[idx] = getattr(self, name)
         return out
@@ -250,47 +251,11 @@ class PneumaticParams:
 #: The derived quantities packed after the fields (properties of :class:`PneumaticParams`), in array order.
 DERIVED = ("gamma_bar", "sqrt_T", "choked_gain", "subsonic_gain", "gamma_RT", "alpha_gamma_A", "inv_M", "inv_m_m",
            "inv_tau", "inv_v_sv")
-_ORDER = [f.name for f in fields(PneumaticParams)] + list(DERIVED)
-_INDEX = {name: i for i, name in enumerate(_ORDER)}
-N_PARAMS = len(_ORDER)
-# Index constants the kernels use (one line per field keeps the mapping greppable).
-P_V0 = _INDEX["V0"]
-P_A = _INDEX["A"]
-P_L = _INDEX["L"]
-P_M = _INDEX["M"]
-P_C = _INDEX["C"]
-P_b = _INDEX["b"]
-P_alpha = _INDEX["alpha"]
-P_gamma = _INDEX["gamma"]
-P_R = _INDEX["R"]
-P_T = _INDEX["T"]
-P_K_v = _INDEX["K_v"]
-P_tau = _INDEX["tau"]
-P_P_a = _INDEX["P_a"]
-P_P_s = _INDEX["P_s"]
-P_w = _INDEX["w"]
-P_B = _INDEX["B"]
-P_F_c = _INDEX["F_c"]
-P_F_s = _INDEX["F_s"]
-P_v_sv = _INDEX["v_sv"]
-P_sigma_0 = _INDEX["sigma_0"]
-P_sigma_1 = _INDEX["sigma_1"]
-P_m_m = _INDEX["m_m"]
-P_b_m = _INDEX["b_m"]
-P_k_m = _INDEX["k_m"]
-P_K_fs = _INDEX["K_fs"]
-P_n_sub = _INDEX["subsonic_exponent"]
-P_u_max = _INDEX["u_max"]
-P_gamma_bar = _INDEX["gamma_bar"]
-P_sqrt_T = _INDEX["sqrt_T"]
-P_choked_gain = _INDEX["choked_gain"]
-P_subsonic_gain = _INDEX["subsonic_gain"]
-P_gamma_RT = _INDEX["gamma_RT"]
-P_alpha_gamma_A = _INDEX["alpha_gamma_A"]
-P_inv_M = _INDEX["inv_M"]
-P_inv_m_m = _INDEX["inv_m_m"]
-P_inv_tau = _INDEX["inv_tau"]
-P_inv_v_sv = _INDEX["inv_v_sv"]
+#: The layout of :meth:`PneumaticParams.as_array`: the fields, then :data:`DERIVED`. Its index constants ``P_<name>``
+#: and its length ``N_PARAMS`` are generated from it into :mod:`pneutele_gym._indices` (``python -m
+#: pneutele_gym.layout --write``).
+PARAM_LAYOUT: tuple[str, ...] = tuple(f.name for f in fields(PneumaticParams)) + DERIVED
+_INDEX = {name: i for i, name in enumerate(PARAM_LAYOUT)}
 
 
 @dataclass(frozen=True)
@@ -334,7 +299,7 @@ class SMCGains:
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}
 
     def as_array(self) -> np.ndarray:
-        """[delta, K_rb, a, phi] for the kernels (``G_*`` indices of :mod:`pneutele_gym.control.smc`)."""
+        """[delta, K_rb, a, phi] for the kernels (``G_*`` indices of :mod:`pneutele_gym._indices`)."""
         return np.array([self.delta, self.K_rb, self.a, self.phi], dtype=np.float64)
 
 

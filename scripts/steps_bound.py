@@ -48,8 +48,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import pneutele_gym  # noqa: E402,F401  (registers the environment)
 from baselines.smc import base_gains  # noqa: E402
 from baselines.suite import HELD_OUT  # noqa: E402
+from pneutele_gym._indices import X_P1, X_P2, X_VS, X_XM, X_XS, X_Z  # noqa: E402
 from pneutele_gym.control import SMCPolicy  # noqa: E402
-from pneutele_gym.physics.state import X_P1, X_P2, X_VS, X_XM, X_XS, X_Z  # noqa: E402
 
 ENV_ID = "PneumaticTeleop-v0"
 WINDOW = 0.25  #: seconds after each step over which the bound is summed

@@ -20,7 +20,8 @@ from baselines import benchmark, tune
 from baselines.pid import PIDGains, PIDPolicy, load_gains
 from baselines.smc import BL_SMC_GAINS_FILE, SMC_GAINS_FILE, base_gains, load_smc_gains
 from baselines.suite import EVAL_SEED_BASE, HELD_OUT, TRAINING_SPREADS, suite, training_env_kwargs
-from pneutele_gym.envs.observation import N_OBS, OBS_INDEX
+from pneutele_gym._indices import N_OBS
+from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.params import RANDOMIZED_FIELDS, PneumaticParams, SMCGains
 from pneutele_gym.policies import save_policy
 from pneutele_gym.scenarios import ConstantForce, FreeSpace, Scenario

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from numba import njit
 
+from pneutele_gym._indices import NX, X_P1, X_P2, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period, spool_crossing
 from pneutele_gym.physics.loads import time_loads
 from pneutele_gym.physics.plant import plant_rhs_at, project_stops
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.scenarios import FreeSpace, PeriodicMotion, Scenario, Spring
 
 P = PneumaticParams()

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from numba import njit
 
+from pneutele_gym._indices import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import EXT_COLS, ROW_COUNTS, WORK_ROWS, rk4_period, spool_crossing
 from pneutele_gym.physics.loads import time_loads
 from pneutele_gym.physics.plant import plant_rhs_at
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.scenarios import PRESETS
 
 P = PneumaticParams()

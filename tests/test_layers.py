@@ -8,7 +8,7 @@ names. ``from pkg import name`` is an edge to the submodule ``pkg.name`` when th
 
 Layers, lowest first (a module may import its own layer and the ones below):
 
-    params, layout, outputs -> physics -> scenarios -> control, estimation -> envs, policies
+    params, layout, _indices, outputs -> physics -> scenarios -> control, estimation -> envs, policies
     -> analysis, stability -> cli
 
 ``pneutele_gym/__init__`` (which registers the environment by name and imports only ``params``) belongs to
@@ -27,6 +27,7 @@ LAYERS: dict[str, int] = {
     "": 0,  # pneutele_gym/__init__
     "params": 0,
     "layout": 0,  # the leaf that declares every array layout by name
+    "_indices": 0,  # the index constants generated from the layouts (imports nothing)
     "outputs": 0,  # output-path checks of the commands (imports nothing of the package)
     "physics": 1,
     "scenarios": 2,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -10,53 +11,94 @@ import numpy as np
 import pytest
 
 import pneutele_gym  # noqa: F401  (registers the environment)
+from pneutele_gym import _indices as ix
 from pneutele_gym import layout
-from pneutele_gym.control import smc
 from pneutele_gym.envs import kernel
 from pneutele_gym.envs.observation import OBS_FIELDS, OBS_NAMES, obs_offset_scale
 from pneutele_gym.envs.teleop_env import ACTION_MODES, PneumaticTeleopEnv
 from pneutele_gym.estimation import EST
-from pneutele_gym.params import PneumaticParams, SMCGains
-from pneutele_gym.physics import state
+from pneutele_gym.params import PARAM_LAYOUT, PneumaticParams, SMCGains
 from pneutele_gym.scenarios.presets import PRESETS
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_state_indices_follow_the_declaration():
-    names = {"x_s": state.X_XS, "v_s": state.X_VS, "P1": state.X_P1, "P2": state.X_P2, "x_v": state.X_XV,
-             "z": state.X_Z, "x_m": state.X_XM, "v_m": state.X_VM}
-    assert set(names) == set(layout.STATE_NAMES)
-    for name, i in names.items():
-        assert layout.STATE_NAMES[i] == name
-    assert state.NX == len(layout.STATE_NAMES)
+def test_generated_indices_are_what_the_generator_writes():
+    """pneutele_gym/_indices.py is regenerated after a change of a layout (python -m pneutele_gym.layout --write)."""
+    assert layout.GENERATED == ROOT / "pneutele_gym" / "_indices.py"
+    assert layout.GENERATED.read_text(encoding="utf-8") == layout.render(), (
+        "pneutele_gym/_indices.py is out of date: run python -m pneutele_gym.layout --write")
+    assert layout.main(["--check"]) == 0
 
 
-def test_signal_indices_follow_the_declaration():
-    assert kernel.SIG_NAMES == layout.SIGNAL_NAMES
-    assert len(set(kernel.SIG_NAMES)) == kernel.N_SIG
-    private = {"_S_XS": "x_s", "_S_VS": "v_s", "_S_AS": "a_s", "_S_P1": "P1", "_S_P2": "P2", "_S_XV": "x_v",
-               "_S_Z": "z", "_S_XM": "x_m", "_S_VM": "v_m", "_S_AM": "a_m", "_S_FEXT": "F_ext", "_S_FM": "F_m",
-               "_S_FH": "F_h", "_S_FENVM": "F_env_master", "_S_USMC": "u_smc", "_S_URAW": "u_smc_raw", "_S_S": "S",
-               "_S_INTE": "int_e", "_S_E": "e", "_S_HITS": "stop_hits", "_S_EDOT": "e_dot", "_S_UPREV": "u_prev"}
-    for const, name in private.items():
-        assert getattr(kernel, const) == kernel.SIG[name], const
-    assert sorted(private.values()) == sorted(kernel.SIG_NAMES)  # every signal has its constant
+def test_every_entry_has_one_constant_and_every_constant_an_entry():
+    defined = {n: v for n, v in vars(ix).items() if not n.startswith("_") and type(v) is int}
+    assert defined == layout.constants()  # nothing extra in the module, nothing missing
+    seen = set()
+    for voc in layout.vocabularies().values():
+        rule = layout.RULES[voc.rule]
+        for i, name in enumerate(voc.names):
+            const = voc.prefix + rule(name)
+            assert getattr(ix, const) == i, const
+            seen.add(const)
+        assert getattr(ix, voc.length) == len(voc.names)
+        seen.add(voc.length)
+    assert seen == set(defined)
+
+
+def test_the_rules_give_the_documented_names_and_refuse_a_collision():
+    # one rule per vocabulary: a physical symbol loses its subscript's underscore, a word is upper-cased, a
+    # parameter keeps its field's name (b and B, A and P_a differ by case only)
+    assert (ix.X_XS, ix.X_VM, ix.NX) == (layout.STATE_NAMES.index("x_s"), layout.STATE_NAMES.index("v_m"), 8)
+    assert ix.SIG_FENVMASTER == layout.SIGNAL_NAMES.index("F_env_master")
+    assert ix.SIG_USMCRAW == layout.SIGNAL_NAMES.index("u_smc_raw")
+    assert ix.INFO_STOPHITS == layout.INFO_NAMES.index("stop_hits")
+    assert ix.C_RESIDUAL_SCALE == layout.CONFIG.index("residual_scale")
+    assert ix.P_subsonic_exponent == PARAM_LAYOUT.index("subsonic_exponent")
+    assert ix.P_b != ix.P_B and ix.P_A != ix.P_P_a
+    clash = {"state": layout.Vocabulary("X_", "NX", "symbol", ("x_s", "xs"), "two names, one constant")}
+    with pytest.raises(ValueError, match="X_XS"):
+        layout.constants(clash)
+
+
+def test_parameter_constants_index_the_packed_fields():
+    p = PneumaticParams(V0=1.1e-5, b=0.31, B=41.0, P_a=1.01e5, subsonic_exponent=2.5)
+    a = p.as_array()
+    assert a.shape == (ix.N_PARAMS,) == (len(PARAM_LAYOUT),)
+    for f in dataclasses.fields(p):
+        assert a[getattr(ix, f"P_{f.name}")] == getattr(p, f.name), f.name
+
+
+def test_signal_constants_index_what_the_info_row_reports():
+    """The kernels write the signals through the SIG_* constants and the info row through INFO_*: after steps, each
+    quantity the info dict reports by name is the signal of the same name."""
+    env = PneumaticTeleopEnv(scenario="paper-step")
+    env.reset(seed=1)
+    for _ in range(3):
+        _, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+    sig = env.buffers.sig
+    rule = layout.RULES["symbol"]
+    shared = [n for n in layout.INFO_NAMES if n in kernel.SIG and not n.startswith("u_")]
+    assert len(shared) > 10 and "stop_hits" in shared
+    for name in shared:
+        assert info[name] == sig[getattr(ix, "SIG_" + rule(name))], name
+        assert env.buffers.info[getattr(ix, "INFO_" + rule(name))] == sig[getattr(ix, "SIG_" + rule(name))], name
+    assert info["u_smc_raw"] == pytest.approx(env.params.u_max + sig[ix.SIG_USMCRAW], rel=1e-15)
+    env.close()
 
 
 def test_gains_config_and_estimate_layouts():
     g = SMCGains(delta=11.0, K_rb=22.0, a=33.0, phi=44.0).as_array()
-    assert (g[smc.G_DELTA], g[smc.G_K_RB], g[smc.G_A], g[smc.G_PHI]) == (11.0, 22.0, 33.0, 44.0)
-    assert len(g) == len(layout.GAINS)
+    assert (g[ix.G_DELTA], g[ix.G_K_RB], g[ix.G_A], g[ix.G_PHI]) == (11.0, 22.0, 33.0, 44.0)
+    assert len(g) == ix.N_GAINS
     weights = {"tracking": 1.0, "chattering": 2.0, "transparency": 3.0}
     scales = {"tracking": 4.0, "chattering": 5.0, "transparency": 6.0}
     cfg = kernel.step_config(0.002, "residual", 0.25, weights, scales)
-    assert cfg.shape == (len(layout.CONFIG),)
-    c = layout.index(layout.CONFIG)
-    assert cfg[c["dt"]] == 0.002 and cfg[c["mode"]] == kernel.MODE_RESIDUAL and cfg[c["residual_scale"]] == 0.25
-    for key in ("tracking", "chattering", "transparency"):
-        assert cfg[c["w_" + key]] == weights[key] and cfg[c["s_" + key]] == scales[key]
-    assert tuple(EST) == layout.ESTIMATE
+    assert cfg.shape == (ix.N_CFG,)
+    assert cfg[ix.C_DT] == 0.002 and cfg[ix.C_MODE] == kernel.MODE_RESIDUAL and cfg[ix.C_RESIDUAL_SCALE] == 0.25
+    assert (cfg[ix.C_W_TRACKING], cfg[ix.C_W_CHATTERING], cfg[ix.C_W_TRANSPARENCY]) == (1.0, 2.0, 3.0)
+    assert (cfg[ix.C_S_TRACKING], cfg[ix.C_S_CHATTERING], cfg[ix.C_S_TRANSPARENCY]) == (4.0, 5.0, 6.0)
+    assert tuple(EST) == layout.ESTIMATE and EST["dF_ext"] == ix.EST_DFEXT
 
 
 def _physical(info: dict, p: PneumaticParams) -> dict[str, float]:

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import pneutele_gym  # noqa: F401
+from pneutele_gym._indices import X_P1
 from pneutele_gym.params import PARAM_RANGES, PneumaticParams
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, RK4_RATE_LIMIT, required_substeps, stiffness_rates
-from pneutele_gym.physics.state import X_P1
 from pneutele_gym.scenarios import (
     PRESETS,
     FunctionForce,

@@ -61,22 +61,22 @@ def test_inconsistent_parameters_rejected():
 
 def test_derived_entries_of_the_array_follow_the_fields():
     # the packed array's derived constants are recomputed from the object it packs (a modified copy included)
-    from pneutele_gym import params as pm
+    from pneutele_gym import _indices as ix
 
     for p in [PneumaticParams(), PneumaticParams().replace(M=3.0, m_m=0.7, tau=1e-2, v_sv=0.05, C=0.5, b=0.3, T=350.0,
                                                              gamma=1.3, alpha=1.1, A=2e-3, R=300.0)]:
         a = p.as_array()
-        assert a.shape == (pm.N_PARAMS,)
+        assert a.shape == (ix.N_PARAMS,)
         gbar = math.sqrt(p.gamma / p.R * (2.0 / (p.gamma + 1.0)) ** ((p.gamma + 1.0) / (p.gamma - 1.0)))
-        assert a[pm.P_gamma_bar] == pytest.approx(gbar, rel=1e-15)
-        assert a[pm.P_sqrt_T] == pytest.approx(math.sqrt(p.T), rel=1e-15)
-        assert a[pm.P_choked_gain] == pytest.approx(p.C * gbar / math.sqrt(p.T), rel=1e-15)
-        assert a[pm.P_subsonic_gain] == pytest.approx(p.C * gbar / math.sqrt(p.T) / (1.0 - p.b), rel=1e-15)
-        assert a[pm.P_gamma_RT] == pytest.approx(p.gamma * p.R * p.T, rel=1e-15)
-        assert a[pm.P_alpha_gamma_A] == pytest.approx(p.alpha * p.gamma * p.A, rel=1e-15)
-        assert a[pm.P_inv_M] * p.M == pytest.approx(1.0, rel=1e-15)
-        assert a[pm.P_inv_m_m] * p.m_m == pytest.approx(1.0, rel=1e-15)
-        assert a[pm.P_inv_tau] * p.tau == pytest.approx(1.0, rel=1e-15)
-        assert a[pm.P_inv_v_sv] * p.v_sv == pytest.approx(1.0, rel=1e-15)
+        assert a[ix.P_gamma_bar] == pytest.approx(gbar, rel=1e-15)
+        assert a[ix.P_sqrt_T] == pytest.approx(math.sqrt(p.T), rel=1e-15)
+        assert a[ix.P_choked_gain] == pytest.approx(p.C * gbar / math.sqrt(p.T), rel=1e-15)
+        assert a[ix.P_subsonic_gain] == pytest.approx(p.C * gbar / math.sqrt(p.T) / (1.0 - p.b), rel=1e-15)
+        assert a[ix.P_gamma_RT] == pytest.approx(p.gamma * p.R * p.T, rel=1e-15)
+        assert a[ix.P_alpha_gamma_A] == pytest.approx(p.alpha * p.gamma * p.A, rel=1e-15)
+        assert a[ix.P_inv_M] * p.M == pytest.approx(1.0, rel=1e-15)
+        assert a[ix.P_inv_m_m] * p.m_m == pytest.approx(1.0, rel=1e-15)
+        assert a[ix.P_inv_tau] * p.tau == pytest.approx(1.0, rel=1e-15)
+        assert a[ix.P_inv_v_sv] * p.v_sv == pytest.approx(1.0, rel=1e-15)
         for f in dataclasses.fields(p):
-            assert a[getattr(pm, "P_n_sub" if f.name == "subsonic_exponent" else f"P_{f.name}")] == getattr(p, f.name)
+            assert a[getattr(ix, f"P_{f.name}")] == getattr(p, f.name)

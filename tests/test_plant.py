@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from pneutele_gym._indices import NX, X_P1, X_P2, X_VS, X_XS
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
 from pneutele_gym.physics.plant import chamber_volumes, plant_rhs
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS
 from pneutele_gym.scenarios import PRESETS
 
 P = PneumaticParams()

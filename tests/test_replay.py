@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pneutele_gym._indices import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
-from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.presets import PRESETS
 
 DATA = Path(__file__).parent / "data" / "replay_d9aeedc.npz"

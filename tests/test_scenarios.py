@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from pneutele_gym._indices import X_XM
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, simulate_commands
 from pneutele_gym.physics.loads import env_force, operator_force
-from pneutele_gym.physics.state import X_XM
 from pneutele_gym.scenarios import (
     PRESETS,
     Combined,

@@ -17,9 +17,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import pneutele_gym  # noqa: F401
+from pneutele_gym._indices import X_P1, X_P2, P_K_fs
 from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES, PneumaticTeleopVectorEnv, pcg64_seed_state
-from pneutele_gym.params import P_K_fs
-from pneutele_gym.physics.state import X_P1, X_P2
 from pneutele_gym.scenarios import PRESETS, FunctionForce, FunctionOperator, Scenario, Spring
 
 SHORT = 0.03  # [s] 15 steps: several autoresets in a short test

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from pneutele_gym._indices import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.physics.integrator import simulate_commands
-from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
 
 REFERENCE_SUBSTEPS = 1500  #: substeps per period of the reference trajectory
 
@@ -105,8 +105,8 @@ def map_errors(env, real, ref, cmds, counts, periods: int = 1,
     of ``periods``, against ``ref[k + periods]`` (the reference map from the same state), under the recorded
     commands (``ref[0]`` at the time ``t_start``). Returns the rows and, per count, the combined error of every
     start (scaled by :data:`ORDER_SCALES`, the largest group)."""
+    from pneutele_gym._indices import NX, X_VM, X_VS
     from pneutele_gym.physics.integrator import EXT_COLS, ROW_COUNTS, WORK_ROWS, rk4_period
-    from pneutele_gym.physics.state import NX, X_VM, X_VS
 
     par = env.params.as_array()
     scen = real.packed
@@ -149,9 +149,9 @@ def period_events(env, real, x0, u_volts: float, t0: float, fine: int = 480) -> 
     chamber's pressure crossing (or resting at) the pressure it is fed from or vents to (ratio 1), an orifice
     switching between choked and subsonic flow (ratio b), contact onset or release of a one-sided spring, the
     piston on an end stop, a step of a time profile."""
+    from pneutele_gym._indices import NX, X_VS, X_XV
     from pneutele_gym.physics.integrator import EXT_COLS, WORK_ROWS, rk4_period
     from pneutele_gym.physics.loads import S_K_ENV, S_ONE_SIDED, S_X_C, next_step_time
-    from pneutele_gym.physics.state import NX, X_VS, X_XV
 
     p = env.params
     par = p.as_array()

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from pneutele_gym._indices import NX, X_VM, X_VS, P_u_max
 from pneutele_gym.control.smc import DIRECTION_COMMAND, DIRECTION_SPOOL, smc_law
-from pneutele_gym.params import P_u_max, PneumaticParams, SMCGains
+from pneutele_gym.params import PneumaticParams, SMCGains
 from pneutele_gym.physics.plant import plant_rhs
-from pneutele_gym.physics.state import NX, X_VM, X_VS
 from pneutele_gym.scenarios.contacts import Spring
 from pneutele_gym.scenarios.operators import ConstantForce
 from pneutele_gym.scenarios.scenario import pack

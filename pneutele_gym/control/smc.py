@@ -34,14 +34,24 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from pneutele_gym.control.policy import ObservationPolicy
-from pneutele_gym.layout import GAINS, OBSERVATION_NAMES, index
-from pneutele_gym.params import (
+from pneutele_gym._indices import (
+    G_A,
+    G_DELTA,
+    G_K_RB,
+    G_PHI,
+    OBS_USMC,
     P_A,
     P_B,
     P_M,
     P_R,
     P_T,
+    X_P1,
+    X_P2,
+    X_VM,
+    X_VS,
+    X_XM,
+    X_XS,
+    X_XV,
     P_alpha,
     P_b_m,
     P_gamma,
@@ -51,6 +61,7 @@ from pneutele_gym.params import (
     P_m_m,
     P_w,
 )
+from pneutele_gym.control.policy import ObservationPolicy
 from pneutele_gym.physics.elementary import tanh
 from pneutele_gym.physics.loads import (
     S_FM_HELD,
@@ -63,17 +74,10 @@ from pneutele_gym.physics.loads import (
     profile_value_rate,
 )
 from pneutele_gym.physics.plant import chamber_volumes, plant_rhs
-from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV
 from pneutele_gym.physics.valve import chamber_fluxes
 
 DIRECTION_COMMAND = 0
 DIRECTION_SPOOL = 1
-_OBS_USMC = OBSERVATION_NAMES.index("u_smc")
-_G = index(GAINS)  # layout of SMCGains.as_array() (pneutele_gym.layout.GAINS)
-G_DELTA = _G["delta"]
-G_K_RB = _G["K_rb"]
-G_A = _G["a"]
-G_PHI = _G["phi"]  #: boundary-layer width phi [m/s^2]; 0 selects the paper's tanh(a S)
 
 # P_x below this [m/s^3 per m^2 of orifice] means no flow can move the piston in the wanted direction
 # (a chamber at the source pressure); the command then saturates in the wanted direction.
@@ -207,7 +211,7 @@ class SMCPolicy(ObservationPolicy):
         return cls(env.unwrapped.action_mode)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        u_smc = obs[..., _OBS_USMC]  # SMC command, saturated, scaled to [-1, 1]
+        u_smc = obs[..., OBS_USMC]  # SMC command, saturated, scaled to [-1, 1]
         if self.action_mode == "direct":
             return np.clip(u_smc, -1.0, 1.0)
         return np.zeros_like(u_smc)

@@ -1,6 +1,6 @@
 """The compiled part of one environment step: integrate the period, update the SMC, fill the signals.
 
-The signal vector ``sig`` (layout: :data:`pneutele_gym.layout.SIGNALS`, indices ``SIG``) holds every physical
+The signal vector ``sig`` (layout: :data:`pneutele_gym.layout.SIGNALS`, indices ``SIG_*``) holds every physical
 quantity the environment reports, at the sample instant that ends the step; the observation and the info row
 are built from it.
 
@@ -27,10 +27,62 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pneutele_gym._indices import (
+    C_DT,
+    C_MODE,
+    C_RESIDUAL_SCALE,
+    C_S_CHATTERING,
+    C_S_TRACKING,
+    C_S_TRANSPARENCY,
+    C_W_CHATTERING,
+    C_W_TRACKING,
+    C_W_TRANSPARENCY,
+    INFO_STOPHITS,
+    INFO_T,
+    INFO_UAPPLIED,
+    INFO_USMC,
+    INFO_USMCRAW,
+    INFO_XD,
+    N_CFG,
+    N_INFO,
+    N_OBS,
+    N_SIG,
+    NX,
+    SIG_AM,
+    SIG_AS,
+    SIG_E,
+    SIG_EDOT,
+    SIG_FENVMASTER,
+    SIG_FEXT,
+    SIG_FH,
+    SIG_FM,
+    SIG_INTE,
+    SIG_P1,
+    SIG_P2,
+    SIG_S,
+    SIG_STOPHITS,
+    SIG_UPREV,
+    SIG_USMC,
+    SIG_USMCRAW,
+    SIG_VM,
+    SIG_VS,
+    SIG_XM,
+    SIG_XS,
+    SIG_XV,
+    SIG_Z,
+    X_P1,
+    X_P2,
+    X_VM,
+    X_VS,
+    X_XM,
+    X_XS,
+    X_XV,
+    X_Z,
+    P_K_fs,
+    P_u_max,
+)
 from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
-from pneutele_gym.envs.observation import N_OBS
-from pneutele_gym.layout import CONFIG, INFO_NAMES, OBSERVATION, SIGNAL_NAMES, index
-from pneutele_gym.params import P_K_fs, P_u_max
+from pneutele_gym.layout import INFO_NAMES, OBSERVATION, SIGNAL_NAMES, index
 from pneutele_gym.physics.integrator import (
     EXT_A,
     EXT_COLS,
@@ -47,20 +99,12 @@ from pneutele_gym.physics.integrator import (
 from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import env_force_at, profile_value, sample_loads
 from pneutele_gym.physics.plant import plant_rhs_at, rendered_force
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 
 SIG_NAMES = SIGNAL_NAMES  #: the signals' layout (:data:`pneutele_gym.layout.SIGNALS`)
 SIG = index(SIG_NAMES)
-N_SIG = len(SIG_NAMES)
-_S_XS, _S_VS, _S_AS, _S_P1, _S_P2, _S_XV, _S_Z, _S_XM, _S_VM, _S_AM = (
-    SIG[n] for n in ("x_s", "v_s", "a_s", "P1", "P2", "x_v", "z", "x_m", "v_m", "a_m"))
-_S_FEXT, _S_FM, _S_FH, _S_FENVM, _S_USMC, _S_URAW, _S_S, _S_INTE, _S_E, _S_HITS = (
-    SIG[n] for n in ("F_ext", "F_m", "F_h", "F_env_master", "u_smc", "u_smc_raw", "S", "int_e", "e", "stop_hits"))
-_S_EDOT, _S_UPREV = SIG["e_dot"], SIG["u_prev"]
 #: The signal each observation entry scales, in the observation's order (:data:`pneutele_gym.layout.OBSERVATION`).
 OBS_SOURCE = np.array([SIG[f[1]] for f in OBSERVATION], dtype=np.int64)
 
-N_INFO = len(INFO_NAMES)
 #: Signals copied unchanged into the info row: info entry ``_INFO_DST[j]`` gets signal ``_INFO_SRC[j]``. (Arrays, which
 #: numba compiles as constants: its loop in :func:`fill_info` unrolls into direct copies, where a loop over a tuple
 #: of pairs jumped through a table at every entry.)
@@ -69,18 +113,12 @@ _INFO_FROM_SIG = tuple(
 )
 _INFO_DST = np.array([d for d, _ in _INFO_FROM_SIG], dtype=np.int64)
 _INFO_SRC = np.array([s for _, s in _INFO_FROM_SIG], dtype=np.int64)
-_I_T, _I_USMC, _I_URAW, _I_UAPP, _I_XD, _I_HITS = (INFO_NAMES.index(n) for n in
-                                                     ("t", "u_smc", "u_smc_raw", "u_applied", "x_d", "stop_hits"))
 
-#: Per-step configuration of a copy (float64 vector, built by :func:`step_config`; layout
-#: :data:`pneutele_gym.layout.CONFIG`).
-_C = index(CONFIG)
-C_DT, C_MODE, C_RSCALE = _C["dt"], _C["mode"], _C["residual_scale"]
-C_W_TRACK, C_W_CHATTER, C_W_TRANSP = _C["w_tracking"], _C["w_chattering"], _C["w_transparency"]
-C_S_TRACK, C_S_CHATTER, C_S_TRANSP = _C["s_tracking"], _C["s_chattering"], _C["s_transparency"]
-N_CFG = len(CONFIG)
+#: The values of the ``C_MODE`` entry of a copy's per-step configuration (float64 vector, built by
+#: :func:`step_config`; layout :data:`pneutele_gym.layout.CONFIG`, indices ``C_*``).
 MODE_DIRECT = 0.0
 MODE_RESIDUAL = 1.0
+_REWARD_TERMS = ("tracking", "chattering", "transparency")  #: the weights' and scales' keys, in the layout's order
 
 
 class StepModel(NamedTuple):
@@ -101,7 +139,7 @@ class CopyBuffers(NamedTuple):
     """The arrays one copy of the environment updates in place (for a batch: the same arrays with a leading
     axis over copies, see :func:`buffers_row`)."""
 
-    x: np.ndarray  #: plant state (layout: ``physics.state``, ``NX``)
+    x: np.ndarray  #: plant state (layout: :data:`pneutele_gym.layout.STATE`, ``X_*``, ``NX``)
     ctl: np.ndarray  #: controller memory: integral of e [m s], e at the previous sample [m], last command [V]
     sig: np.ndarray  #: signals at the present sample (layout: ``SIG_NAMES``)
     obs: np.ndarray  #: observation (float32, layout: ``envs.observation.OBS_NAMES``)
@@ -151,26 +189,26 @@ def fill_signals(buf, drive, model, direction):
     u_raw, S = smc_core(x[X_XS] - x[X_XM], x[X_VS] - x[X_VM], dx[X_VS] - dx[X_VM], jerk_m, x[X_XS], x[X_VS],
                         dx[X_VS], x[X_P1], x[X_P2], dF_ext, int_e, x[X_XV], model.cpar, model.gains, direction)
     umax = par[P_u_max]
-    sig[_S_XS] = x[X_XS]
-    sig[_S_VS] = x[X_VS]
-    sig[_S_AS] = dx[X_VS]
-    sig[_S_P1] = x[X_P1]
-    sig[_S_P2] = x[X_P2]
-    sig[_S_XV] = x[X_XV]
-    sig[_S_Z] = x[X_Z]
-    sig[_S_XM] = x[X_XM]
-    sig[_S_VM] = x[X_VM]
-    sig[_S_AM] = dx[X_VM]
-    sig[_S_FEXT] = F_ext
-    sig[_S_FM] = rendered_force(F_ext, par, scen)
-    sig[_S_FH] = F_h
-    sig[_S_FENVM] = env_force_at(x[X_XM], x[X_VM], x[X_VM], h_t, r_t, scen) + fe_x
-    sig[_S_URAW] = u_raw
-    sig[_S_USMC] = min(max(u_raw, -umax), umax)
-    sig[_S_S] = S
-    sig[_S_INTE] = int_e
-    sig[_S_E] = x[X_XS] - x[X_XM]
-    sig[_S_EDOT] = x[X_VS] - x[X_VM]
+    sig[SIG_XS] = x[X_XS]
+    sig[SIG_VS] = x[X_VS]
+    sig[SIG_AS] = dx[X_VS]
+    sig[SIG_P1] = x[X_P1]
+    sig[SIG_P2] = x[X_P2]
+    sig[SIG_XV] = x[X_XV]
+    sig[SIG_Z] = x[X_Z]
+    sig[SIG_XM] = x[X_XM]
+    sig[SIG_VM] = x[X_VM]
+    sig[SIG_AM] = dx[X_VM]
+    sig[SIG_FEXT] = F_ext
+    sig[SIG_FM] = rendered_force(F_ext, par, scen)
+    sig[SIG_FH] = F_h
+    sig[SIG_FENVMASTER] = env_force_at(x[X_XM], x[X_VM], x[X_VM], h_t, r_t, scen) + fe_x
+    sig[SIG_USMCRAW] = u_raw
+    sig[SIG_USMC] = min(max(u_raw, -umax), umax)
+    sig[SIG_S] = S
+    sig[SIG_INTE] = int_e
+    sig[SIG_E] = x[X_XS] - x[X_XM]
+    sig[SIG_EDOT] = x[X_VS] - x[X_VM]
 
 
 @compiled(inline=True)
@@ -191,7 +229,7 @@ def env_step(t, u_applied, buf, drive, model, direction):
     ctl[0] += 0.5 * dt * (ctl[1] + e)
     ctl[1] = e
     fill_signals(buf, drive, model, direction)
-    buf.sig[_S_HITS] = hits
+    buf.sig[SIG_STOPHITS] = hits
 
 
 @compiled(inline=True)
@@ -208,9 +246,9 @@ def step_config(dt: float, action_mode: str, residual_scale: float, weights: dic
     cfg = np.empty(N_CFG)
     cfg[C_DT] = dt
     cfg[C_MODE] = MODE_DIRECT if action_mode == "direct" else MODE_RESIDUAL
-    cfg[C_RSCALE] = residual_scale
-    cfg[C_W_TRACK], cfg[C_W_CHATTER], cfg[C_W_TRANSP] = (weights[k] for k in ("tracking", "chattering", "transparency"))
-    cfg[C_S_TRACK], cfg[C_S_CHATTER], cfg[C_S_TRANSP] = (scales[k] for k in ("tracking", "chattering", "transparency"))
+    cfg[C_RESIDUAL_SCALE] = residual_scale
+    cfg[C_W_TRACKING], cfg[C_W_CHATTERING], cfg[C_W_TRANSPARENCY] = (weights[k] for k in _REWARD_TERMS)
+    cfg[C_S_TRACKING], cfg[C_S_CHATTERING], cfg[C_S_TRANSPARENCY] = (scales[k] for k in _REWARD_TERMS)
     return cfg
 
 
@@ -224,20 +262,20 @@ def applied_command(a, sig, par, cfg):
     umax = par[P_u_max]
     if cfg[C_MODE] == MODE_DIRECT:
         return umax * a
-    u_ref = umax * np.float64(np.float32(sig[_S_USMC] / umax))
-    return min(max(u_ref + cfg[C_RSCALE] * umax * a, -umax), umax)
+    u_ref = umax * np.float64(np.float32(sig[SIG_USMC] / umax))
+    return min(max(u_ref + cfg[C_RESIDUAL_SCALE] * umax * a, -umax), umax)
 
 
 @compiled(inline=True)
 def step_reward(sig, du, par, cfg):
     """r = -(w_track (e / 1 mm)^2 + w_chatter (du / 1 V)^2 + w_transp (e_F / 1 N)^2) (see the env docstring)."""
-    e = sig[_S_E] / cfg[C_S_TRACK]
-    c = du / cfg[C_S_CHATTER]
-    r = cfg[C_W_TRACK] * e * e + cfg[C_W_CHATTER] * c * c
-    if cfg[C_W_TRANSP] > 0.0:
-        ef = sig[_S_FM] / par[P_K_fs] - sig[_S_FENVM]
-        ef /= cfg[C_S_TRANSP]
-        r += cfg[C_W_TRANSP] * ef * ef
+    e = sig[SIG_E] / cfg[C_S_TRACKING]
+    c = du / cfg[C_S_CHATTERING]
+    r = cfg[C_W_TRACKING] * e * e + cfg[C_W_CHATTERING] * c * c
+    if cfg[C_W_TRANSPARENCY] > 0.0:
+        ef = sig[SIG_FM] / par[P_K_fs] - sig[SIG_FENVMASTER]
+        ef /= cfg[C_S_TRANSPARENCY]
+        r += cfg[C_W_TRANSPARENCY] * ef * ef
     return -r
 
 
@@ -251,13 +289,13 @@ def fill_info(t, sig, u_applied, par, xd, info):
     umax = par[P_u_max]
     for j in range(_INFO_DST.shape[0]):
         info[_INFO_DST[j]] = sig[_INFO_SRC[j]]
-    info[_I_T] = t
-    info[_I_USMC] = umax + sig[_S_USMC]
-    info[_I_URAW] = umax + sig[_S_URAW]
-    info[_I_UAPP] = umax + u_applied
+    info[INFO_T] = t
+    info[INFO_USMC] = umax + sig[SIG_USMC]
+    info[INFO_USMCRAW] = umax + sig[SIG_USMCRAW]
+    info[INFO_UAPPLIED] = umax + u_applied
     x_d = profile_value(xd, 0, t)
-    info[_I_XD] = x_d if x_d == x_d else sig[_S_XM]
-    info[_I_HITS] = sig[_S_HITS]
+    info[INFO_XD] = x_d if x_d == x_d else sig[SIG_XM]
+    info[INFO_STOPHITS] = sig[SIG_STOPHITS]
 
 
 @compiled(inline=True)
@@ -285,7 +323,7 @@ def copy_step(a, k, buf, drive, model):
     env_step(k * dt, u, buf, drive, model, DIRECTION_COMMAND)
     du = u - ctl[2]
     ctl[2] = u
-    buf.sig[_S_UPREV] = u
+    buf.sig[SIG_UPREV] = u
     fill_obs(buf.sig, model.obs_offset, model.obs_scale, buf.obs)
     inside = obs_inside(buf.obs, model.obs_low, model.obs_high)
     reward = step_reward(buf.sig, du, par, cfg)
@@ -301,8 +339,8 @@ def copy_refresh(k, buf, drive, model):
     t = k * model.cfg[C_DT]
     sample_loads(t, drive.scen, buf.ext[buf.ext.shape[0] - 1], EXT_A, EXT_DA)
     fill_signals(buf, drive, model, DIRECTION_COMMAND)
-    buf.sig[_S_HITS] = 0.0  # no period was integrated
-    buf.sig[_S_UPREV] = buf.ctl[2]
+    buf.sig[SIG_STOPHITS] = 0.0  # no period was integrated
+    buf.sig[SIG_UPREV] = buf.ctl[2]
     fill_obs(buf.sig, model.obs_offset, model.obs_scale, buf.obs)
     fill_info(t, buf.sig, buf.ctl[2], drive.par, drive.xd, buf.info)
 
@@ -333,6 +371,6 @@ def new_buffers(substeps: int, copies: int | None = None) -> CopyBuffers:
 
 __all__ = [
     "StepModel", "CopyBuffers", "Drive", "buffers_row", "drive_row", "new_buffers",
-    "env_step", "fill_signals", "fill_obs", "copy_step", "copy_refresh", "step_config", "SIG", "SIG_NAMES", "N_SIG",
-    "INFO_NAMES", "N_INFO", "NX",
+    "env_step", "fill_signals", "fill_obs", "copy_step", "copy_refresh", "step_config", "SIG", "SIG_NAMES",
+    "INFO_NAMES",
 ]

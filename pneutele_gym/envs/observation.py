@@ -23,7 +23,6 @@ from pneutele_gym.params import PneumaticParams
 OBS_FIELDS: tuple[tuple[str, str, str, float], ...] = tuple((f[0], f[2], f[3], f[4]) for f in OBSERVATION)
 OBS_NAMES = OBSERVATION_NAMES
 OBS_INDEX = index(OBS_NAMES)
-N_OBS = len(OBS_NAMES)
 #: [m] the stroke at which the tracking error's bound is the layout's (100 x 1 cm = 1 m = 2 L): |e| <= 2 L.
 _NOMINAL_STROKE = 0.5
 #: [rad/s] the surface bandwidth at and below which the sliding variable's bound is the layout's (the paper's 60)

@@ -28,15 +28,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
+from pneutele_gym._indices import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, P_K_fs, P_K_v, P_u_max
 from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
 from pneutele_gym.envs.channel import Channel, Link
 from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
-from pneutele_gym.params import P_K_fs, P_K_v, P_u_max
 from pneutele_gym.physics.integrator import EXT_A, EXT_DA, EXT_DH, EXT_DR, EXT_FE, EXT_FH, EXT_H, EXT_R
 from pneutele_gym.physics.loads import S_FM_VALUE, sample_loads
 from pneutele_gym.physics.plant import plant_rhs_at
-from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS
 
 if TYPE_CHECKING:
     from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv

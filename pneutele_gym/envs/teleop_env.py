@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pneutele_gym._indices import N_OBS, NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.envs.channel import Channel
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
@@ -21,7 +22,7 @@ from pneutele_gym.envs.kernel import (
     new_buffers,
     step_config,
 )
-from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_bounds, obs_offset_scale
+from pneutele_gym.envs.observation import OBS_NAMES, obs_bounds, obs_offset_scale
 from pneutele_gym.envs.realism import RealisticLoop
 from pneutele_gym.estimation import EstimatorSettings, SensorModel
 from pneutele_gym.layout import LOOP_STATE
@@ -38,7 +39,6 @@ from pneutele_gym.params import (
 from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, required_substeps, stiffness_rates
 from pneutele_gym.physics.jit import compiled_entry
 from pneutele_gym.physics.loads import S_FM_HELD
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.operators import Operator, make_operator
 from pneutele_gym.scenarios.presets import make_scenario
 from pneutele_gym.scenarios.scenario import Realization, Scenario

@@ -20,9 +20,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numba import prange
 
+from pneutele_gym._indices import INFO_STOPHITS, N_INFO, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
-    N_INFO,
     CopyBuffers,
     Drive,
     buffers_row,
@@ -34,7 +34,6 @@ from pneutele_gym.envs.kernel import (
 from pneutele_gym.envs.observation import OBS_NAMES
 from pneutele_gym.envs.teleop_env import PneumaticTeleopEnv, check_action_array, pack_intended, sample_python_forces
 from pneutele_gym.physics.jit import compiled, compiled_entry, parallel_compiled
-from pneutele_gym.physics.state import X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.scenario import Realization
 
 #: Below this many stepping copies the serial kernel is used (starting the threads costs more than it saves).
@@ -57,7 +56,6 @@ THREAD_MODES = ("auto", True, False)
 #: this module holds this lock, so two threads stepping vector envs take turns in the parallel kernel instead (each
 #: launch already uses every core).
 _PARALLEL_LOCK = threading.Lock()
-_I_HITS = INFO_NAMES.index("stop_hits")
 _MASK_NAMES = tuple("_" + name for name in INFO_NAMES)
 
 
@@ -621,7 +619,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         masks = np.empty((N_INFO, self.num_envs), dtype=np.bool_)
         masks[:] = True if mask is None else mask
         info: dict[str, Any] = dict(zip(INFO_NAMES, cols, strict=True))
-        info["stop_hits"] = cols[_I_HITS].astype(np.int64)
+        info["stop_hits"] = cols[INFO_STOPHITS].astype(np.int64)
         info.update(zip(_MASK_NAMES, masks, strict=True))
         return info
 

@@ -6,7 +6,7 @@ import math
 
 from numba import njit
 
-from pneutele_gym.params import P_F_c, P_F_s, P_inv_v_sv, P_sigma_0, P_sigma_1
+from pneutele_gym._indices import P_F_c, P_F_s, P_inv_v_sv, P_sigma_0, P_sigma_1
 from pneutele_gym.physics.elementary import exp_nonpositive
 
 

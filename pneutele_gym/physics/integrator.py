@@ -19,7 +19,24 @@ import math
 import numpy as np
 from numba import njit
 
-from pneutele_gym.params import N_PARAMS, P_A, P_L, P_V0, P_alpha, P_gamma, P_K_v, P_P_a, P_P_s, P_tau
+from pneutele_gym._indices import (
+    N_PARAMS,
+    NX,
+    P_A,
+    P_L,
+    P_V0,
+    X_P1,
+    X_P2,
+    X_VS,
+    X_XS,
+    X_XV,
+    P_alpha,
+    P_gamma,
+    P_K_v,
+    P_P_a,
+    P_P_s,
+    P_tau,
+)
 from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import (
     S_K_ENV,
@@ -30,7 +47,6 @@ from pneutele_gym.physics.loads import (
     time_loads_side,
 )
 from pneutele_gym.physics.plant import plant_rhs_branch, project_stops
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XS, X_XV
 
 DEFAULT_SUBSTEPS = 3  #: RK4 substeps per 2 ms control period (docs/numerics.md: the study and the invariants)
 #: Largest h * rate allowed for the fastest rate of the equations (h = dt / n_sub): RK4 is stable up to 2.78 on

@@ -12,11 +12,19 @@ from __future__ import annotations
 
 from numba import njit
 
-from pneutele_gym.params import (
+from pneutele_gym._indices import (
     P_A,
     P_B,
     P_L,
     P_V0,
+    X_P1,
+    X_P2,
+    X_VM,
+    X_VS,
+    X_XM,
+    X_XS,
+    X_XV,
+    X_Z,
     P_alpha_gamma_A,
     P_b_m,
     P_gamma_RT,
@@ -27,7 +35,6 @@ from pneutele_gym.params import (
 )
 from pneutele_gym.physics.friction import lugre
 from pneutele_gym.physics.loads import S_FM_HELD, S_FM_VALUE, env_force_at, operator_force_at, time_loads
-from pneutele_gym.physics.state import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, X_XV, X_Z
 from pneutele_gym.physics.valve import mass_flows_branch, spool_rate
 
 

@@ -28,14 +28,14 @@ import math
 
 from numba import njit
 
-from pneutele_gym.params import (
+from pneutele_gym._indices import (
     P_b,
     P_choked_gain,
     P_inv_tau,
     P_K_v,
-    P_n_sub,
     P_P_a,
     P_P_s,
+    P_subsonic_exponent,
     P_subsonic_gain,
     P_w,
 )
@@ -54,7 +54,7 @@ def orifice_flux(p_up: float, p_down: float, par) -> float:
         return par[P_choked_gain] * p_up
     if p_down >= p_up:  # r >= 1 (y >= 1)
         return 0.0
-    n = par[P_n_sub]
+    n = par[P_subsonic_exponent]
     if n == 2.0:  # Sanville's ellipse: p_up sqrt(1 - y^2) = sqrt((p_up - p_down)(p_up + p_down - 2 b p_up)) / (1 - b)
         return par[P_subsonic_gain] * math.sqrt((p_up - p_down) * (p_up + p_down - 2.0 * bp))
     y = (p_down - bp) / ((1.0 - b) * p_up)

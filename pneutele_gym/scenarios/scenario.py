@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pneutele_gym._indices import NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.params import PneumaticParams, check_finite, check_nonnegative, check_positive
 from pneutele_gym.physics.loads import (
     S_B_H,
@@ -21,7 +22,6 @@ from pneutele_gym.physics.loads import (
     S_V_REF,
     S_X_C,
 )
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.contacts import EnvironmentForce, SlaveEnvironment
 from pneutele_gym.scenarios.operators import Operator, OperatorForce, TimeFn
 from pneutele_gym.scenarios.profile import Profile

@@ -34,12 +34,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pneutele_gym._indices import NX, OBS_USMC, P_L, X_P1, X_P2, X_VS, X_XM, X_XS, X_XV, P_P_a, P_P_s, P_u_max
 from pneutele_gym.envs.kernel import SIG, CopyBuffers, Drive, StepModel, buffers_row, copy_refresh, copy_step
-from pneutele_gym.envs.observation import OBS_INDEX
-from pneutele_gym.params import P_L, P_P_a, P_P_s, P_u_max
 from pneutele_gym.physics.jit import compiled
 from pneutele_gym.physics.loads import S_ONE_SIDED, S_X_C
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_VS, X_XM, X_XS, X_XV
 from pneutele_gym.stability.jacobians import gram_schmidt_inplace
 
 #: Python policy: the actions are given to :func:`step_copies`.
@@ -49,7 +47,6 @@ POLICY_SMC_DIRECT = 1
 #: ``SMCPolicy("residual")``: a zero residual.
 POLICY_ZERO = 2
 
-_OBS_USMC = OBS_INDEX["u_smc"]
 _SIG_URAW = SIG["u_smc_raw"]
 _SIG_HITS = SIG["stop_hits"]
 
@@ -179,7 +176,7 @@ def store_state(x, ctl, out):
 def policy_action(code, obs):
     """The action of a compiled policy for one observation (float32 entries, as ``SMCPolicy.predict``)."""
     if code == POLICY_SMC_DIRECT:
-        return min(max(np.float64(obs[_OBS_USMC]), -1.0), 1.0)
+        return min(max(np.float64(obs[OBS_USMC]), -1.0), 1.0)
     return 0.0
 
 

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from pneutele_gym._indices import NX
 from pneutele_gym.envs.kernel import new_buffers
-from pneutele_gym.physics.state import NX
 from pneutele_gym.stability import loop_kernel as lk
 from pneutele_gym.stability._common import NonFiniteError, qr_update
 from pneutele_gym.stability.jacobians import gram_schmidt_inplace
