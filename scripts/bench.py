@@ -22,10 +22,10 @@ target. Each rate is the best of ``--repeats`` interleaved rounds of about ``--s
 the one least disturbed by other processes), in wall-clock time and in CPU time of this process (CPU time is
 what the machine's other users cannot take away; for the threaded vector env it sums over the threads).
 
-    .venv/bin/python scripts/bench.py            # full run, a few minutes
-    .venv/bin/python scripts/bench.py --quick    # a rough run in a minute or two
+    .venv/bin/python -m scripts.bench            # full run, a few minutes
+    .venv/bin/python -m scripts.bench --quick    # a rough run in a minute or two
 
-It measures the package of the repository it lives in (the repository's root comes first on the path).
+Run from the repository's root as a module, it measures that repository's package (the root comes first on the path).
 """
 
 from __future__ import annotations
@@ -42,16 +42,13 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this repository's package, not an installed one
+import gymnasium as gym
+import numpy as np
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-
-import pneutele_gym  # noqa: E402, F401  (registers PneumaticTeleop-v0)
-from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES  # noqa: E402
+import pneutele_gym  # noqa: F401  (registers PneumaticTeleop-v0)
+from pneutele_gym.envs.vector_env import PARALLEL_MIN_COPIES
 
 TARGET_VECTOR = 1_000_000.0  #: env-steps/s at N = 4096 (the project's speed target, docs/performance.md)
 TARGET_FIRST_STEP = 2.0  #: [s] second fresh process: import and first step
@@ -213,7 +210,8 @@ def ppo_rates(steps: int, rollout: int) -> list[dict[str, Any]]:
     """End-to-end PPO steps/s (``scripts/bench_training.py``'s measurement, torch on one thread): SB3's
     DummyVecEnv of ``PPO_DUMMY_COPIES`` single envs, then ``SB3VecEnv`` at each of ``PPO_COPIES``."""
     import torch
-    from bench_training import measure  # scripts/ (this script's directory) is on the path
+
+    from scripts.bench_training import measure
 
     torch.set_num_threads(1)
     rows = [measure("dummy", PPO_DUMMY_COPIES, steps, rollout, 5, 4096)]
@@ -224,7 +222,7 @@ def ppo_rates(steps: int, rollout: int) -> list[dict[str, Any]]:
 def tangent_rate(seconds: float) -> dict[str, Any]:
     """Samples/s of the Lyapunov tangent path (``scripts/bench_stability.py``'s ``bench_closed_loop``: the
     compiled sampled-loop spectrum of the paper-step SMC loop, 3 exponents, no twin), ``seconds`` simulated."""
-    from bench_stability import SMC_TARGET, bench_closed_loop
+    from scripts.bench_stability import SMC_TARGET, bench_closed_loop
 
     sim, target_s = SMC_TARGET
     with contextlib.redirect_stdout(io.StringIO()):  # its own report of the spectrum: not what is measured here

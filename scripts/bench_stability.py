@@ -1,15 +1,15 @@
 """Benchmark of the LE evaluator against its performance targets (prints ratios measured in one run, asserts nothing).
 
-    .venv/bin/python scripts/bench_stability.py                 # every target
-    .venv/bin/python scripts/bench_stability.py table2          # Table 2 of the paper: target <= 60 s
-    .venv/bin/python scripts/bench_stability.py closed-loop     # both sampled-loop targets below
-    .venv/bin/python scripts/bench_stability.py smc             # 1000 s, paper-step SMC loop, 3 exponents: <= 10 s
-    .venv/bin/python scripts/bench_stability.py ppo             # 300 s under the shipped residual PPO: <= 30 s
-    .venv/bin/python scripts/bench_stability.py resolved        # both resolution-checked targets below
-    .venv/bin/python scripts/bench_stability.py default-call    # default call, paper-step SMC, envs at 3, 4, 6
+    .venv/bin/python -m scripts.bench_stability                 # every target
+    .venv/bin/python -m scripts.bench_stability table2          # Table 2 of the paper: target <= 60 s
+    .venv/bin/python -m scripts.bench_stability closed-loop     # both sampled-loop targets below
+    .venv/bin/python -m scripts.bench_stability smc             # 1000 s, paper-step SMC loop, 3 exponents: <= 10 s
+    .venv/bin/python -m scripts.bench_stability ppo             # 300 s under the shipped residual PPO: <= 30 s
+    .venv/bin/python -m scripts.bench_stability resolved        # both resolution-checked targets below
+    .venv/bin/python -m scripts.bench_stability default-call    # default call, paper-step SMC, envs at 3, 4, 6
                                                                 # substeps: "marginal" in <= 30 s each
-    .venv/bin/python scripts/bench_stability.py resolved-1000   # 1000 s resolved loop + check, k = 3: <= 20 s
-    .venv/bin/python scripts/bench_stability.py table2 --dt 4e-6 --json out.json
+    .venv/bin/python -m scripts.bench_stability resolved-1000   # 1000 s resolved loop + check, k = 3: <= 20 s
+    .venv/bin/python -m scripts.bench_stability table2 --dt 4e-6 --json out.json
 
 The ``smc`` and ``ppo`` runs measure the single-count speed (``resolve=False``, the env's own substeps) so that
 they compare with earlier releases; the ``resolved`` runs measure the resolution-checked evaluator (the loop rebuilt

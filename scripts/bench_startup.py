@@ -1,10 +1,10 @@
 """Start-up cost: each step in a new process, with an empty numba cache ("cold") and again with the cache it left
 ("warm"); seconds and peak resident memory, and numba's own compile times per function.
 
-    .venv/bin/python scripts/bench_startup.py                       # every step
-    .venv/bin/python scripts/bench_startup.py --steps import direct  # some of them
-    .venv/bin/python scripts/bench_startup.py --from-scratch         # no prerequisite runs (see below)
-    .venv/bin/python scripts/bench_startup.py --list
+    .venv/bin/python -m scripts.bench_startup                       # every step
+    .venv/bin/python -m scripts.bench_startup --steps import direct  # some of them
+    .venv/bin/python -m scripts.bench_startup --from-scratch         # no prerequisite runs (see below)
+    .venv/bin/python -m scripts.bench_startup --list
 
 A step's "cold" run gets a new empty ``NUMBA_CACHE_DIR`` (a temporary folder). Steps that the project's targets
 measure "after the single env is warm" (the vector env, the SB3 adapter, the spectrum, the benchmark episode)
@@ -78,8 +78,7 @@ STEPS: dict[str, tuple[str, str | None]] = {
                  "env = gym.make('PneumaticTeleop-v0', action_mode='direct')\n"
                  "r = closed_loop_spectrum(env, SMCPolicy('direct'), t_final=10.0)\n"
                  "print('spectrum', r.exponents[:2], r.verdict)", "direct"),
-    "benchmark": ("import sys; sys.path.insert(0, os.getcwd())\n"
-                  "import gymnasium as gym, pneutele_gym\n"
+    "benchmark": ("import gymnasium as gym, pneutele_gym\n"
                   "from baselines.benchmark import make_policy\nfrom baselines.suite import suite\n"
                   "from agents.metrics import rollout\n"
                   "bs = suite('held-out')[0]; bp = make_policy('smc')\n"

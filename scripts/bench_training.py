@@ -1,7 +1,7 @@
 """End-to-end training speed: PPO steps per second on the native vector env against DummyVecEnv, in one run.
 
-    nice -n 10 .venv/bin/python scripts/bench_training.py                 # the figures of docs/learning.md
-    .venv/bin/python scripts/bench_training.py --steps 20000 --copies 8 64   # a quick look
+    nice -n 10 .venv/bin/python -m scripts.bench_training                 # the figures of docs/learning.md
+    .venv/bin/python -m scripts.bench_training --steps 20000 --copies 8 64   # a quick look
 
 Every configuration trains the same PPO (the residual entry's network and normalization, ``n_epochs`` and
 ``batch_size`` as given, rollouts of ``--rollout`` samples in all, i.e. ``n_steps = rollout / copies``) on the
@@ -16,12 +16,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 from typing import Any
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository's agents package (not installed)
 
 
 def _env(kind: str, copies: int, env_kwargs: dict[str, Any]) -> Any:

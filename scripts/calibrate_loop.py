@@ -1,7 +1,7 @@
 """The sampled closed loop's row of the standard-error calibration (prints a table, asserts nothing).
 
-    .venv/bin/python scripts/calibrate_loop.py                  # 40 runs of the paper-step SMC loop
-    .venv/bin/python scripts/calibrate_loop.py --runs 10 --quick
+    .venv/bin/python -m scripts.calibrate_loop                  # 40 runs of the paper-step SMC loop
+    .venv/bin/python -m scripts.calibrate_loop --runs 10 --quick
 
 Each run: the paper-step scenario under the paper's SMC at 500 Hz (``action_mode="direct"``), started from the
 scenario's rest state moved by 1e-6 of ``state_scales()`` along a random direction (seeded per run), so that the
@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -51,15 +50,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="100 s after a 50 s transient (a smoke test)")
     p.add_argument("--out", default="runs/calibration/calibration-loop.json")
     args = p.parse_args(argv)
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling script (scripts/ is not a package)
-    import calibrate_stability as cal
+    from scripts import calibrate_stability as cal
 
     t_final, t_tr = (150.0, 50.0) if args.quick else (500.0, 300.0)
     case = cal.Case("smc-loop", lambda seed: smc_loop_run(seed, t_final, t_tr),
                     f"paper-step SMC loop at 500 Hz, {t_final - t_tr:g} s after {t_tr:g} s", (None,), "",
                     ("lambda_1",))
     r = cal.calibrate_case(case, args.runs)
-    print(cal.markdown([r], "python scripts/calibrate_loop.py" + (" --quick" if args.quick else "")))
+    print(cal.markdown([r], "python -m scripts.calibrate_loop" + (" --quick" if args.quick else "")))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(r, indent=1, default=float) + "\n")

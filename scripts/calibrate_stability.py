@@ -6,9 +6,9 @@ spread of the estimates (sample standard deviation) with the median reported sta
 error has ``ratio = spread / median(stderr)`` near 1 (the target band is 0.7-1.4), and about 95 % of the
 runs' ``ci95`` cover the reference value where one is known exactly.
 
-    .venv/bin/python scripts/calibrate_stability.py                 # lozi, logistic, roessler 1000 s + 200 s, loop
-    .venv/bin/python scripts/calibrate_stability.py lozi --runs 40        # one case
-    .venv/bin/python scripts/calibrate_stability.py --write-docs          # also update docs/stability.md
+    .venv/bin/python -m scripts.calibrate_stability                 # lozi, logistic, roessler 1000 s + 200 s, loop
+    .venv/bin/python -m scripts.calibrate_stability lozi --runs 40        # one case
+    .venv/bin/python -m scripts.calibrate_stability --write-docs          # also update docs/stability.md
 
 Outputs: the table on stdout and ``runs/calibration/calibration.json`` (``--out`` to change); with
 ``--write-docs`` the markdown table replaces the block between the calibration markers of
@@ -40,7 +40,7 @@ from pneutele_gym.stability.result import LyapunovResult
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "stability.md"
-BEGIN = "<!-- calibration table: begin (scripts/calibrate_stability.py --write-docs) -->"
+BEGIN = "<!-- calibration table: begin (python -m scripts.calibrate_stability --write-docs) -->"
 END = "<!-- calibration table: end -->"
 BAND = (0.7, 1.4)
 
@@ -127,20 +127,8 @@ def loop_case(quick: bool = False) -> Case | None:
     if callable(run):
         desc = str(getattr(closed_loop, "CALIBRATION_DESCRIPTION", "sampled closed loop, paper-step, SMC"))
         return Case("smc-loop", lambda s: run(s, quick=quick), desc, (), "no exact value", ())
-    sibling = Path(__file__).resolve().parent / "calibrate_loop.py"
-    if not sibling.exists():
-        return None
-    import importlib.util
+    from scripts.calibrate_loop import smc_loop_run as loop_run
 
-    spec = importlib.util.spec_from_file_location("calibrate_loop", sibling)
-    if spec is None or spec.loader is None:
-        return None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("calibrate_loop", mod)
-    spec.loader.exec_module(mod)
-    loop_run = getattr(mod, "smc_loop_run", None)
-    if not callable(loop_run):
-        return None
     t_tr, t_acc = (100.0, 50.0) if quick else (300.0, 200.0)
     return Case("smc-loop", lambda s: loop_run(s, t_final=t_tr + t_acc, t_transient=t_tr),
                 f"paper-step SMC loop at 500 Hz, {t_acc:g} s after {t_tr:g} s (scripts/calibrate_loop.py)", (),
@@ -255,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:>9} verdicts: {r['verdicts']}")
         print(f"{name:>9} wall: {r['wall_total']:.1f} s for {r['n_runs']} runs "
               f"(first run {r['wall_first_run']:.1f} s incl. compilation)")
-    command = "scripts/calibrate_stability.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    command = "python -m scripts.calibrate_stability " + " ".join(sys.argv[1:] if argv is None else argv)
     out.write_text(json.dumps({"command": command, "results": results}, indent=2))
     print(f"json: {out}")
     if args.write_docs:

@@ -7,7 +7,7 @@ within 10 Pa in every scenario. With ``--seeds`` the study runs on each seed's e
 seed's; a summary gives the worst errors over every seed and preset at each count, and the smallest count is the
 one that meets the tolerances on all of them).
 
-    python scripts/convergence_study.py [--seconds 10] [--seeds 0 1 2 3]
+    python -m scripts.convergence_study [--seconds 10] [--seeds 0 1 2 3]
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ sequentially (to its stop) and once to a fixed horizon, and counts how many runs
 exponent, for the estimator (rates after the warm-up) and for the plain time average over the whole horizon
 it replaced (rebuilt from the same run's chunks).
 
-Usage: ``PYTHONPATH=$PWD .venv/bin/python scripts/coverage_linear.py [--seeds 6] [--out runs/coverage.json]``
+Usage: ``.venv/bin/python -m scripts.coverage_linear [--seeds 6] [--out runs/coverage.json]``
 (writes only the JSON file it is given).
 """
 

@@ -1,6 +1,6 @@
 """Learning curves of training runs from their TensorBoard logs: validation reward, RMS error, chattering.
 
-    .venv/bin/python scripts/learning_curves.py runs/flagship/ppo/mixed-residual/seed* --out runs/curves.png
+    .venv/bin/python -m scripts.learning_curves runs/flagship/ppo/mixed-residual/seed* --out runs/curves.png
 
 Reads the ``eval/*`` scalars that ``agents.train`` logs every ``--eval-freq`` steps (the fixed validation episodes
 of the training configuration) and ``rollout/step_reward_mean`` (the training reward per step of each rollout),
@@ -11,7 +11,7 @@ horizontal line per panel (e.g. the base controller's validation figures).
 that ``agents.train`` prints instead, for runs shipped without their TensorBoard logs: every ``eval 0`` line starts
 the next run (``--log-names`` labels them; default run0, run1, ...). The training-reward panel stays empty then.
 
-    .venv/bin/python scripts/learning_curves.py --log agents/trained/flagship/train.log \
+    .venv/bin/python -m scripts.learning_curves --log agents/trained/flagship/train.log \
         --log-names seed0 seed1 seed2 --out agents/trained/flagship/learning_curves.png
 """
 

@@ -1,8 +1,8 @@
 """Robustness to model error: every policy's reward as the plant leaves the controller's (nominal) model.
 
-    .venv/bin/python scripts/mismatch_sweep.py                                   # default sweep, runs/mismatch-sweep
-    .venv/bin/python scripts/mismatch_sweep.py --points 3 --seconds 2 --seeds 1  # a small budget
-    .venv/bin/python scripts/mismatch_sweep.py --policy smc-tuned --policy flagship --axis valve_gain
+    .venv/bin/python -m scripts.mismatch_sweep                                   # default sweep, runs/mismatch-sweep
+    .venv/bin/python -m scripts.mismatch_sweep --points 3 --seconds 2 --seeds 1  # a small budget
+    .venv/bin/python -m scripts.mismatch_sweep --policy smc-tuned --policy flagship --axis valve_gain
 
 One plant parameter at a time (the others nominal), the controller's model and the observation's scaling nominal
 throughout (``controller_params``), so the sweep measures model error alone:
@@ -24,23 +24,19 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-import gymnasium as gym  # noqa: E402
-
-from agents.config import ENV_ID  # noqa: E402
-from agents.metrics import episode_metrics, rollout  # noqa: E402
-from baselines import benchmark  # noqa: E402
-from baselines.score import mean_interval  # noqa: E402
-from baselines.suite import EVAL_SEED_BASE, HELD_OUT, mismatched_plant  # noqa: E402
-from pneutele_gym.params import PneumaticParams  # noqa: E402
+from agents.config import ENV_ID
+from agents.metrics import episode_metrics, rollout
+from baselines import benchmark
+from baselines.score import mean_interval
+from baselines.suite import EVAL_SEED_BASE, HELD_OUT, mismatched_plant
+from pneutele_gym.params import PneumaticParams
 
 NOMINAL = PneumaticParams()
 #: axis -> (factor range, the mismatched_plant keyword)

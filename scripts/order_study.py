@@ -8,15 +8,15 @@ log error against log substeps), the RK4 steps per period, and for the starts wi
 non-smooth points their periods contain (``--diagnose``). Writes ``order_study.json`` and ``order_study.png``
 (log-log, with the fitted slopes) under ``--out``.
 
-    .venv/bin/python scripts/order_study.py                       # paper-step, mixed, stiff-spring; 4 s each
-    .venv/bin/python scripts/order_study.py --scenarios stiff-spring --seconds 10 --diagnose 20
+    .venv/bin/python -m scripts.order_study                       # paper-step, mixed, stiff-spring; 4 s each
+    .venv/bin/python -m scripts.order_study --scenarios stiff-spring --seconds 10 --diagnose 20
 
 ``lyapunov``: the resolution study of lambda_1 (closed_loop_spectrum, 1000 s, k = 3, fixed horizon) of four loops
 (paper SMC on paper-step, tuned SMC on stiff-spring, PID on human-force, the flagship on mixed) at substep counts
 n and 4n; prints the table and the smallest n within ``--tol`` (0.02 1/s) of 4n. Results are appended to
 ``runs/order_study/lyapunov.jsonl`` and not recomputed when the script is run again.
 
-    .venv/bin/python scripts/order_study.py lyapunov [--counts 3 4 6 8 12 16] [--loops ...]
+    .venv/bin/python -m scripts.order_study lyapunov [--counts 3 4 6 8 12 16] [--loops ...]
 """
 
 from __future__ import annotations
@@ -27,8 +27,6 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this repository's package, not an installed one
 
 GROUPS = ("position", "velocity", "pressure")
 UNITS = {"position": "m", "velocity": "m/s", "pressure": "Pa"}

@@ -7,9 +7,9 @@
   panels (a) tracking, (b) external force, (c) error, (d) controller output, as in the paper. Each under SMC and,
   when a trained residual policy is given (``--residual``, default: the shipped one if present), under it too.
 
-    python scripts/paper_figures.py [--out DIR] [--residual agents/trained/ppo-residual-mixed/seed0]
-    python scripts/paper_figures.py --out docs/figures        # refresh the committed figures and their numbers
-    python scripts/paper_figures.py --check docs/figures      # recompute the numbers, compare, write nothing
+    python -m scripts.paper_figures [--out DIR] [--residual agents/trained/ppo-residual-mixed/seed0]
+    python -m scripts.paper_figures --out docs/figures        # refresh the committed figures and their numbers
+    python -m scripts.paper_figures --check docs/figures      # recompute the numbers, compare, write nothing
 
 By default the figures go into a new folder ``runs/paper-figures-<UTC time>/`` (nothing is overwritten; the
 committed figures change only when ``--out docs/figures`` says so). Beside the figures, ``paper_figures.json``
@@ -150,7 +150,6 @@ def fig_experiment(out: Path, number: int, scenario: str, title: str, policies: 
 def load_residual(path: Path | None) -> Any:
     if path is None or not path.exists():
         return None
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository's agents package
     from agents.policy import LearnedPolicy
 
     return LearnedPolicy.load(path)
@@ -232,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         numbers[path.stem] = nums
     record = {"residual": None if args.residual is None else str(args.residual), "seed": 0,
               "episode_seconds": EXPERIMENT_SECONDS, "figures": numbers,
-              "command": "python scripts/paper_figures.py " + " ".join(sys.argv[1:] if argv is None else argv)}
+              "command": "python -m scripts.paper_figures " + " ".join(sys.argv[1:] if argv is None else argv)}
     (out / NUMBERS_FILE).write_text(json.dumps(record, indent=2) + "\n")
     written.append(out / NUMBERS_FILE)
     for p in written:

@@ -7,7 +7,7 @@ exponents are zero at the resolution) and prints its principal angles to
 * the tangent of the plane of eq. 41, ``A (dP1 - dP2) - sigma_0 dz = 0`` with every other state fixed, and
 * the null space of the central-difference Jacobian at the final state.
 
-Usage: ``PYTHONPATH=$PWD .venv/bin/python scripts/paper_neutral.py [--dt 1e-5] [--resolution 0.05]
+Usage: ``.venv/bin/python -m scripts.paper_neutral [--dt 1e-5] [--resolution 0.05]
 [--out runs/paper_neutral.json]`` (writes only the JSON file it is given).
 """
 

@@ -1,6 +1,6 @@
 """Tracking and chattering of the SMC with sensors, a Kalman filter and channel delays (docs/estimation.md).
 
-    python scripts/realism_report.py [--seconds 10] [--seed 0]
+    python -m scripts.realism_report [--seconds 10] [--seed 0]
 """
 
 from __future__ import annotations

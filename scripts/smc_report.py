@@ -1,6 +1,6 @@
 """Tracking and chattering of the sampled SMC on every preset scenario (docs/environment.md).
 
-    python scripts/smc_report.py [--seconds 10] [--seed 0]
+    python -m scripts.smc_report [--seconds 10] [--seed 0]
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """A lower bound on the tracking part of the reward on the benchmark's ``steps-stiff-human`` scenario.
 
-    .venv/bin/python scripts/steps_bound.py                 # the bound, the check of its assumption, the controllers
-    .venv/bin/python scripts/steps_bound.py --seeds 900000  # one evaluation seed (the human's force profile)
+    .venv/bin/python -m scripts.steps_bound                 # the bound, the check of its assumption, the controllers
+    .venv/bin/python -m scripts.steps_bound --seeds 900000  # one evaluation seed (the human's force profile)
 
 The reward's tracking term is the mean over the episode's 5000 samples of (e / 1 mm)^2, e = x_s - x_m. At each of
 the five steps the hand's force jumps by k_m times the step (60-100 N) and the master (m_m 0.4 kg, b_m 5 N s/m,
@@ -36,20 +36,16 @@ oscillations, and everything between the steps.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-import pneutele_gym  # noqa: E402,F401  (registers the environment)
-from baselines.smc import base_gains  # noqa: E402
-from baselines.suite import HELD_OUT  # noqa: E402
-from pneutele_gym._indices import X_P1, X_P2, X_VS, X_XM, X_XS, X_Z  # noqa: E402
-from pneutele_gym.control import SMCPolicy  # noqa: E402
+import pneutele_gym  # noqa: F401  (registers the environment)
+from baselines.smc import base_gains
+from baselines.suite import HELD_OUT
+from pneutele_gym._indices import X_P1, X_P2, X_VS, X_XM, X_XS, X_Z
+from pneutele_gym.control import SMCPolicy
 
 ENV_ID = "PneumaticTeleop-v0"
 WINDOW = 0.25  #: seconds after each step over which the bound is summed

@@ -1,7 +1,7 @@
 """The paper-step SMC loop's Lyapunov verdict at several RK4 substep counts (docs/stability.md).
 
-    .venv/bin/python scripts/substep_sensitivity.py                      # 3 4 5 6 9 12 15 20 30, 1000 s each
-    .venv/bin/python scripts/substep_sensitivity.py --substeps 3 15 --seconds 300
+    .venv/bin/python -m scripts.substep_sensitivity                      # 3 4 5 6 9 12 15 20 30, 1000 s each
+    .venv/bin/python -m scripts.substep_sensitivity --substeps 3 15 --seconds 300
 
 For each count: the compiled sampled-loop spectrum (paper-step scenario, direct mode, ``SMCPolicy``, 3 exponents,
 fixed horizon, ``resolve=False``: one run at each count) with its verdict and the 95 % interval of the largest
@@ -13,11 +13,7 @@ of docs/numerics.md: this prints how much.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this repository's package, not an installed one
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:

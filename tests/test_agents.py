@@ -428,13 +428,8 @@ def test_init_from_is_refused_with_resume_and_without_weights(tmp_path: Path, ca
 
 
 def test_learning_curves_read_a_training_logs_validation_lines():
-    import importlib.util
+    from scripts import learning_curves as lc
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "learning_curves.py"
-    spec = importlib.util.spec_from_file_location("learning_curves", path)
-    assert spec is not None and spec.loader is not None
-    lc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(lc)
     text = "\n".join(["noise", "eval 0: reward -2.5, RMS error 1.25 mm, chattering 100.0 V/s (2 validation episodes)",
                       "eval 128: reward -1.5, RMS error 1.0 mm, chattering 50.0 V/s (2 validation episodes)",
                       "eval 0: reward -3.0, RMS error 2.0 mm, chattering 10.0 V/s (2 validation episodes)"])

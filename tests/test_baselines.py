@@ -256,32 +256,21 @@ def test_pid_predict_checks_the_observation_as_the_smc_does():
 def test_steps_bound_lies_below_what_real_controllers_pay_in_the_same_window():
     """scripts/steps_bound.py: the bound's share of the largest step (0.22 -> 0.12 m) is a lower bound on the
     squared error that the tuned and the paper's SMC pay in the same 0.25 s window of the same episode."""
-    import importlib.util
-    import sys
-
     from pneutele_gym.control import SMCPolicy
+    from scripts import steps_bound as sb
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "steps_bound.py"
-    spec = importlib.util.spec_from_file_location("steps_bound", path)
-    assert spec is not None and spec.loader is not None
-    sb = importlib.util.module_from_spec(spec)
-    sys.modules["steps_bound"] = sb
-    try:
-        spec.loader.exec_module(sb)
-        seed, i = 900_000, 2
-        env = sb.make_env(base_gains("tuned-smc"))
-        share = sb.step_bound(env, seed, i, check=False)["share"]
-        t_step = sb.BENCH.scenario.operator.times[i]
-        assert share > 0.0
-        for gains in (base_gains("tuned-smc"), None):  # None: the paper's gains
-            e = sb.make_env(gains)
-            trace = rollout(SMCPolicy("direct"), e, seed=seed)
-            t = trace["t"]
-            window = (t > t_step) & (t <= t_step + sb.WINDOW + 1e-9)
-            paid = float(np.sum((1e3 * trace["e"][window]) ** 2))
-            assert share <= paid, (gains, share, paid)
-    finally:
-        sys.modules.pop("steps_bound", None)
+    seed, i = 900_000, 2
+    env = sb.make_env(base_gains("tuned-smc"))
+    share = sb.step_bound(env, seed, i, check=False)["share"]
+    t_step = sb.BENCH.scenario.operator.times[i]
+    assert share > 0.0
+    for gains in (base_gains("tuned-smc"), None):  # None: the paper's gains
+        e = sb.make_env(gains)
+        trace = rollout(SMCPolicy("direct"), e, seed=seed)
+        t = trace["t"]
+        window = (t > t_step) & (t <= t_step + sb.WINDOW + 1e-9)
+        paid = float(np.sum((1e3 * trace["e"][window]) ** 2))
+        assert share <= paid, (gains, share, paid)
 
 
 def test_pruner_judges_the_latest_running_mean_not_the_best():

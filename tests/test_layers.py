@@ -18,6 +18,7 @@ the bottom layer.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = "pneutele_gym"
@@ -176,6 +177,35 @@ def test_library_never_edits_sys_path():
             if isinstance(node, ast.ImportFrom) and node.module == "sys" and any(a.name == "path" for a in node.names):
                 offenders.append(f"{mod}:{node.lineno}")
     assert not offenders, f"sys.path used in {offenders}"
+
+
+#: An edit of Python's module search path: a call that changes ``sys.path`` or an assignment to it (in code, or in
+#: a string of code handed to a subprocess), or ``site.addsitedir``.
+PATH_EDIT = re.compile(r"\bsys\s*\.\s*path\s*"
+                       r"(?:\.\s*(?:insert|append|extend|remove|pop|clear)\s*\(|(?:\[[^\]]*\])?\s*\+?=(?!=))"
+                       r"|\bsite\s*\.\s*addsitedir\s*\(")
+#: The code around the library: run from the repository root (``python -m scripts.bench``, ``python -m
+#: agents.train``, pytest with the root's conftest.py), where the root is already first on the path.
+AROUND = ("scripts", "agents", "baselines", "tests")
+
+
+def test_path_edit_finder_sees_calls_assignments_and_strings():
+    # written with {sys} and {site} so that this file does not hold what it looks for
+    hits = [h.format(sys="sys", site="site") for h in (
+        "{sys}.path.insert(0, str(ROOT))", "{sys}.path.append('x')", "{sys}.path[:0] = [d]", "{sys}.path = []",
+        "{sys}.path += ['x']", "code = 'import sys; {sys}.path.insert(0, os.getcwd())'", "{site}.addsitedir(d)")]
+    misses = ["if d in sys.path:", "print(sys.path)", "n = len(sys.path)", "env['PYTHONPATH'] = d", "sys.path == x"]
+    assert all(PATH_EDIT.search(h) for h in hits)
+    assert not any(PATH_EDIT.search(m) for m in misses)
+
+
+def test_scripts_agents_baselines_and_tests_never_edit_sys_path():
+    root = ROOT.parent
+    files = [p for d in AROUND for p in sorted((root / d).rglob("*.py"))]
+    assert len(files) > 60 and root / "scripts" / "__init__.py" in files
+    offenders = [f"{p.relative_to(root)}:{text.count(chr(10), 0, m.start()) + 1}" for p in files
+                 for text in [p.read_text(encoding="utf-8")] for m in PATH_EDIT.finditer(text)]
+    assert not offenders, f"the module search path is edited in {offenders} (run from the root as a module instead)"
 
 
 def test_library_never_imports_agents_or_baselines():

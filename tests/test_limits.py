@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from test_robustness import KINDS, action_sequence, check_episode  # pytest puts tests/ on the path (sb3_runs likewise)
 
 import pneutele_gym  # noqa: F401
 from pneutele_gym._indices import X_P1
@@ -22,9 +23,6 @@ from pneutele_gym.scenarios import (
     Scenario,
     Spring,
 )
-
-sys.path.insert(0, "tests")
-from test_robustness import KINDS, action_sequence, check_episode  # noqa: E402
 
 
 def corners():

@@ -1,14 +1,14 @@
 """The committed figures of the paper's experiments (docs/figures/fig5-7) show what the code computes today.
 
-``scripts/paper_figures.py --out docs/figures`` writes, beside the figures, ``paper_figures.json``: the numbers the
-legends print (RMS error and total variation of the command of every curve). This test recomputes them (no
+``python -m scripts.paper_figures --out docs/figures`` writes, beside the figures, ``paper_figures.json``: the numbers
+the legends print (RMS error and total variation of the command of every curve). This test recomputes them (no
 plotting) and compares; a change of the physics, the SMC or the shipped residual that moves a legend fails it until
 the figures are regenerated.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
 from pathlib import Path
 
@@ -19,11 +19,7 @@ FIGURES = REPO / "docs" / "figures"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("paper_figures", REPO / "scripts" / "paper_figures.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module("scripts.paper_figures")
 
 
 def test_the_numbers_file_covers_the_committed_figures():

@@ -7,9 +7,8 @@ cover the exact sum ln b and (mostly) the published lambda_1.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,13 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def calib():
-    spec = importlib.util.spec_from_file_location("calibrate_stability", ROOT / "scripts" / "calibrate_stability.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["calibrate_stability"] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    yield mod
-    sys.modules.pop("calibrate_stability", None)
+    return importlib.import_module("scripts.calibrate_stability")
 
 
 def test_lozi_standard_errors_are_calibrated(calib):
