@@ -5,13 +5,15 @@ the compiled code reads (``X_*`` of the plant state, ``P_*`` of the parameters, 
 ``INFO_*`` of the info row, ``OBS_*`` of the observation, ``EST_*`` of the estimate, ``C_*`` of the step
 configuration, ``G_*`` of the gains, and each layout's length) live in the generated module
 :mod:`pneutele_gym._indices`: one constant per entry, named from the entry by its vocabulary's rule
-(:data:`VOCABULARIES`), written as plain ``NAME: Final = 3`` lines so numba folds them as constants and linters and
-editors see them. After a change of a layout here or of the fields of :class:`pneutele_gym.params.PneumaticParams`,
-regenerate it::
+(:func:`vocabularies`, :data:`RULES`), written as plain ``NAME: Final = 3`` lines so numba folds them as constants
+and linters and editors see them. After a change of a layout here or of the fields of
+:class:`pneutele_gym.params.PneumaticParams`, regenerate it::
 
     python -m pneutele_gym.layout --write
 
-(``tests/test_layout.py`` fails while the file differs from what this writes.) The observation kernel loops over
+(``tests/test_layout.py`` fails while the file differs from what this writes.) numba's on-disk cache keys a kernel
+on its own source file, not on the values of the constants it folded in, so after a change of an index also delete
+the cached kernels (``find pneutele_gym -name '*.nb[ci]' -delete``). The observation kernel loops over
 :data:`OBSERVATION`, and the observation tables of the environment's docstring and of docs/environment.md are tested
 equal to it. Adding a state or an observation entry touches this module, the physics block that computes it, and
 the docs, then the regeneration.
@@ -248,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     text = render()
     if args.write:
         GENERATED.write_text(text, encoding="utf-8")
-        print(f"wrote {GENERATED}")
+        print(f"wrote {GENERATED}; if an index changed, delete numba's cached kernels: "
+              "find pneutele_gym -name '*.nb[ci]' -delete")
     elif args.check:
         same = GENERATED.is_file() and GENERATED.read_text(encoding="utf-8") == text
         print(f"{GENERATED} is {'up to date' if same else 'out of date: run python -m pneutele_gym.layout --write'}")
