@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pneutele_gym._indices import N_OBS, NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.envs.config import CONTROL_PERIOD, RENDER_MODES, REWARD_SCALES, TeleopConfig, make_config
 from pneutele_gym.envs.kernel import (
     INFO_NAMES,
@@ -21,13 +22,12 @@ from pneutele_gym.envs.kernel import (
     new_buffers,
     step_config,
 )
-from pneutele_gym.envs.observation import N_OBS, OBS_NAMES, obs_offset_scale
+from pneutele_gym.envs.observation import OBS_NAMES, obs_offset_scale
 from pneutele_gym.envs.realism import RealisticLoop
 from pneutele_gym.layout import LOOP_STATE
 from pneutele_gym.params import PneumaticParams, check_finite
 from pneutele_gym.physics.jit import compiled_entry
 from pneutele_gym.physics.loads import S_FM_HELD
-from pneutele_gym.physics.state import NX, X_P1, X_P2, X_XM, X_XS
 from pneutele_gym.scenarios.scenario import Realization, Scenario
 
 _FD_EPS = 1e-6  # [s] central-difference step for the rates of users' force functions

@@ -17,10 +17,11 @@ from agents.envs import make_train_env
 from agents.train import build_model
 from baselines import benchmark, tune
 from baselines.suite import HELD_OUT, TRAINING_SPREADS, suite, training_env_kwargs
+from pneutele_gym._indices import N_OBS
 from pneutele_gym.control.bases import BL_SMC_GAINS_FILE, SMC_GAINS_FILE, base_gains, load_smc_gains
 from pneutele_gym.control.pid import PIDGains, PIDPolicy, load_pid_gains
 from pneutele_gym.envs.metrics import EVAL_SEED_BASE, Trace, episode_metrics
-from pneutele_gym.envs.observation import N_OBS, OBS_INDEX
+from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.envs.rollout import rollout
 from pneutele_gym.params import RANDOMIZED_FIELDS, PneumaticParams, SMCGains
 from pneutele_gym.policies import save_policy
@@ -255,32 +256,21 @@ def test_pid_predict_checks_the_observation_as_the_smc_does():
 def test_steps_bound_lies_below_what_real_controllers_pay_in_the_same_window():
     """scripts/steps_bound.py: the bound's share of the largest step (0.22 -> 0.12 m) is a lower bound on the
     squared error that the tuned and the paper's SMC pay in the same 0.25 s window of the same episode."""
-    import importlib.util
-    import sys
-
     from pneutele_gym.control import SMCPolicy
+    from scripts import steps_bound as sb
 
-    path = Path(__file__).resolve().parents[2] / "scripts" / "steps_bound.py"
-    spec = importlib.util.spec_from_file_location("steps_bound", path)
-    assert spec is not None and spec.loader is not None
-    sb = importlib.util.module_from_spec(spec)
-    sys.modules["steps_bound"] = sb
-    try:
-        spec.loader.exec_module(sb)
-        seed, i = 900_000, 2
-        env = sb.make_env(base_gains("tuned-smc"))
-        share = sb.step_bound(env, seed, i, check=False)["share"]
-        t_step = sb.BENCH.scenario.operator.times[i]
-        assert share > 0.0
-        for gains in (base_gains("tuned-smc"), None):  # None: the paper's gains
-            e = sb.make_env(gains)
-            trace = Trace.of(rollout(e, SMCPolicy("direct"), seed=seed), e)
-            t = trace["t"]
-            window = (t > t_step) & (t <= t_step + sb.WINDOW + 1e-9)
-            paid = float(np.sum((1e3 * trace["e"][window]) ** 2))
-            assert share <= paid, (gains, share, paid)
-    finally:
-        sys.modules.pop("steps_bound", None)
+    seed, i = 900_000, 2
+    env = sb.make_env(base_gains("tuned-smc"))
+    share = sb.step_bound(env, seed, i, check=False)["share"]
+    t_step = sb.BENCH.scenario.operator.times[i]
+    assert share > 0.0
+    for gains in (base_gains("tuned-smc"), None):  # None: the paper's gains
+        e = sb.make_env(gains)
+        trace = Trace.of(rollout(e, SMCPolicy("direct"), seed=seed), e)
+        t = trace["t"]
+        window = (t > t_step) & (t <= t_step + sb.WINDOW + 1e-9)
+        paid = float(np.sum((1e3 * trace["e"][window]) ** 2))
+        assert share <= paid, (gains, share, paid)
 
 
 def test_pruner_judges_the_latest_running_mean_not_the_best():

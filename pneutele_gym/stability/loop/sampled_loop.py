@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from pneutele_gym._indices import NX
 from pneutele_gym.envs.kernel import new_buffers
-from pneutele_gym.physics.state import NX
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import qr_update
 from pneutele_gym.stability.core.jacobians import gram_schmidt_inplace
