@@ -70,44 +70,30 @@ def check_fd_scheme(fd_scheme: Any) -> str:
     return str(fd_scheme)
 
 
-def spectrum_options(
-    *,
-    x0: Any,
-    k: Any,
-    n_records: Any,
-    chunk_steps: Any,
-    max_steps: Any,
-    resolution: Any,
-    tol: Any,
-    default_resolution: float,
-    max_seconds: Any,
-    sequential: Any,
-    fd_step: Any,
-    fd_scheme: Any,
-    state_names: Any,
-    scale: Any,
-    q0: Any,
-) -> SpectrumOptions:
-    """Validate the shared options; ValueError names the first bad argument."""
+def spectrum_options(req: Any, x0: Any, default_resolution: float) -> SpectrumOptions:
+    """Validate the options a flow's and a map's request share (``FlowRequest``, ``MapRequest``: ``k``,
+    ``n_records``, ``chunk_steps``, ``max_steps``, ``resolution``/``tol``, ``max_seconds``, ``sequential``,
+    ``fd_step``, ``fd_scheme``, ``state_names``, ``scale``, ``q0``) for the initial state ``x0``; ValueError
+    names the first bad argument."""
     x = as_state(x0)
     n = x.size
-    kk = n_exponents(k, n)
-    records = positive_int(n_records, "n_records", minimum=2)
+    kk = n_exponents(req.k, n)
+    records = positive_int(req.n_records, "n_records", minimum=2)
     records += records % 2
-    chunk = positive_int(chunk_steps, "chunk_steps")
-    ceiling = positive_int(max_steps, "max_steps")
-    res_val = resolve_resolution(resolution, tol, default_resolution)
-    wall = budget_seconds(max_seconds)
-    if not isinstance(sequential, bool | np.bool_):
-        raise ValueError(f"sequential must be True or False, got {sequential!r}")
-    scheme = check_fd_scheme(fd_scheme)
-    rel = per_entry(fd_step, n, "fd_step", REL_STEP_CENTRAL if scheme == "central" else REL_STEP_FORWARD)
-    check_fd_steps(fd_step, rel, MIN_REL_STEP, "a difference quotient's rounding error is about eps / fd_step of "
+    chunk = positive_int(req.chunk_steps, "chunk_steps")
+    ceiling = positive_int(req.max_steps, "max_steps")
+    res_val = resolve_resolution(req.resolution, req.tol, default_resolution)
+    wall = budget_seconds(req.max_seconds)
+    if not isinstance(req.sequential, bool | np.bool_):
+        raise ValueError(f"sequential must be True or False, got {req.sequential!r}")
+    scheme = check_fd_scheme(req.fd_scheme)
+    rel = per_entry(req.fd_step, n, "fd_step", REL_STEP_CENTRAL if scheme == "central" else REL_STEP_FORWARD)
+    check_fd_steps(req.fd_step, rel, MIN_REL_STEP, "a difference quotient's rounding error is about eps / fd_step of "
                    "the derivative (0.22 % at the floor); below it the quotient is mostly rounding")
-    if state_names is not None and len(state_names) != n:
-        raise ValueError(f"state_names must have {n} entries, got {len(state_names)}")
-    sc = as_scale(scale, x)
-    q = initial_frame(n, kk, q0)
+    if req.state_names is not None and len(req.state_names) != n:
+        raise ValueError(f"state_names must have {n} entries, got {len(req.state_names)}")
+    sc = as_scale(req.scale, x)
+    q = initial_frame(n, kk, req.q0)
     return SpectrumOptions(x, kk, records, chunk, ceiling, res_val, wall, rel, sc, q)
 
 
@@ -125,7 +111,3 @@ def request_of(record: type[Any], options: Any, keywords: dict[str, Any], front_
         raise TypeError(f"{front_door}(): options must be a {record.__name__}, got {type(options).__name__}")
     return dataclasses.replace(options, **keywords)
 
-
-def field_values(request: Any, leave_out: tuple[str, ...] = ()) -> dict[str, Any]:
-    """A request's fields by name (not copied), for a validator that takes them as keywords."""
-    return {f.name: getattr(request, f.name) for f in dataclasses.fields(request) if f.name not in leave_out}

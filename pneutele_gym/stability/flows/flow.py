@@ -45,7 +45,6 @@ from pneutele_gym.stability.core.options import (
     DEFAULT_MAX_SECONDS,
     MAX_STEPS_DEFAULT,
     SpectrumOptions,
-    field_values,
     request_of,
     spectrum_options,
 )
@@ -159,7 +158,7 @@ def lyapunov_spectrum(f: Any, x0: Any, t_final: float | None = None, *, jacobian
     req = request_of(FlowRequest, options, keywords, "lyapunov_spectrum")
     start = _time.perf_counter()
     T, h0, ttr = _flow_times(t_final, req)
-    opts = spectrum_options(default_resolution=DEFAULT_RESOLUTION_FLOW, x0=x0, **field_values(req, _FLOW_ONLY))
+    opts = spectrum_options(req, x0, DEFAULT_RESOLUTION_FLOW)
     fp_tol = None if req.fixed_point_tol is None else positive_time(req.fixed_point_tol, "fixed_point_tol")
     grid = _flow_grid(opts, T, h0, ttr, req.qr_interval, fp_tol, req.fixed_point_check)
     stepper = _FlowStepper(f, jacobian, req.backend, opts, grid, fp_tol, req.fd_scheme, req.state_names)
@@ -182,11 +181,6 @@ def lyapunov_spectrum(f: Any, x0: Any, t_final: float | None = None, *, jacobian
     return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=req.state_names,
                   frame=stepper.q, scale=stepper.sc,
                   empty_message=f"max_steps = {opts.max_steps} leaves no step to accumulate after the transient")
-
-
-#: The fields of :class:`FlowRequest` that :func:`~.options.spectrum_options` does not take (the flow's own grid,
-#: fixed-point tail and back end; ``n_batches`` is ignored).
-_FLOW_ONLY = ("dt", "qr_interval", "t_transient", "fixed_point_tol", "fixed_point_check", "n_batches", "backend")
 
 
 def _flow_times(t_final: Any, req: FlowRequest) -> tuple[float | None, float, float]:

@@ -33,7 +33,7 @@ from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import initial_frame, log_norm, qr_update
 from pneutele_gym.stability.core.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLOSED_LOOP_STEP, check_fd_steps
-from pneutele_gym.stability.core.options import MAX_STEPS_DEFAULT, field_values, request_of
+from pneutele_gym.stability.core.options import MAX_STEPS_DEFAULT, request_of
 from pneutele_gym.stability.core.record import LyapunovResult
 from pneutele_gym.stability.core.verdict import STOP_MAX_STEPS, STOP_T_FINAL
 from pneutele_gym.stability.loop.options import (
@@ -465,7 +465,7 @@ def closed_loop_spectrum(env: Any, policy: Any, *, options: LoopRequest | None =
             range (the environment's ``FloatingPointError``), with the time and state.
     """
     req = request_of(LoopRequest, options, keywords, "closed_loop_spectrum")
-    opts = loop_options(**field_values(req, ("resolve", "substeps")))
+    opts = loop_options(req)
     sample_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # a horizon shorter than a period: refused now
     if not flag(req.resolve, "resolve"):
         return spectrum_once(env, policy, opts)

@@ -1,9 +1,10 @@
 """The options of the sampled-loop front doors: their defaults, and the validated records of one run.
 
-:func:`loop_options` checks the keywords of :func:`~.closed_loop.closed_loop_spectrum` into a
-:class:`LoopOptions`, :func:`twin_options` those of :func:`~.twin.twin_divergence` into a :class:`TwinOptions`,
-before anything runs (a bad value raises ValueError naming the argument). The resolution check
-(:mod:`.resolution`) rebuilds a run from these records with ``replace``.
+:func:`loop_options` checks a :class:`LoopRequest` (the keywords of
+:func:`~.closed_loop.closed_loop_spectrum`) into a :class:`LoopOptions`, :func:`twin_options` a :class:`TwinRequest`
+(those of :func:`~.twin.twin_divergence`) into a :class:`TwinOptions`, before anything runs (a bad value raises
+ValueError naming the argument). The resolution check (:mod:`.resolution`) rebuilds a run from these records with
+``replace``.
 """
 
 from __future__ import annotations
@@ -99,50 +100,48 @@ class LoopOptions:
         return dataclasses.replace(self, **changes)
 
 
-def loop_options(
-    *, t_final: Any, t_transient: Any, k: Any, seed: Any, reset: Any, resolution: Any, tol: Any, sequential: Any,
-    max_seconds: Any, min_horizon: Any, fd_step: Any, fd_scheme: Any, qr_interval: Any, q0: Any, n_records: Any,
-    n_batches: Any, deterministic: Any, callback: Any, backend: Any, tangent: Any, kink_guard: Any,
-) -> LoopOptions:
-    """Validate the keywords of :func:`closed_loop_spectrum` before anything runs; ValueError names the argument."""
+def loop_options(req: LoopRequest) -> LoopOptions:
+    """Validate a request of :func:`~.closed_loop.closed_loop_spectrum` before anything runs; ValueError names
+    the argument."""
     from pneutele_gym.stability.loop.sampled_loop import TANGENTS
 
-    seq = flag(sequential, "sequential")
-    T = None if t_final is None else positive_time(t_final, "t_final")
-    ttr = nonnegative_time(t_transient, "t_transient")
+    seq = flag(req.sequential, "sequential")
+    T = None if req.t_final is None else positive_time(req.t_final, "t_final")
+    ttr = nonnegative_time(req.t_transient, "t_transient")
     if T is not None and ttr >= T:
         raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
     if T is None and not seq:
         raise ValueError("t_final is needed when sequential=False (a fixed-horizon run)")
-    res_val = _resolution(resolution, tol)
-    wall_budget = _budget(max_seconds)
-    min_hor = nonnegative_time(min_horizon, "min_horizon")
+    res_val = _resolution(req.resolution, req.tol)
+    wall_budget = _budget(req.max_seconds)
+    min_hor = nonnegative_time(req.min_horizon, "min_horizon")
     if T is None and math.isinf(wall_budget):
         raise ValueError("t_final=None and max_seconds=inf: nothing would end an undecided run; give one of them")
-    if fd_scheme not in ("central", "forward"):
-        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {fd_scheme!r}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if tangent not in TANGENTS:
-        raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
-    guard = flag(kink_guard, "kink_guard")
-    if backend == "compiled" and fd_scheme != "forward":
+    if req.fd_scheme not in ("central", "forward"):
+        raise ValueError(f"fd_scheme must be 'central' or 'forward', got {req.fd_scheme!r}")
+    if req.backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {req.backend!r}")
+    if req.tangent not in TANGENTS:
+        raise ValueError(f"tangent must be one of {TANGENTS}, got {req.tangent!r}")
+    guard = flag(req.kink_guard, "kink_guard")
+    if req.backend == "compiled" and req.fd_scheme != "forward":
         raise ValueError("fd_scheme='central' needs backend='environment' (the compiled backend takes forward "
                          "differences and re-takes those that straddle a kink)")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-        raise ValueError(f"seed must be an integer or None, got {seed!r}")
-    if n_batches is not None:
-        positive_int(n_batches, "n_batches")
-    if callback is not None and not callable(callback):
-        raise ValueError(f"callback must be callable or None, got {callback!r}")
-    if k is not None:
-        positive_int(k, "k")
-    _check_scalar_fd_step(fd_step)
-    return LoopOptions(T, ttr, k, None if seed is None else int(seed), flag(reset, "reset"),
-                       res_val, seq, wall_budget, min_hor, fd_step,
-                       str(fd_scheme), positive_int(qr_interval, "qr_interval"), q0,
-                       positive_int(n_records, "n_records"), flag(deterministic, "deterministic"), callback,
-                       str(backend), str(tangent), guard)
+    if req.seed is not None and (isinstance(req.seed, bool) or not isinstance(req.seed, int | np.integer)):
+        raise ValueError(f"seed must be an integer or None, got {req.seed!r}")
+    if req.n_batches is not None:
+        positive_int(req.n_batches, "n_batches")
+    if req.callback is not None and not callable(req.callback):
+        raise ValueError(f"callback must be callable or None, got {req.callback!r}")
+    if req.k is not None:
+        positive_int(req.k, "k")
+    _check_scalar_fd_step(req.fd_step)
+    return LoopOptions(T, ttr, req.k, None if req.seed is None else int(req.seed), flag(req.reset, "reset"),
+                       res_val, seq, wall_budget, min_hor, req.fd_step,
+                       str(req.fd_scheme), positive_int(req.qr_interval, "qr_interval"), req.q0,
+                       positive_int(req.n_records, "n_records"), flag(req.deterministic, "deterministic"),
+                       req.callback,
+                       str(req.backend), str(req.tangent), guard)
 
 
 def _check_scalar_fd_step(fd_step: Any) -> None:
@@ -177,27 +176,26 @@ class TwinOptions:
         return dataclasses.replace(self, **changes)
 
 
-def twin_options(*, t_final: Any, t_transient: Any, perturbation: Any, renorm_interval: Any, seed: Any, reset: Any,
-                 direction_seed: Any, n_records: Any, deterministic: Any, backend: Any, max_seconds: Any
-                 ) -> TwinOptions:
-    """Validate the keywords of :func:`twin_divergence` before anything runs; ValueError names the argument."""
-    T = positive_time(t_final, "t_final")
-    ttr = nonnegative_time(t_transient, "t_transient")
+def twin_options(req: TwinRequest) -> TwinOptions:
+    """Validate a request of :func:`~.twin.twin_divergence` before anything runs; ValueError names the argument."""
+    T = positive_time(req.t_final, "t_final")
+    ttr = nonnegative_time(req.t_transient, "t_transient")
     if ttr >= T:
         raise ValueError(f"t_transient ({ttr}) must be smaller than t_final ({T})")
-    d0 = positive_time(perturbation, "perturbation")
+    d0 = positive_time(req.perturbation, "perturbation")
     if d0 >= 1.0:
         raise ValueError(f"perturbation must be small compared with 1 (a fraction of state_scales()), got {d0!r}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-        raise ValueError(f"seed must be an integer or None, got {seed!r}")
-    if isinstance(direction_seed, bool) or not isinstance(direction_seed, int | np.integer):
-        raise ValueError(f"direction_seed must be an integer, got {direction_seed!r}")
-    return TwinOptions(T, ttr, d0, positive_int(renorm_interval, "renorm_interval"),
-                       None if seed is None else int(seed), bool(reset), int(direction_seed),
-                       positive_int(n_records, "n_records", minimum=16), bool(deterministic), str(backend),
-                       budget_seconds(max_seconds))
+    if req.backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {req.backend!r}")
+    if req.seed is not None and (isinstance(req.seed, bool) or not isinstance(req.seed, int | np.integer)):
+        raise ValueError(f"seed must be an integer or None, got {req.seed!r}")
+    if isinstance(req.direction_seed, bool) or not isinstance(req.direction_seed, int | np.integer):
+        raise ValueError(f"direction_seed must be an integer, got {req.direction_seed!r}")
+    return TwinOptions(T, ttr, d0, positive_int(req.renorm_interval, "renorm_interval"),
+                       None if req.seed is None else int(req.seed), bool(req.reset), int(req.direction_seed),
+                       positive_int(req.n_records, "n_records", minimum=16), bool(req.deterministic),
+                       str(req.backend),
+                       budget_seconds(req.max_seconds))
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 from pneutele_gym.stability.core.engine import RunPlan
 from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
-from pneutele_gym.stability.core.options import field_values, request_of
+from pneutele_gym.stability.core.options import request_of
 from pneutele_gym.stability.loop.options import (
     TwinOptions,
     TwinRequest,
@@ -215,7 +215,7 @@ def twin_divergence(env: Any, policy: Any, *, options: TwinRequest | None = None
     from pneutele_gym.stability.loop.closed_loop import EnvMap
 
     req = request_of(TwinRequest, options, keywords, "twin_divergence")
-    opts = twin_options(**field_values(req, ("resolve", "substeps")))
+    opts = twin_options(req)
     _twin_counts(opts, EnvMap(env, policy, opts.deterministic).dt)  # too short a horizon: refused now
     if not flag(req.resolve, "resolve"):
         return twin_once(env, policy, opts)

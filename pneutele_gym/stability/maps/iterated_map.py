@@ -31,7 +31,6 @@ from pneutele_gym.stability.core.options import (
     MAX_STEPS_DEFAULT,
     SpectrumOptions,
     check_fd_scheme,
-    field_values,
     request_of,
     spectrum_options,
 )
@@ -192,9 +191,8 @@ def lyapunov_spectrum_map(F: Any, x0: Any, n_steps: int | None = None, *, jacobi
     ntr = positive_int(req.n_transient, "n_transient", minimum=0)
     qre = positive_int(req.qr_interval, "qr_interval")
     period = 1.0 if req.dt is None else positive_time(req.dt, "dt")
-    shared = field_values(req, ("dt", "qr_interval", "n_transient", "n_batches", "backend"))
-    opts = spectrum_options(x0=x0, default_resolution=DEFAULT_RESOLUTION_MAP / period,
-                            **dict(shared, fd_scheme=check_fd_scheme(req.fd_scheme)))
+    check_fd_scheme(req.fd_scheme)  # named before the state's checks, as it always was
+    opts = spectrum_options(req, x0, DEFAULT_RESOLUTION_MAP / period)
     if ns is not None and ns + ntr > opts.max_steps:
         raise ValueError(f"n_steps + n_transient = {ns + ntr} exceeds max_steps = {opts.max_steps}")
     if ntr > opts.max_steps:
