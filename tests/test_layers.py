@@ -426,3 +426,81 @@ def test_private_allow_list_is_still_needed():
     used = {(name, attr) for name, tree in trees.items() for attr, _ in private_uses(tree)}
     stale = sorted(ALLOWED_PRIVATE - used)
     assert not stale, f"remove {stale} from ALLOWED_PRIVATE: the test no longer touches it"
+
+
+#: The longest a function of ``pneutele_gym/stability/`` may be, in lines (``def`` to its last line, docstring
+#: included; a nested function counts in its parent and on its own).
+MAX_FUNCTION_LINES = 80
+
+
+def long_functions(tree: ast.Module, limit: int) -> list[tuple[str, int, int]]:
+    """(name, line, length) of every function or method in ``tree`` longer than ``limit`` lines."""
+    return [(n.name, n.lineno, n.end_lineno - n.lineno + 1) for n in ast.walk(tree)
+            if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef) and n.end_lineno is not None
+            and n.end_lineno - n.lineno + 1 > limit]
+
+
+def test_long_function_finder_counts_docstrings_and_nested_functions():
+    body = "\n".join(f"    x{i} = {i}" for i in range(5))
+    src = f'def a():\n    """doc\n\n    more doc\n    """\n{body}\n\n\nclass C:\n    def m(self):\n' \
+          f'        def inner():\n{body.replace("    ", "            ")}\n        return inner\n'
+    tree = ast.parse(src)
+    assert long_functions(tree, 9) == [("a", 1, 10)]
+    assert sorted(long_functions(tree, 5)) == [("a", 1, 10), ("inner", 15, 6), ("m", 14, 8)]
+
+
+def test_stability_functions_fit_in_80_lines():
+    mods = {m: t for m, t in _modules().items() if _in_stability(m)}
+    assert len(mods) > 30, "the finder missed the stability modules"
+    long = sorted(f"{m}.{name} (line {line}): {n} lines" for m, tree in mods.items()
+                  for name, line, n in long_functions(tree, MAX_FUNCTION_LINES))
+    assert not long, f"functions of stability/ longer than {MAX_FUNCTION_LINES} lines (split them by job): {long}"
+
+
+#: The most parameters a public function of ``stability`` takes outside its records (``*args``/``**keywords`` count
+#: one each; compiled kernels are checked by ``test_compiled_kernels_take_few_positional_arguments``).
+MAX_PUBLIC_PARAMETERS = 8
+#: Public functions of ``stability`` that keep more, with why. ``test_stability_public_functions_take_few_parameters``
+#: fails when one of them no longer needs it.
+LONG_SIGNATURES = {
+    # builds a result from whole per-chunk arrays of a finished run: each keyword is one of those arrays or one
+    # entry of what the result records (the record it builds is the config)
+    "pneutele_gym.stability.core.accumulator.assemble_result",
+    # the engine's last step: what the result records of the run, keyword by keyword, for every driver
+    "pneutele_gym.stability.core.engine.finish",
+    # the Table 2 study: the paper's integration protocol, one keyword per setting of the published run
+    "pneutele_gym.stability.studies.paper.table2",
+}
+
+
+def parameter_count(fn: ast.FunctionDef) -> int:
+    a = fn.args
+    n = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + (a.vararg is not None) + (a.kwarg is not None)
+    first = (a.posonlyargs + a.args)[:1]
+    return n - (1 if first and first[0].arg in ("self", "cls") else 0)
+
+
+def public_functions(tree: ast.Module) -> list[tuple[str, ast.FunctionDef]]:
+    """(dotted name inside the module, node) of the module's public functions and public classes' methods."""
+    found = [(n.name, n) for n in tree.body if isinstance(n, ast.FunctionDef)]
+    for cls in (n for n in tree.body if isinstance(n, ast.ClassDef) and not n.name.startswith("_")):
+        found += [(f"{cls.name}.{m.name}", m) for m in cls.body if isinstance(m, ast.FunctionDef)]
+    return [(name, fn) for name, fn in found if not name.rpartition(".")[2].startswith("_")
+            and not any(_decorator_name(d) in COMPILING_DECORATORS for d in fn.decorator_list)]
+
+
+def test_parameter_counter_sees_keywords_and_skips_self():
+    tree = ast.parse("def f(a, b=1, *c, d, **e): pass\nclass K:\n    def m(self, x): pass\n"
+                     "    def _p(self, a, b, c, d, e, f, g, h, i): pass\n")
+    assert [(name, parameter_count(fn)) for name, fn in public_functions(tree)] == [("f", 5), ("K.m", 1)]
+
+
+def test_stability_public_functions_take_few_parameters():
+    mods = {m: t for m, t in _modules().items() if _in_stability(m)}
+    counts = {f"{m}.{name}": parameter_count(fn) for m, tree in mods.items() for name, fn in public_functions(tree)}
+    assert len(counts) > 50, "the finder missed the public functions"
+    long = sorted(f"{name}: {n}" for name, n in counts.items()
+                  if n > MAX_PUBLIC_PARAMETERS and name not in LONG_SIGNATURES)
+    assert not long, f"public functions of stability/ with more than {MAX_PUBLIC_PARAMETERS} parameters: {long}"
+    stale = sorted(name for name in LONG_SIGNATURES if counts.get(name, 0) <= MAX_PUBLIC_PARAMETERS)
+    assert not stale, f"remove {stale} from LONG_SIGNATURES"
