@@ -86,7 +86,8 @@ STEPS: dict[str, tuple[str, str | None]] = {
                   "env = gym.make('PneumaticTeleop-v0', scenario=bs.scenario, episode_seconds=bs.seconds,"
                   " **{**bp.env_kwargs, **bs.env_kwargs})\n"
                   "rollout(bp.members[0][1], env, seed=0)", "direct"),
-    "lorenz": ("from pneutele_gym.stability import lyapunov_spectrum, systems as S\n"
+    "lorenz": ("from pneutele_gym.stability import lyapunov_spectrum\n"
+               "from pneutele_gym.stability.flows import systems as S\n"
                "lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 1010.0, dt=0.01, jacobian=S.lorenz_jacobian,"
                " t_transient=10.0)", None),
 }

@@ -51,14 +51,15 @@ def test_fresh_paths_never_name_an_existing_file(tmp_path: Path):
 @pytest.fixture
 def no_compute(monkeypatch):
     """Every computation of the stability CLI raises: a test passes only if the CLI stops before computing."""
-    import pneutele_gym.stability as st
+    import pneutele_gym.stability.flows.flow as flow
     import pneutele_gym.stability.loop.closed_loop as cl
+    import pneutele_gym.stability.maps.iterated_map as imap
     import pneutele_gym.stability.studies.paper as paper
 
     def boom(*a, **k):
         raise AssertionError("computed before the arguments were checked")
 
-    for mod, name in ((st, "lyapunov_spectrum"), (st, "lyapunov_spectrum_map"), (cl, "closed_loop_spectrum"),
+    for mod, name in ((flow, "lyapunov_spectrum"), (imap, "lyapunov_spectrum_map"), (cl, "closed_loop_spectrum"),
                       (paper, "table2"), (paper, "appendix1")):
         monkeypatch.setattr(mod, name, boom)
 

@@ -187,7 +187,7 @@ def test_no_budget_for_the_refined_count_is_not_a_decision():
 
 
 def test_twin_and_tangent_that_exclude_each_other_are_inconclusive():
-    from pneutele_gym.stability.loop.twin import TwinResult
+    from pneutele_gym.stability.loop.twin_result import TwinResult
 
     res = _map_result(-0.3)
     assert res.verdict == "exponentially stable"

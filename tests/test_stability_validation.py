@@ -316,25 +316,31 @@ def test_compiled_rhs_of_the_wrong_size_is_refused():
 
 @pytest.mark.slow
 def test_repeated_runs_add_no_compiled_cache_files():
-    """Two identical runs in fresh processes: the second adds no file to the stability package's cache."""
+    """Two identical runs in fresh processes: the second adds no file to the stability package's caches (one
+    ``__pycache__`` per room; the reference system's compiled right-hand side among them)."""
     import subprocess
     import sys
     from pathlib import Path
 
     import pneutele_gym.stability as stab
 
-    cache = Path(stab.__file__).parent / "__pycache__"
-    code = ("from pneutele_gym.stability import lyapunov_spectrum, systems as S; "
+    package = Path(stab.__file__).parent
+    code = ("from pneutele_gym.stability import lyapunov_spectrum; "
+            "from pneutele_gym.stability.flows import systems as S; "
             "lyapunov_spectrum(S.lorenz, [1.0, 1.0, 20.0], 1.0, dt=0.01, jacobian=S.lorenz_jacobian)")
-    root = Path(stab.__file__).parents[2]
+    root = package.parents[1]
 
     def run() -> None:
         subprocess.run([sys.executable, "-c", code], check=True, cwd=root, timeout=300)
 
+    def cached() -> list[str]:
+        return sorted(str(p.relative_to(package)) for p in package.rglob("__pycache__/*"))
+
     run()
-    before = sorted(p.name for p in cache.iterdir())
+    before = cached()
+    assert any(name.startswith("flows/__pycache__/systems.lorenz") and name.endswith(".nbi") for name in before)
     run()
-    after = sorted(p.name for p in cache.iterdir())
+    after = cached()
     assert after == before
 
 

@@ -39,7 +39,7 @@ STOP_DECIDED = "decided"
 STOP_MAX_SECONDS = "max_seconds"
 STOP_T_FINAL = "t_final"
 STOP_MAX_STEPS = "max_steps"
-#: A resolution-checked run whose substep counts did not agree before its budget ended (``stability.resolution``).
+#: A resolution-checked run whose substep counts did not agree before its budget ended (``stability.loop.resolution``).
 STOP_RESOLUTION = "resolution"
 STOP_REASONS = (STOP_DECIDED, STOP_MAX_SECONDS, STOP_T_FINAL, STOP_MAX_STEPS, STOP_RESOLUTION)
 
