@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 
-.PHONY: demo test lint setup clean
+.PHONY: demo test test-slow lint setup clean
 
 $(VENV)/.installed: pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV)
@@ -23,9 +23,15 @@ lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 
+# the default set, then the heavy one (Ray, process pools, PPO trainings, measurement scripts' kernels);
+# docs/performance.md, "Test run", has their times and how to run one folder or the slow set
 test: lint
 	$(PY) -m pytest -q
 	$(PY) -m pytest -q -m heavy
+
+# the long tests (minutes each: a million random steps, long-horizon spectra, the full calibrations)
+test-slow: $(VENV)/.installed
+	$(PY) -m pytest -q -m slow
 
 clean:
 	rm -rf $(VENV)

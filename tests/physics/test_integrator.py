@@ -242,7 +242,8 @@ def test_the_limiter_keeps_the_pistons_compression_beyond_the_supply():
     for n in (1, 2, 3, 5):
         x, limited = run(n)
         plain = x0.copy()
-        _rk4_unsplit(0.0, plain, 4.0, PAR, scen, DT / 4, n, np.zeros((WORK_ROWS, NX)))
+        # stops passed, not left to its default: an omitted argument is another signature, a second compilation
+        _rk4_unsplit(0.0, plain, 4.0, PAR, scen, DT / 4, n, np.zeros((WORK_ROWS, NX)), False)
         assert limited == 0 and x[X_P1] > P.P_s + 100.0
         assert abs(x[X_P1] - plain[X_P1]) < 1e-6 and abs(x[X_P1] - ref[X_P1]) < 2.0
 
