@@ -24,7 +24,7 @@ Modules:
 
 Episodes, metrics, evaluation seeds, the SMC bases and run folders are the library's (``pneutele_gym.envs.rollout``,
 ``pneutele_gym.envs.metrics``, ``pneutele_gym.control``, ``pneutele_gym.runs``): ``agents`` imports the
-library, never ``baselines`` (tests/test_house.py).
+library, never ``baselines`` (tests/docs/test_house.py).
 """
 
 #: Marks this package as the repository's own (a different installed ``agents`` has no such attribute).

@@ -18,7 +18,7 @@ Modules:
 The controllers themselves are the library's: the paper's SMC, its tuned and boundary-layer bases with their
 shipped gains, and the PID (:mod:`pneutele_gym.control`); so are the rollout and the metrics
 (:mod:`pneutele_gym.envs.rollout`, :mod:`pneutele_gym.envs.metrics`). ``baselines`` imports the library, never
-``agents`` (tests/test_house.py).
+``agents`` (tests/docs/test_house.py).
 
 Pure PPO (no SMC underneath) is trained by ``python -m agents.train --action-mode direct`` and shipped beside the
 residual policy under ``agents/trained/``; the benchmark loads those runs' files from there

@@ -1,8 +1,8 @@
 """Index constants of every vector layout of the compiled code. GENERATED: do not edit.
 
 Written by ``python -m pneutele_gym.layout --write`` from the layouts of :mod:`pneutele_gym.layout` and the
-fields of :class:`pneutele_gym.params.PneumaticParams`; ``tests/test_layout.py`` fails when this file differs
-from what the generator writes. One constant per entry, named by its vocabulary's rule
+fields of :class:`pneutele_gym.params.PneumaticParams`; ``tests/docs/test_layout.py`` fails when this file
+differs from what the generator writes. One constant per entry, named by its vocabulary's rule
 (:data:`pneutele_gym.layout.RULES`), and each layout's length. Plain module-level ints, which numba folds
 into the compiled code as constants.
 """

@@ -11,7 +11,7 @@ and linters and editors see them. After a change of a layout here or of the fiel
 
     python -m pneutele_gym.layout --write
 
-(``tests/test_layout.py`` fails while the file differs from what this writes.) numba's on-disk cache keys a kernel
+(``tests/docs/test_layout.py`` fails while the file differs from what this writes.) numba's on-disk cache keys a kernel
 on its own source file, not on the values of the constants it folded in, so after a change of an index also delete
 the cached kernels (``find pneutele_gym -name '*.nb[ci]' -delete``). The observation kernel loops over
 :data:`OBSERVATION`, and the observation tables of the environment's docstring and of docs/environment.md are tested
@@ -224,8 +224,8 @@ def render() -> str:
         '"""Index constants of every vector layout of the compiled code. GENERATED: do not edit.',
         "",
         "Written by ``python -m pneutele_gym.layout --write`` from the layouts of :mod:`pneutele_gym.layout` and the",
-        "fields of :class:`pneutele_gym.params.PneumaticParams`; ``tests/test_layout.py`` fails when this file differs",
-        "from what the generator writes. One constant per entry, named by its vocabulary's rule",
+        "fields of :class:`pneutele_gym.params.PneumaticParams`; ``tests/docs/test_layout.py`` fails when this file",
+        "differs from what the generator writes. One constant per entry, named by its vocabulary's rule",
         "(:data:`pneutele_gym.layout.RULES`), and each layout's length. Plain module-level ints, which numba folds",
         "into the compiled code as constants.",
         '"""',

@@ -14,8 +14,8 @@
 By default the figures go into a new folder ``runs/paper-figures-<UTC time>/`` (nothing is overwritten; the
 committed figures change only when ``--out docs/figures`` says so). Beside the figures, ``paper_figures.json``
 holds the numbers their legends print (RMS error [mm] and total variation of the command [V] of every curve of
-Figs. 5-7), so that ``--check`` (and ``tests/analysis/test_paper_figures.py``) can tell whether a committed figure still
-shows what the code computes.
+Figs. 5-7), so that ``--check`` (and ``tests/stability/studies/test_paper_figures.py``) can tell whether a
+committed figure still shows what the code computes.
 """
 
 from __future__ import annotations

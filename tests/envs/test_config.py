@@ -30,7 +30,7 @@ from pneutele_gym.physics.integrator import DEFAULT_SUBSTEPS
 from pneutele_gym.scenarios import PRESETS, PeriodicMotion, Scenario, Spring
 
 ID = "PneumaticTeleop-v0"
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FIELDS = [f.name for f in dataclasses.fields(TeleopConfig)]
 
 #: One bad value per field, and what its message must contain (the field's name).

@@ -19,7 +19,7 @@ from pneutele_gym.policies import load_policy
 from pneutele_gym.runs import RUN_FILES, ExistingRunError, RunFolder
 
 torch.set_num_threads(1)
-# The tiny PPO run of tests/test_agents.py: 2 sub-environments of 0.1 s episodes, 64-step rollouts.
+# The tiny PPO run of tests/agents/test_agents.py: 2 sub-environments of 0.1 s episodes, 64-step rollouts.
 TINY = {"n_timesteps": 256, "n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
         "env_kwargs": {"episode_seconds": 0.1}, "policy_kwargs": {"net_arch": [16, 16], "log_std_init": -2.3}}
 
