@@ -78,6 +78,7 @@ from pneutele_gym.control import PIDPolicy, Policy, SMCPolicy, base_gains
 from pneutele_gym.envs.metrics import EVAL_SEED_BASE, METRICS, Trace, episode_metrics
 from pneutele_gym.envs.rollout import rollout
 from pneutele_gym.policies import LoadedPolicy, load_policy
+from pneutele_gym.ray_tasks import RayTarget
 from pneutele_gym.runs import RunFolder
 
 REPO = Path(__file__).resolve().parents[1]
@@ -247,20 +248,21 @@ def run_ray(
     lyapunov_settings: dict[str, Any] | None = None,
     verbose: bool = True,
     lyapunov_members: int | None = None,
-    address: str | None = None,
-    num_cpus: int | None = None,
+    target: RayTarget | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, Trace]]]:
-    """:func:`run` with every (scenario, policy member) a Ray task (:func:`pneutele_gym.ray_tasks.ray_map`): the
-    same rows, traces and :data:`SPECTRA`, in the same order (each task runs :func:`run` on its share)."""
+    """:func:`run` with every (scenario, policy member) a Ray task (:func:`pneutele_gym.ray_tasks.ray_map`) on
+    ``target`` (None: a local instance with every CPU): the same rows, traces and :data:`SPECTRA`, in the same
+    order (each task runs :func:`run` on its share)."""
     from pneutele_gym.ray_tasks import ray_map
 
+    target = target or RayTarget()
     units = [(bs, BenchPolicy(bp.name, [member], bp.env_kwargs), seeds,
               lyapunov_seeds if lyapunov_members is None or j < lyapunov_members else 0, lyapunov_settings, verbose)
              for bs in scenarios for bp in policies for j, member in enumerate(bp.members)]
     rows: list[dict[str, Any]] = []
     traces: dict[str, dict[str, Trace]] = {bs.name: {} for bs in scenarios}
     SPECTRA.clear()
-    results = ray_map(_run_unit, units, address=address, num_cpus=num_cpus, working_dir=REPO)
+    results = ray_map(_run_unit, units, address=target.address, num_cpus=target.num_cpus, working_dir=REPO)
     for (bs, bp, *_), (r, tr, spectra) in zip(units, results, strict=True):
         rows += r
         SPECTRA.extend(spectra)
@@ -454,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.ray or args.ray_address:
         rows, traces = run_ray(scenarios, policies, seeds, 0 if args.no_lyapunov else args.lyapunov_seeds, settings,
                                verbose=not args.quiet, lyapunov_members=args.lyapunov_members,
-                               address=args.ray_address, num_cpus=args.ray_cpus)
+                               target=RayTarget(args.ray_address, args.ray_cpus))
     else:
         rows, traces = run(scenarios, policies, seeds, 0 if args.no_lyapunov else args.lyapunov_seeds, settings,
                            log=(lambda s: None) if args.quiet else print, lyapunov_members=args.lyapunov_members)

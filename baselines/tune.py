@@ -76,6 +76,22 @@ PRUNE_STARTUP_TRIALS, PRUNE_WARMUP_BLOCKS = 10, 2
 
 
 @dataclass(frozen=True)
+class Pruning:
+    """How a study prunes partial evaluations: ``on`` (the running-median rule, or none), ``startup`` complete
+    trials before any pruning, ``warmup`` blocks of episodes a trial always runs."""
+
+    on: bool = True
+    startup: int = PRUNE_STARTUP_TRIALS
+    warmup: int = PRUNE_WARMUP_BLOCKS
+
+    def __post_init__(self) -> None:
+        for name in ("startup", "warmup"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"Pruning.{name} must be an int >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
 class Tunable:
     """A controller the tuner knows: its gains' names, bounds and starting point, and how to run it."""
 
@@ -200,9 +216,10 @@ def _sampler(optuna: Any, kind: str, seed: int) -> Any:
     raise ValueError(f"unknown sampler {kind!r}; known: {SAMPLERS}")
 
 
-def running_median_pruner(optuna: Any, prune: bool, startup: int, warmup: int) -> Any:
-    if not prune:
+def running_median_pruner(optuna: Any, pruning: Pruning) -> Any:
+    if not pruning.on:
         return optuna.pruners.NopPruner()
+    startup, warmup = pruning.startup, pruning.warmup
 
     class RunningMedianPruner(optuna.pruners.BasePruner):
         """Prune when the trial's latest running mean is below the median of the complete trials' at that step.
@@ -224,14 +241,13 @@ def running_median_pruner(optuna: Any, prune: bool, startup: int, warmup: int) -
     return RunningMedianPruner()
 
 
-def open_study(spec: StudySpec, name: str, url: str, seed: int = 0, prune: bool = True,
-               prune_startup: int = PRUNE_STARTUP_TRIALS, prune_warmup: int = PRUNE_WARMUP_BLOCKS) -> Any:
+def open_study(spec: StudySpec, name: str, url: str, seed: int = 0, pruning: Pruning = Pruning()) -> Any:
     """Create or continue the study ``name`` at ``url``; refuses a stored study of other settings."""
     optuna = _optuna()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=name, storage=url, direction="maximize", load_if_exists=True,
                                 sampler=_sampler(optuna, spec.sampler, seed),
-                                pruner=running_median_pruner(optuna, prune, prune_startup, prune_warmup))
+                                pruner=running_median_pruner(optuna, pruning))
     stored = study.user_attrs.get("spec")
     if stored is None:
         study.set_user_attr("spec", spec.attrs())
@@ -284,12 +300,11 @@ def _progress(budget: int, log: Callable[[str], None], t0: float) -> Callable[[A
     return callback
 
 
-def optimize(spec: StudySpec, name: str, url: str, budget: int, seed: int = 0, prune: bool = True,
-             log: Callable[[str], None] = print, prune_startup: int = PRUNE_STARTUP_TRIALS,
-             prune_warmup: int = PRUNE_WARMUP_BLOCKS) -> int:
+def optimize(spec: StudySpec, name: str, url: str, budget: int, seed: int = 0, pruning: Pruning = Pruning(),
+             log: Callable[[str], None] = print) -> int:
     """Run trials of the study until it holds ``budget`` finished trials; returns how many this call ran."""
     optuna = _optuna()
-    study = open_study(spec, name, url, seed, prune, prune_startup, prune_warmup)
+    study = open_study(spec, name, url, seed, pruning)
     before = _count(study)
     if before >= budget:
         return 0
@@ -300,14 +315,13 @@ def optimize(spec: StudySpec, name: str, url: str, budget: int, seed: int = 0, p
     return _count(study) - before
 
 
-def _worker(spec: StudySpec, name: str, url: str, budget: int, seed: int, prune: bool, quiet: bool,
-            prune_startup: int, prune_warmup: int) -> int:
+def _worker(spec: StudySpec, name: str, url: str, budget: int, seed: int, pruning: Pruning, quiet: bool) -> int:
     """One worker process (or Ray task) of a parallel study."""
     import torch
 
     torch.set_num_threads(1)
     log = (lambda s: None) if quiet else (lambda s: print(f"[worker {seed}] {s}", flush=True))
-    return optimize(spec, name, url, budget, seed, prune, log, prune_startup, prune_warmup)
+    return optimize(spec, name, url, budget, seed, pruning, log)
 
 
 def record(spec: StudySpec, name: str, url: str, budget: int, wall: float) -> dict[str, Any]:
@@ -400,14 +414,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--name must be a plain file name, got {name!r}")
     spec = StudySpec(args.controller, args.episodes, float(args.seconds), TUNE_SEED_BASE, args.block, args.sampler)
     url = storage_url(name, args.storage)
-    prune = args.prune
+    pruning = Pruning(args.prune, args.prune_startup)
     t0 = time.perf_counter()
     try:
-        open_study(spec, name, url, args.search_seed, prune, args.prune_startup)  # refuse a mismatch up front
+        open_study(spec, name, url, args.search_seed, pruning)  # refuse a mismatch up front
     except ValueError as exc:
         parser.error(str(exc))
     common = (spec, name, url, args.budget)
-    extra = (prune, args.quiet, args.prune_startup, PRUNE_WARMUP_BLOCKS)
+    extra = (pruning, args.quiet)
     if args.ray or args.ray_address:
         from pneutele_gym.ray_tasks import ray_map
 
@@ -419,8 +433,8 @@ def main(argv: list[str] | None = None) -> int:
         with mp.get_context("spawn").Pool(args.workers) as pool:
             pool.starmap(_worker, [(*common, args.search_seed + i, *extra) for i in range(args.workers)])
     else:
-        optimize(*common, args.search_seed, prune, (lambda s: None) if args.quiet else (lambda s: print(s, flush=True)),
-                 args.prune_startup, PRUNE_WARMUP_BLOCKS)
+        log = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+        optimize(*common, args.search_seed, pruning, log)
     rec = record(spec, name, url, args.budget, time.perf_counter() - t0)
     command = "python -m baselines.tune " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                                else sys.argv[1:]))

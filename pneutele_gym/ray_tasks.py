@@ -16,6 +16,7 @@ task finished first.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,15 @@ def _ray() -> Any:
     except ImportError as exc:
         raise SystemExit("--ray needs Ray: pip install -e '.[ray]'") from exc
     return ray
+
+
+@dataclass(frozen=True)
+class RayTarget:
+    """Where a command's Ray tasks run: ``address`` (None: a local instance; see :func:`ray_map`) and, for a
+    local instance, ``num_cpus`` (None: all)."""
+
+    address: str | None = None
+    num_cpus: int | None = None
 
 
 def ray_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], address: str | None = None,
@@ -55,4 +65,4 @@ def ray_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], address: st
             ray.shutdown()
 
 
-__all__ = ["EXCLUDES", "ray_map"]
+__all__ = ["EXCLUDES", "RayTarget", "ray_map"]

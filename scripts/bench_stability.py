@@ -40,7 +40,13 @@ TARGET_S = 60.0
 
 def bench_table2(dt: float, t_final: float) -> dict[str, Any]:
     from pneutele_gym.stability import lyapunov_spectrum
-    from pneutele_gym.stability.studies.paper import format_table2, paper_fd_steps, paper_numba_system, table2
+    from pneutele_gym.stability.studies.paper import (
+        Table2Numerics,
+        format_table2,
+        paper_fd_steps,
+        paper_numba_system,
+        table2,
+    )
     from pneutele_gym.stability.studies.paper_loop import paper_closed_loop
 
     t0 = time.perf_counter()
@@ -53,7 +59,7 @@ def bench_table2(dt: float, t_final: float) -> dict[str, Any]:
                       fd_step=rel, fd_scheme="forward", n_records=2)
     t_compile = time.perf_counter() - t1
     t2 = time.perf_counter()
-    res = table2(t_final=t_final, dt=dt, fd_steps=rel, system=system, one_sided=True)
+    res = table2(t_final=t_final, dt=dt, system=system, one_sided=True, numerics=Table2Numerics(fd_steps=rel))
     t_run = time.perf_counter() - t2
     total = time.perf_counter() - t0
     print(format_table2(res))

@@ -110,10 +110,10 @@ def test_median_pruner_stops_a_worse_trial_early(tmp_path: Path):
     pytest.importorskip("optuna")
     url = f"sqlite:///{tmp_path / 'p.db'}"
     spec = tune.StudySpec("pid", 2, 0.1, tune.TUNE_SEED_BASE, 1, "tpe")
-    study = tune.open_study(spec, "p", url, prune_startup=1, prune_warmup=0)
+    study = tune.open_study(spec, "p", url, pruning=tune.Pruning(startup=1, warmup=0))
     weak = {n: lo for n, (lo, _) in tune.TUNABLES["pid"].bounds.items()}
     study.enqueue_trial(weak)
-    assert tune.optimize(spec, "p", url, budget=2, log=lambda s: None, prune_startup=1, prune_warmup=0) == 2
+    assert tune.optimize(spec, "p", url, budget=2, pruning=tune.Pruning(startup=1, warmup=0), log=lambda s: None) == 2
     rec = tune.record(spec, "p", url, 2, 0.0)
     start, pruned = rec["points"]
     assert start["state"] == "complete" and pruned["state"] == "pruned" and pruned["episodes_run"] == 1
@@ -277,7 +277,7 @@ def test_pruner_judges_the_latest_running_mean_not_the_best():
     """A trial ahead on the smooth first episodes but behind once a step sequence is in its running mean is pruned
     (Optuna's MedianPruner would keep it: its best value, the first block's, is above the median)."""
     optuna = pytest.importorskip("optuna")
-    pruner = tune.running_median_pruner(optuna, True, startup=3, warmup=1)
+    pruner = tune.running_median_pruner(optuna, tune.Pruning(startup=3, warmup=1))
     study = optuna.create_study(direction="maximize", pruner=pruner)
     for first, second in ((-1.0, -20.0), (-1.2, -19.0), (-0.9, -21.0)):
         study.add_trial(optuna.trial.create_trial(value=second, intermediate_values={0: first, 1: second}))

@@ -492,15 +492,7 @@ def test_stability_functions_fit_in_80_lines():
 MAX_PUBLIC_PARAMETERS = 8
 #: Public functions of ``stability`` that keep more, with why. ``test_stability_public_functions_take_few_parameters``
 #: fails when one of them no longer needs it.
-LONG_SIGNATURES = {
-    # builds a result from whole per-chunk arrays of a finished run: each keyword is one of those arrays or one
-    # entry of what the result records (the record it builds is the config)
-    "pneutele_gym.stability.core.accumulator.assemble_result",
-    # the engine's last step: what the result records of the run, keyword by keyword, for every driver
-    "pneutele_gym.stability.core.engine.finish",
-    # the Table 2 study: the paper's integration protocol, one keyword per setting of the published run
-    "pneutele_gym.stability.studies.paper.table2",
-}
+LONG_SIGNATURES: set[str] = set()
 
 
 def parameter_count(fn: ast.FunctionDef) -> int:

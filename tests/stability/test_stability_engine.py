@@ -143,12 +143,13 @@ def test_resolve_false_is_the_single_run_at_the_envs_count():
 def _map_result(rate: float, seed: int = 0):
     """A run whose exponent is ``rate`` [1/s] with an honest interval: 400 one-second records of log-stretch
     ``rate`` plus independent noise of sd 0.4 (standard error ~0.02), judged at the default resolution."""
-    from pneutele_gym.stability.core.accumulator import assemble_result
+    from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 
     logs = rate + 0.4 * np.random.default_rng(seed).standard_normal((400, 1))
-    return assemble_result(chunk_logs=logs, chunk_times=np.ones(400), chunk_lognorm=np.zeros(400), trace_integral=0.0,
-                           n_state=1, kind="map", units="1/s", final_state=np.zeros(1), settings={}, wall_time=0.0,
-                           resolution=0.05)
+    acc = SpectrumAccumulator(1, resolution=0.05, sequential=False, kind="map", units="1/s", n_state=1, max_chunks=400)
+    for row in logs:
+        acc.add(row, 1.0, 0.0, 0.0)
+    return acc.result(stop_reason="t_final", final_state=np.zeros(1), settings={}, wall_time=0.0)
 
 
 def test_counts_that_keep_disagreeing_end_inconclusive_naming_the_resolution():

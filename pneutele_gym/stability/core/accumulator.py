@@ -18,15 +18,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability.core.checks import resolve_resolution
-from pneutele_gym.stability.core.estimators import MIN_CHUNKS_SE, RateEstimate, half_window_drift, offset_free_rates
+from pneutele_gym.stability.core.estimators import RateEstimate, half_window_drift, offset_free_rates
 from pneutele_gym.stability.core.neutral import neutral_report
 from pneutele_gym.stability.core.record import LyapunovResult, kaplan_yorke
 from pneutele_gym.stability.core.verdict import (
-    DEFAULT_RESOLUTION_FLOW,
-    DEFAULT_RESOLUTION_MAP,
     STOP_REASONS,
-    STOP_T_FINAL,
     VERDICT_INCONCLUSIVE,
     Z95,
     Decision,
@@ -361,58 +357,3 @@ def _running_estimates(logs: FloatArray, times: FloatArray,
     with np.errstate(invalid="ignore"):
         running = cum / t_end[:, None]
     return t_end, running
-
-
-def assemble_result(
-    *,
-    chunk_logs: FloatArray,
-    chunk_times: FloatArray,
-    chunk_lognorm: FloatArray,
-    trace_integral: float,
-    n_state: int,
-    kind: str,
-    units: str,
-    final_state: FloatArray,
-    settings: dict[str, Any],
-    wall_time: float,
-    resolution: float | None = None,
-    stop_reason: str = STOP_T_FINAL,
-    state_names: tuple[str, ...] | None = None,
-    tol: float | None = None,
-    n_batches: int | None = None,
-) -> LyapunovResult:
-    """A :class:`LyapunovResult` from whole per-chunk arrays of a fixed-horizon run (one look at the end).
-
-    For drivers that collect all chunks first; sequential drivers use :class:`SpectrumAccumulator` directly.
-    ``resolution`` defaults to :data:`DEFAULT_RESOLUTION_MAP` / ``DEFAULT_RESOLUTION_FLOW``; ``tol`` is an old
-    name of ``resolution`` (used when ``resolution`` is not given); ``n_batches`` is ignored (kept so that
-    old callers run).
-
-    Args:
-        chunk_logs: (R, k) sums of ``ln |R_ii|`` per chunk (columns in QR order, i.e. not yet sorted).
-        chunk_times: (R,) chunk durations in the exponent's time unit.
-        chunk_lognorm: (R,) ``ln ||x / scale||`` at the end of each chunk (for the boundedness check).
-        trace_integral: integral of ``trace(J)`` (or sum of ``ln |det DF|``) over the accumulation period.
-    """
-    del n_batches
-    logs = np.asarray(chunk_logs, dtype=np.float64)
-    times = np.asarray(chunk_times, dtype=np.float64)
-    if logs.ndim != 2 or times.shape != (logs.shape[0],) or logs.shape[0] == 0:
-        raise ValueError(f"chunk_logs (R, k) and chunk_times (R,) do not match: {logs.shape}, {times.shape}")
-    if not np.all(np.isfinite(times)) or np.any(times <= 0):
-        raise ValueError("chunk durations must be positive")
-    if resolution is None:
-        default = DEFAULT_RESOLUTION_FLOW if kind == "flow" else DEFAULT_RESOLUTION_MAP
-        resolution = resolve_resolution(None, tol, default)
-    else:
-        resolution = resolve_resolution(resolution, None, DEFAULT_RESOLUTION_MAP)
-    r = logs.shape[0]
-    acc = SpectrumAccumulator(logs.shape[1], resolution=float(resolution), sequential=False, kind=kind,
-                              units=units, n_state=n_state, max_chunks=max(2 * MIN_CHUNKS_SE, r + r % 2))
-    norms = np.asarray(chunk_lognorm, dtype=np.float64)
-    for i in range(r):
-        # the trace is known only as a total: spread it over the chunks in proportion to their durations
-        acc.add(logs[i], float(times[i]), float(norms[i]) if norms.size == r else 0.0,
-                trace_integral * float(times[i]) / float(times.sum()))
-    return acc.result(stop_reason=stop_reason, final_state=final_state, settings=settings, wall_time=wall_time,
-                      state_names=state_names)

@@ -158,23 +158,22 @@ def accumulate(
             return STOP_MAX_SECONDS
 
 
-def finish(
-    acc: SpectrumAccumulator,
-    stop: str,
-    *,
-    final_state: Any,
-    settings: dict[str, Any],
-    wall0: float,
-    state_names: tuple[str, ...] | None,
-    empty_message: str,
-    frame: Any = None,
-    scale: Any = None,
-) -> LyapunovResult:
-    """The result builder: the accumulator's :class:`LyapunovResult` (ValueError if nothing was accumulated).
+@dataclass(frozen=True)
+class RunEnd:
+    """Where a run ended, for the result builder: the final state, its entries' names, and the final orthonormal
+    tangent frame (n x k, QR column order) in coordinates where a state entry j is measured in units of
+    ``scale[j]`` (with it a marginal result names its neutral directions, :mod:`~.neutral`)."""
 
-    ``frame`` is the final orthonormal tangent frame (n x k, QR column order) in coordinates where a state entry j
-    is measured in units of ``scale[j]``; with it a marginal result names its neutral directions
-    (:mod:`~.neutral`)."""
+    final_state: Any
+    state_names: tuple[str, ...] | None = None
+    frame: Any = None
+    scale: Any = None
+
+
+def finish(acc: SpectrumAccumulator, stop: str, end: RunEnd, *, settings: dict[str, Any], wall0: float,
+           empty_message: str) -> LyapunovResult:
+    """The result builder: the accumulator's :class:`LyapunovResult` (ValueError with ``empty_message`` if
+    nothing was accumulated), ``wall0`` the run's start on ``time.perf_counter``."""
     if acc.n_chunks == 0:
         raise ValueError(empty_message)
     settings = dict(settings)
@@ -182,9 +181,9 @@ def finish(
     # A direction the dynamics leave exactly unchanged has a cumulative log-stretch of exactly 0 and a variogram of
     # exactly 0: the standard-error fit then divides by zero on its way to the correct answer 0.
     with np.errstate(divide="ignore", invalid="ignore"):
-        return acc.result(stop_reason=stop, final_state=final_state, settings=settings,
-                          wall_time=_time.perf_counter() - wall0, state_names=state_names, frame=frame,
-                          scale=scale)
+        return acc.result(stop_reason=stop, final_state=end.final_state, settings=settings,
+                          wall_time=_time.perf_counter() - wall0, state_names=end.state_names, frame=end.frame,
+                          scale=end.scale)
 
 
 def run(

@@ -36,7 +36,7 @@ import numpy.typing as npt
 from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 from pneutele_gym.stability.core.backend import STATUS, NumbaSystem, check_compiled, is_numba_function, resolve_backend
 from pneutele_gym.stability.core.checks import nonnegative_time, positive_time
-from pneutele_gym.stability.core.engine import RunPlan, StepLimit, finish
+from pneutele_gym.stability.core.engine import RunEnd, RunPlan, StepLimit, finish
 from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import log_norm
@@ -178,8 +178,8 @@ def lyapunov_spectrum(f: Any, x0: Any, t_final: float | None = None, *, jacobian
                          ) from None
     settings = dict(stepper.settings(), t_final_max=T, fd_scheme=req.fd_scheme, max_seconds=req.max_seconds,
                     compile_s=wall0 - start)
-    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=req.state_names,
-                  frame=stepper.q, scale=stepper.sc,
+    return finish(acc, stop, RunEnd(stepper.x, req.state_names, stepper.q, stepper.sc), settings=settings,
+                  wall0=start,
                   empty_message=f"max_steps = {opts.max_steps} leaves no step to accumulate after the transient")
 
 

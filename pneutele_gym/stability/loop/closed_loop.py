@@ -28,7 +28,7 @@ import numpy.typing as npt
 
 from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 from pneutele_gym.stability.core.checks import n_exponents, positive_time
-from pneutele_gym.stability.core.engine import RunPlan, finish
+from pneutele_gym.stability.core.engine import RunEnd, RunPlan, finish
 from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import initial_frame, log_norm, qr_update
@@ -374,8 +374,8 @@ def spectrum_once(env: Any, policy: Any, opts: LoopOptions) -> LyapunovResult:
         frame_scale = None if opts.tangent == "directional" else su.scales
     else:
         frame, frame_scale = stepper.driver.q, su.scales
-    return finish(acc, stop, final_state=final, settings=settings, wall0=start, state_names=su.state_names,
-                  frame=frame, scale=frame_scale, empty_message="the run accumulated nothing")
+    return finish(acc, stop, RunEnd(final, su.state_names, frame, frame_scale), settings=settings, wall0=start,
+                  empty_message="the run accumulated nothing")
 
 
 def _leave_env(base: Any, t_end: float, final: FloatArray) -> bool:

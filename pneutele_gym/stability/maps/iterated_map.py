@@ -21,7 +21,7 @@ from numba import njit
 from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
 from pneutele_gym.stability.core.backend import STATUS, check_compiled, resolve_backend
 from pneutele_gym.stability.core.checks import positive_int, positive_time
-from pneutele_gym.stability.core.engine import RunPlan, finish
+from pneutele_gym.stability.core.engine import RunEnd, RunPlan, finish
 from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import log_norm, qr_update
@@ -213,8 +213,8 @@ def lyapunov_spectrum_map(F: Any, x0: Any, n_steps: int | None = None, *, jacobi
         # the relative difference steps used (x max(|x|, scale)); None with an analytic Jacobian
         "fd_step": opts.rel_step.tolist() if stepper.jlabel.startswith("finite") else None,
     }
-    return finish(acc, stop, final_state=stepper.x, settings=settings, wall0=start, state_names=req.state_names,
-                  frame=stepper.q, scale=stepper.sc,
+    return finish(acc, stop, RunEnd(stepper.x, req.state_names, stepper.q, stepper.sc), settings=settings,
+                  wall0=start,
                   empty_message=f"max_steps = {opts.max_steps} leaves no iteration to accumulate after the transient")
 
 

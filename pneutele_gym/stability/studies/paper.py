@@ -121,22 +121,31 @@ class Table2:
     wall_time: float = 0.0
 
 
+@dataclass(frozen=True)
+class Table2Numerics:
+    """How :func:`table2` integrates and differentiates: the fixed-point test that switches the tangent to its
+    closed form (``fixed_point_tol``), the finite-difference steps relative to the state scales (``fd_steps``;
+    None: :func:`~pneutele_gym.stability.studies.paper_loop.paper_fd_steps`) and scheme, and the records kept."""
+
+    fixed_point_tol: float = 1e-9
+    fd_steps: Any = None
+    fd_scheme: str = "forward"
+    n_records: int = 500
+
+
 def table2(
     *,
     t_final: float = 5000.0,
     dt: float = 4e-6,
-    fixed_point_tol: float = 1e-9,
-    fd_steps: Any = None,
-    fd_scheme: str = "forward",
-    n_records: int = 500,
     system: Any = None,
     one_sided: bool = True,
     resolution: float | None = None,
+    numerics: Table2Numerics = Table2Numerics(),
 ) -> Table2:
     """Reproduce Table 2: the LE spectrum of eq. 31 from the paper's initial state, run to ``t_final``.
 
     Benettin's method with the RK4 tangent integration at step ``dt`` along the whole transient; once the
-    trajectory has reached its equilibrium (``fixed_point_tol``), the tangent is carried on in closed form
+    trajectory has reached its equilibrium (``numerics.fixed_point_tol``), the tangent is carried on in closed form
     (see :func:`~pneutele_gym.stability.flows.flow.lyapunov_spectrum`). ``one_sided`` adds the spectra of the
     one-sided Jacobians at the limit point (it lies on the LuGre switching surface x_2 = 0). ``resolution``
     [1/s] is the verdict's (default: the flows' default, 0.01 1/s).
@@ -145,11 +154,11 @@ def table2(
     if system is None:
         system = paper_closed_loop()
     scales = np.asarray(system.state_scales, dtype=np.float64)
-    rel = paper_fd_steps(system) if fd_steps is None else np.asarray(fd_steps, dtype=np.float64)
+    rel = paper_fd_steps(system) if numerics.fd_steps is None else np.asarray(numerics.fd_steps, dtype=np.float64)
     ns = paper_numba_system(system)
     f: Any = ns if ns is not None else system.rhs
-    res = lyapunov_spectrum(f, system.x0, t_final, dt=dt, scale=scales, fd_step=rel, fd_scheme=fd_scheme,
-                            fixed_point_tol=fixed_point_tol, n_records=n_records, sequential=False,
+    res = lyapunov_spectrum(f, system.x0, t_final, dt=dt, scale=scales, fd_step=rel, fd_scheme=numerics.fd_scheme,
+                            fixed_point_tol=numerics.fixed_point_tol, n_records=numerics.n_records, sequential=False,
                             max_seconds=math.inf, state_names=tuple(system.state_names), resolution=resolution)
     xl = res.final_state
     jac = _central_jacobian(system.rhs, xl, scales, rel)
