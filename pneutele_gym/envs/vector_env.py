@@ -355,10 +355,12 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         self.dt = env.dt
 
         self._ks = np.zeros(n, dtype=np.int64)
-        # the info rows column-major, one row per key ((N_INFO, n)): each copy's info row is a strided view of it (a
-        # column), and the info dict's arrays are the rows of one contiguous copy of it
-        self._info_cols = np.zeros((N_INFO, n))
-        self._bufs = new_buffers(env.substeps, n)._replace(info=self._info_cols.T)
+        # the info rows one per copy ((n, N_INFO), C order, as the single env's): the kernels see the same array
+        # layout for every n (a column-major table is also C-contiguous at n = 1, and numba compiled every vector
+        # kernel twice when a process used one copy and then several); the info dict's arrays are the rows of one
+        # transposed copy of it
+        self._bufs = new_buffers(env.substeps, n)
+        self._info_rows = self._bufs.info
         # short names for the arrays of the buffers (the same arrays)
         self._x, self._ctl, self._obs = self._bufs.x, self._bufs.ctl, self._bufs.obs
         self._ext, self._dext = self._bufs.ext, self._bufs.dext
@@ -619,7 +621,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
         _scatter_rows(table, idx, np.concatenate(packed), lengths)
 
     def _info_dict(self, mask: np.ndarray | None) -> dict[str, Any]:
-        cols = self._info_cols.copy()  # one row per key, of a fresh array: callers may keep what they get
+        cols = self._info_rows.T.copy()  # one C-order row per key, of a fresh array: callers may keep what they get
         masks = np.empty((N_INFO, self.num_envs), dtype=np.bool_)
         masks[:] = True if mask is None else mask
         info: dict[str, Any] = dict(zip(INFO_NAMES, cols, strict=True))
@@ -671,8 +673,7 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     @property
     def buffers(self) -> CopyBuffers:
         """The arrays the compiled step updates in place, one row per copy (:class:`~pneutele_gym.envs.kernel.
-        CopyBuffers` with a leading copy axis; ``info`` is the transpose of an array stored one row per key, so
-        ``buffers.info[i]``, copy i's info row, is a strided view). Read them; a value written into ``buffers.x``
+        CopyBuffers` with a leading copy axis; ``buffers.info[i]`` is copy i's info row). Read them; a value written into ``buffers.x``
         directly skips every check and is caught only by the step's guard against an unphysical state (that is how
         the guard is tested)."""
         return self._bufs

@@ -374,3 +374,28 @@ def test_user_parallel_code_in_two_threads_survives_torch_and_the_vector_env():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[0] == "done"
+
+
+def test_vector_kernels_compile_once_whatever_the_number_of_copies():
+    """One process that steps one copy, then a few, then enough for the parallel kernel: every compiled function of
+    the vector env has one signature. (The info table used to be column-major, which is also C-contiguous at one
+    copy: numba typed it differently and compiled the vector kernels a second time.)"""
+    code = (
+        "import numpy as np\n"
+        "from numba.core.registry import CPUDispatcher\n"
+        "from pneutele_gym.envs import vector_env as ve\n"
+        f"for n in (1, 3, {PARALLEL_MIN_COPIES + 1}):\n"
+        "    env = ve.PneumaticTeleopVectorEnv(n, scenario='paper-step', episode_seconds=0.02)\n"
+        "    env.reset(seed=0)\n"
+        "    for _ in range(12):\n"
+        "        env.step(np.zeros((n, 1), dtype=np.float32))\n"
+        "    env.close()\n"
+        "for name in ('step_block', 'vector_step', 'vector_step_serial', 'take_actions', 'vector_refresh'):\n"
+        "    fn = getattr(ve, name)\n"
+        "    assert isinstance(fn, CPUDispatcher), name\n"
+        "    print(name, len(fn.signatures))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    counts = dict(line.split() for line in out.stdout.splitlines())
+    assert counts and all(c == "1" for c in counts.values()), counts
