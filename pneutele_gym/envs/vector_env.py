@@ -673,9 +673,9 @@ class PneumaticTeleopVectorEnv(VectorEnv):
     @property
     def buffers(self) -> CopyBuffers:
         """The arrays the compiled step updates in place, one row per copy (:class:`~pneutele_gym.envs.kernel.
-        CopyBuffers` with a leading copy axis; ``buffers.info[i]`` is copy i's info row). Read them; a value written into ``buffers.x``
-        directly skips every check and is caught only by the step's guard against an unphysical state (that is how
-        the guard is tested)."""
+        CopyBuffers` with a leading copy axis; ``buffers.info[i]`` is copy i's info row). Read them; a value written
+        into ``buffers.x`` directly skips every check and is caught only by the step's guard against an unphysical
+        state (that is how the guard is tested)."""
         return self._bufs
 
     @property

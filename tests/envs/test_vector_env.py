@@ -397,5 +397,9 @@ def test_vector_kernels_compile_once_whatever_the_number_of_copies():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
-    counts = dict(line.split() for line in out.stdout.splitlines())
-    assert counts and all(c == "1" for c in counts.values()), counts
+    counts = {name: int(c) for name, c in (line.split() for line in out.stdout.splitlines())}
+    # the entry points ran, so each holds exactly one compiled (or cached) version; step_block is compiled only
+    # when its callers are (a warm cache loads them without it), so it holds one or none
+    assert {k: counts.pop(k) for k in ("vector_step", "vector_step_serial", "take_actions", "vector_refresh")} == {
+        "vector_step": 1, "vector_step_serial": 1, "take_actions": 1, "vector_refresh": 1}
+    assert counts["step_block"] <= 1, counts
