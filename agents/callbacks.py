@@ -68,7 +68,7 @@ from agents.config import (
 from agents.envs import VALIDATION_SEED_BASE
 from agents.residual import zero_init_policy
 from pneutele_gym.envs.metrics import batch_metrics
-from pneutele_gym.policies import LoadedPolicy, ObsNormalization, build_actor
+from pneutele_gym.policies import ActorIO, LoadedPolicy, ObsNormalization, build_actor
 from pneutele_gym.runs import RunFolder
 from pneutele_gym.scenarios.presets import PRESETS
 from pneutele_gym.stability import NonFiniteError, closed_loop_spectrum
@@ -134,8 +134,8 @@ def live_policy(model: BaseAlgorithm, vecnormalize: Any = None, env_kwargs: Mapp
         normalization = ObsNormalization(np.array(rms.mean, dtype=np.float64, copy=True),
                                          np.array(rms.var, dtype=np.float64, copy=True),
                                          vecnormalize.epsilon, vecnormalize.clip_obs, source="VecNormalize")
-    return LoadedPolicy(actor, algo, algo != "ppo", low, high, obs_dim, normalization, dict(env_kwargs or {}),
-                        name, Path("."))
+    return LoadedPolicy(actor, ActorIO(algo, algo != "ppo", low, high, obs_dim), normalization,
+                        dict(env_kwargs or {}), name, Path("."))
 
 
 def format_line(steps: int, res: LyapunovResult) -> str:

@@ -44,6 +44,7 @@ from pneutele_gym.policies.files import (
 )
 from pneutele_gym.policies.loaded import (
     DEFAULT_RESIDUAL_SCALE,
+    ActorIO,
     LoadedPolicy,
     TrustedSB3Policy,
     convert_sb3_run,
@@ -52,7 +53,7 @@ from pneutele_gym.policies.loaded import (
 from pneutele_gym.runs import CONFIG_FILE, NORMALIZATION_FILE, SB3_MODEL_FILE, SB3_VECNORM_FILE, WEIGHTS_FILE
 
 __all__ = [
-    "ALGOS", "CONFIG_FILE", "DEFAULT_RESIDUAL_SCALE", "FORMAT", "NORMALIZATION_FILE", "SB3_MODEL_FILE",
+    "ALGOS", "ActorIO", "CONFIG_FILE", "DEFAULT_RESIDUAL_SCALE", "FORMAT", "NORMALIZATION_FILE", "SB3_MODEL_FILE",
     "SB3_VECNORM_FILE", "WEIGHTS_FILE", "LoadedPolicy", "ObsNormalization", "PolicyFileError", "TrustedSB3Policy",
     "build_actor", "convert_sb3_run", "load_policy", "load_weights_into", "read_config",
     "read_normalization", "read_weights", "save_policy",

@@ -10,6 +10,7 @@ into it. stable-baselines3 is imported only on the ``trusted=True`` path.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,19 @@ from pneutele_gym.runs import (
 DEFAULT_RESIDUAL_SCALE = 0.2
 
 
+@dataclass(frozen=True, eq=False)
+class ActorIO:
+    """What an actor network reads and writes: its algorithm (``"ppo"``, ``"sac"``, ``"td3"``), whether its output
+    is squashed by tanh (SAC's and TD3's actors) or clipped to the bounds (PPO's Gaussian mean), the action bounds
+    and the length of the observation it takes."""
+
+    algo: str
+    squash: bool
+    action_low: np.ndarray
+    action_high: np.ndarray
+    obs_dim: int
+
+
 class LoadedPolicy:
     """A trained policy read from the safe files (see the module docstring).
 
@@ -56,16 +70,14 @@ class LoadedPolicy:
 
     trusted = False
 
-    def __init__(self, actor: nn.Module | None, algo: str, squash: bool, action_low: np.ndarray,
-                 action_high: np.ndarray,
-                 obs_dim: int, normalization: ObsNormalization | None, env_kwargs: Mapping[str, Any],
-                 name: str, path: Path) -> None:
+    def __init__(self, actor: nn.Module | None, io: ActorIO, normalization: ObsNormalization | None,
+                 env_kwargs: Mapping[str, Any], name: str, path: Path) -> None:
         self.actor = actor
-        self.algo = algo
-        self.squash = squash
-        self.action_low = np.asarray(action_low, dtype=np.float32)
-        self.action_high = np.asarray(action_high, dtype=np.float32)
-        self.obs_dim = int(obs_dim)
+        self.algo = io.algo
+        self.squash = bool(io.squash)
+        self.action_low = np.asarray(io.action_low, dtype=np.float32)
+        self.action_high = np.asarray(io.action_high, dtype=np.float32)
+        self.obs_dim = int(io.obs_dim)
         self.normalization = normalization
         self.env_kwargs = dict(env_kwargs)
         self.name = name
@@ -144,8 +156,9 @@ class TrustedSB3Policy(LoadedPolicy):
     def __init__(self, model: Any, vecnormalize: Any, env_kwargs: Mapping[str, Any], algo: str, name: str,
                  path: Path) -> None:
         space = model.action_space
-        super().__init__(None, algo, bool(model.policy.squash_output), space.low, space.high,
-                         int(np.prod(model.observation_space.shape)), None, env_kwargs, name, path)
+        io = ActorIO(algo, bool(model.policy.squash_output), space.low, space.high,
+                     int(np.prod(model.observation_space.shape)))
+        super().__init__(None, io, None, env_kwargs, name, path)
         self.model = model
         self.vecnormalize = vecnormalize
         if vecnormalize is not None and vecnormalize.norm_obs:
@@ -302,7 +315,7 @@ def load_policy(path: str | Path, *, trusted: bool = False, algo: str | None = N
         raise PolicyFileError(f"{folder / SB3_VECNORM_FILE}: VecNormalize statistics sit beside the weights, but "
                               f"{label} does not say the run normalized (hyperparams.normalize) and the file is a "
                               "pickle, read only with trusted=True; refusing to run on raw observations")
-    return LoadedPolicy(actor, run_algo, run_algo != "ppo", low, high, obs_dim, normalization, env_kwargs,
+    return LoadedPolicy(actor, ActorIO(run_algo, run_algo != "ppo", low, high, obs_dim), normalization, env_kwargs,
                         label_name, path)
 
 

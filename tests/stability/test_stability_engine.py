@@ -143,10 +143,11 @@ def test_resolve_false_is_the_single_run_at_the_envs_count():
 def _map_result(rate: float, seed: int = 0):
     """A run whose exponent is ``rate`` [1/s] with an honest interval: 400 one-second records of log-stretch
     ``rate`` plus independent noise of sd 0.4 (standard error ~0.02), judged at the default resolution."""
-    from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+    from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 
     logs = rate + 0.4 * np.random.default_rng(seed).standard_normal((400, 1))
-    acc = SpectrumAccumulator(1, resolution=0.05, sequential=False, kind="map", units="1/s", n_state=1, max_chunks=400)
+    acc = SpectrumAccumulator(1, resolution=0.05, sequential=False, kind="map", units="1/s", n_state=1,
+                              settings=AccumulatorSettings(max_chunks=400))
     for row in logs:
         acc.add(row, 1.0, 0.0, 0.0)
     return acc.result(stop_reason="t_final", final_state=np.zeros(1), settings={}, wall_time=0.0)

@@ -20,7 +20,7 @@ import pytest
 from scipy.stats import binom
 
 from pneutele_gym.stability import lyapunov_spectrum, lyapunov_spectrum_map
-from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 from pneutele_gym.stability.core.estimators import mser_candidate, offset_free_rates
 from pneutele_gym.stability.flows import systems as S
 
@@ -111,7 +111,7 @@ def test_rates_refuse_mismatched_arrays():
 
 
 def test_accumulator_can_keep_the_plain_average():
-    acc = SpectrumAccumulator(1, resolution=0.01, warmup=False)
+    acc = SpectrumAccumulator(1, resolution=0.01, settings=AccumulatorSettings(warmup=False))
     for i in range(64):
         acc.add([-0.5 + (3.0 if i < 4 else 0.0)], 1.0)
     lam, _, _, _ = acc.estimate()

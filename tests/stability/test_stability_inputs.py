@@ -245,10 +245,11 @@ def test_decision_rules():
 
 
 def test_accumulator_merges_and_keeps_totals():
-    from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+    from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 
     # warmup=False: the plain average over every chunk, so that the merged totals can be compared exactly
-    acc = SpectrumAccumulator(2, resolution=0.1, max_chunks=32, min_chunks=8, warmup=False)
+    acc = SpectrumAccumulator(2, resolution=0.1,
+                              settings=AccumulatorSettings(max_chunks=32, min_chunks=8, warmup=False))
     rng = np.random.default_rng(0)
     total = np.zeros(2)
     duration = 0.0

@@ -13,6 +13,7 @@ passes its final frame, :mod:`.neutral`).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,30 @@ from pneutele_gym.stability.core.verdict import (
 
 FloatArray = npt.NDArray[np.float64]
 
+@dataclass(frozen=True)
+class AccumulatorSettings:
+    """How a :class:`SpectrumAccumulator` keeps its chunks, when it looks and how it estimates.
+
+    Args:
+        max_chunks: chunks kept before merging (even, >= 2; with fewer than :data:`MIN_CHUNKS_SE` there is no
+            standard error and nothing is decided).
+        min_chunks: fewest base chunks before the first look.
+        look_factor: a new look once the horizon grew by this factor since the last one.
+        min_horizon: no look before this accumulation time.
+        roundoff: exponents within ``+-roundoff`` cannot be told from zero in floating point (see
+            :func:`decide`); default 0.
+        warmup: estimate the rates after an automatic warm-up (default; see :mod:`.estimators`); False
+            keeps the plain time average over every chunk.
+    """
+
+    max_chunks: int = 2048
+    min_chunks: int = 64
+    look_factor: float = 1.5
+    min_horizon: float = 0.0
+    roundoff: float = 0.0
+    warmup: bool = True
+
+
 class SpectrumAccumulator:
     """Collects a Lyapunov run chunk by chunk, decides its verdict, and builds the :class:`LyapunovResult`.
 
@@ -48,15 +73,8 @@ class SpectrumAccumulator:
             single look at the end of a fixed horizon.
         kind: ``"flow"`` or ``"map"``; units: the exponents' unit string; n_state: state dimension (for
             ``full_spectrum``).
-        max_chunks: chunks kept before merging (even, >= 2; with fewer than :data:`MIN_CHUNKS_SE` there is no
-            standard error and nothing is decided).
-        min_chunks: fewest base chunks before the first look.
-        look_factor: a new look once the horizon grew by this factor since the last one.
-        min_horizon: no look before this accumulation time.
-        roundoff: exponents within ``+-roundoff`` cannot be told from zero in floating point (see
-            :func:`decide`); default 0.
-        warmup: estimate the rates after an automatic warm-up (default; see :mod:`.estimators`); False
-            keeps the plain time average over every chunk.
+        settings: how chunks are kept, when the accumulator looks, and how it estimates
+            (:class:`AccumulatorSettings`; its defaults unless given).
     """
 
     def __init__(
@@ -68,13 +86,11 @@ class SpectrumAccumulator:
         kind: str = "map",
         units: str = "1/s",
         n_state: int | None = None,
-        max_chunks: int = 2048,
-        min_chunks: int = 64,
-        look_factor: float = 1.5,
-        min_horizon: float = 0.0,
-        roundoff: float = 0.0,
-        warmup: bool = True,
+        settings: AccumulatorSettings | None = None,
     ) -> None:
+        st = AccumulatorSettings() if settings is None else settings
+        max_chunks, min_chunks, look_factor = st.max_chunks, st.min_chunks, st.look_factor
+        min_horizon, roundoff, warmup = st.min_horizon, st.roundoff, st.warmup
         if not (isinstance(k, int | np.integer) and int(k) >= 1):
             raise ValueError(f"k must be a positive integer, got {k!r}")
         res = float(resolution)

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 from pneutele_gym.stability.core.backend import STATUS, NumbaSystem, check_compiled, is_numba_function, resolve_backend
 from pneutele_gym.stability.core.checks import nonnegative_time, positive_time
 from pneutele_gym.stability.core.engine import RunEnd, RunPlan, StepLimit, finish
@@ -168,8 +168,9 @@ def lyapunov_spectrum(f: Any, x0: Any, t_final: float | None = None, *, jacobian
                    transient_units=grid.n_qr_tr, transient_call=grid.base_units, wall_budget=opts.wall_budget,
                    wall0=wall0)
     acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(req.sequential), kind="flow",
-                              units="1/s", n_state=opts.n, max_chunks=opts.n_records,
-                              roundoff=roundoff_floor(opts.n, grid.qr_time))
+                              units="1/s", n_state=opts.n,
+                              settings=AccumulatorSettings(max_chunks=opts.n_records,
+                                                           roundoff=roundoff_floor(opts.n, grid.qr_time)))
     try:
         stop = engine_run(stepper, plan, acc, sequential=bool(req.sequential), transient_message=(
             f"max_seconds = {req.max_seconds} ran out during the transient (t_transient = {ttr})"))

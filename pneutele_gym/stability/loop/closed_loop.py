@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 from pneutele_gym.stability.core.checks import n_exponents, positive_time
 from pneutele_gym.stability.core.engine import RunEnd, RunPlan, finish
 from pneutele_gym.stability.core.engine import run as engine_run
@@ -306,8 +306,7 @@ def _loop_stepper(emap: EnvMap, policy: Any, opts: LoopOptions, su: _LoopSetup, 
     left_env = True
     if su.use_compiled:
         # the directional frame lives in units of state_scales(), the Jacobian one in raw coordinates
-        driver = TangentRunner(base, policy, su.kk, su.q, su.scales, float(su.rel[0]), opts.qr_interval,
-                               opts.tangent, opts.kink_guard, opts.deterministic)
+        driver = TangentRunner(base, policy, su.kk, su.q, su.scales, float(su.rel[0]), opts)
         if opts.tangent == "jacobian" and not np.all(su.rel == su.rel[0]):
             driver.h = 1.0
             driver.scales = np.ascontiguousarray(su.rel * su.scales)
@@ -357,7 +356,7 @@ def spectrum_once(env: Any, policy: Any, opts: LoopOptions) -> LyapunovResult:
                    transient_units=n_tr, transient_call=stepper.max_call, wall_budget=opts.max_seconds, wall0=wall0,
                    exhausted=STOP_T_FINAL if opts.t_final is not None else STOP_MAX_STEPS)
     acc = SpectrumAccumulator(su.kk, resolution=opts.resolution, sequential=opts.sequential, kind="map",
-                              units="1/s", n_state=su.n, min_horizon=opts.min_horizon)
+                              units="1/s", n_state=su.n, settings=AccumulatorSettings(min_horizon=opts.min_horizon))
     cb = opts.callback
     report = None if cb is None else (lambda: cb(stepper.driver.time, acc.estimate()[0]))
     stop = engine_run(stepper, plan, acc, sequential=opts.sequential, callback=report, transient_message=(

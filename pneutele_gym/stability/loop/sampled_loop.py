@@ -41,6 +41,7 @@ from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import qr_update
 from pneutele_gym.stability.core.jacobians import gram_schmidt_inplace
 from pneutele_gym.stability.loop import loop_kernel as lk
+from pneutele_gym.stability.loop.options import LoopOptions
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -174,14 +175,16 @@ class TangentRunner:
             for ``"jacobian"`` (as the reference path).
         scales: ``state_scales()``.
         fd_step: step relative to the scales (a scalar).
-        qr_interval: samples between re-orthonormalizations.
-        tangent: ``"directional"`` or ``"jacobian"``.
-        kink_guard: re-take differences that straddle a kink (see the module docstring).
-        deterministic: passed to ``predict``.
+        opts: the run's validated options, of which the runner reads ``qr_interval`` (samples between
+            re-orthonormalizations), ``tangent`` (``"directional"`` or ``"jacobian"``), ``kink_guard`` (re-take
+            differences that straddle a kink, see the module docstring) and ``deterministic`` (passed to ``predict``).
     """
 
     def __init__(self, base: Any, policy: Any, k: int, q0: FloatArray, scales: FloatArray, fd_step: float,
-                 qr_interval: int, tangent: str, kink_guard: bool, deterministic: bool) -> None:
+                 opts: LoopOptions) -> None:
+        # the run's validated options: the QR interval, the tangent method, the kink guard, deterministic actions
+        qr_interval, tangent, kink_guard, deterministic = opts.qr_interval, opts.tangent, opts.kink_guard, \
+            opts.deterministic
         if tangent not in TANGENTS:
             raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self.tangent = tangent

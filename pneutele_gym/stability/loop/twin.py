@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 from pneutele_gym.stability.core.engine import RunPlan
 from pneutele_gym.stability.core.engine import run as engine_run
 from pneutele_gym.stability.core.errors import NonFiniteError
@@ -173,7 +173,7 @@ def twin_once(env: Any, policy: Any, opts: TwinOptions) -> TwinResult:
                    total_units=n_units * opts.renorm_interval, transient_units=n_tr, transient_call=stepper.max_call,
                    wall_budget=opts.max_seconds, wall0=wall0)
     acc = SpectrumAccumulator(1, resolution=1.0, sequential=False, kind="map", units="1/s", n_state=s.size,
-                              max_chunks=max(2, n_rec + n_rec % 2), min_chunks=1)
+                              settings=AccumulatorSettings(max_chunks=max(2, n_rec + n_rec % 2), min_chunks=1))
     stop = engine_run(stepper, plan, acc, sequential=False, transient_message=(
         f"max_seconds = {opts.max_seconds} ran out during the transient (t_transient = {opts.t_transient})"))
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from pneutele_gym.stability.core.accumulator import SpectrumAccumulator
+from pneutele_gym.stability.core.accumulator import AccumulatorSettings, SpectrumAccumulator
 from pneutele_gym.stability.core.backend import STATUS, check_compiled, resolve_backend
 from pneutele_gym.stability.core.checks import positive_int, positive_time
 from pneutele_gym.stability.core.engine import RunEnd, RunPlan, finish
@@ -202,7 +202,8 @@ def lyapunov_spectrum_map(F: Any, x0: Any, n_steps: int | None = None, *, jacobi
     wall0 = _time.perf_counter()  # the budget starts once the kernel is compiled
     acc = SpectrumAccumulator(opts.k, resolution=opts.resolution, sequential=bool(req.sequential), kind="map",
                               units="1/step" if req.dt is None else "1/s", n_state=opts.n,
-                              max_chunks=opts.n_records, roundoff=roundoff_floor(opts.n, qre * period))
+                              settings=AccumulatorSettings(max_chunks=opts.n_records,
+                                                           roundoff=roundoff_floor(opts.n, qre * period)))
     stop = engine_run(stepper, _map_plan(opts, ns, ntr, qre, period, wall0), acc, sequential=bool(req.sequential),
                       transient_message=f"max_seconds = {req.max_seconds} ran out during the transient "
                                         f"(n_transient = {ntr})")
