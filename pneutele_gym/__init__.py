@@ -9,7 +9,12 @@
 
 from gymnasium.envs.registration import register, registry
 
+from pneutele_gym import _kernel_cache
 from pneutele_gym.params import PAPER_GAINS, PAPER_PARAMS, PneumaticParams, SMCGains
+
+# before any module of the package defines a compiled kernel (params defines none): numba's cache then notices an
+# edit of any compiled source (see _kernel_cache), not only of the kernel's own file
+_kernel_cache.install()
 
 __version__ = "0.1.0"
 #: The environment's registered name (``gym.make(ENV_ID, ...)``).

@@ -37,6 +37,7 @@ LAYERS: dict[str, int] = {
     "params": 0,
     "layout": 0,  # the leaf that declares every array layout by name
     "_indices": 0,  # the index constants generated from the layouts (imports nothing)
+    "_kernel_cache": 0,  # numba's cache stamped with the compiled sources' fingerprint (imports nothing)
     "outputs": 0,  # output-path checks of the commands (imports nothing of the package)
     "ray_tasks": 0,  # Ray tasks of the commands (imports nothing of the package)
     "runs": 0,  # where a training run's files live (imports only outputs)
