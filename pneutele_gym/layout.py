@@ -11,9 +11,9 @@ and linters and editors see them. After a change of a layout here or of the fiel
 
     python -m pneutele_gym.layout --write
 
-(``tests/docs/test_layout.py`` fails while the file differs from what this writes.) numba's on-disk cache keys a kernel
-on its own source file, not on the values of the constants it folded in, so after a change of an index also delete
-the cached kernels (``find pneutele_gym -name '*.nb[ci]' -delete``). The observation kernel loops over
+(``tests/docs/test_layout.py`` fails while the file differs from what this writes.) The cached kernels that folded
+an index in are recompiled after a change of the file (their stamp covers it, :mod:`pneutele_gym._kernel_cache`).
+The observation kernel loops over
 :data:`OBSERVATION`, and the observation tables of the environment's docstring and of docs/environment.md are tested
 equal to it. Adding a state or an observation entry touches this module, the physics block that computes it, and
 the docs, then the regeneration.
@@ -250,8 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     text = render()
     if args.write:
         GENERATED.write_text(text, encoding="utf-8")
-        print(f"wrote {GENERATED}; if an index changed, delete numba's cached kernels: "
-              "find pneutele_gym -name '*.nb[ci]' -delete")
+        print(f"wrote {GENERATED}")
     elif args.check:
         same = GENERATED.is_file() and GENERATED.read_text(encoding="utf-8") == text
         print(f"{GENERATED} is {'up to date' if same else 'out of date: run python -m pneutele_gym.layout --write'}")
