@@ -74,6 +74,13 @@ def _locator(base: Any) -> type:
         "from_function": classmethod(from_function), "get_source_stamp": get_source_stamp, "_pneutele": True})
 
 
+def cache_stamp(dispatcher: Any) -> tuple[bool, Any]:
+    """(whether the package's locator holds ``dispatcher``'s cache, the stamp its cache index is written with) of a
+    function compiled with ``cache=True``."""
+    locator = dispatcher._cache._impl.locator
+    return bool(getattr(type(locator), "_pneutele", False)), locator.get_source_stamp()
+
+
 def install() -> None:
     """Put the package's locators first in numba's list (once; a no-op where numba is not installed)."""
     try:
@@ -88,4 +95,4 @@ def install() -> None:
     impl._locator_classes[:0] = ours
 
 
-__all__ = ["PYTHON_ONLY", "compiled_sources", "fingerprint", "install", "package_fingerprint"]
+__all__ = ["PYTHON_ONLY", "cache_stamp", "compiled_sources", "fingerprint", "install", "package_fingerprint"]

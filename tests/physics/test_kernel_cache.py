@@ -16,9 +16,8 @@ def test_a_kernel_of_the_package_is_stamped_with_the_fingerprint():
     from pneutele_gym.physics import trig, valve
 
     for disp in (trig.sin_cos, valve.mass_flows_branch):
-        locator = disp._cache._impl.locator
-        assert getattr(type(locator), "_pneutele", False), type(locator)
-        stamp = locator.get_source_stamp()
+        ours, stamp = kc.cache_stamp(disp)
+        assert ours, disp
         assert stamp[1] == kc.package_fingerprint() == kc.fingerprint()
 
 
@@ -29,7 +28,8 @@ def test_a_function_outside_the_package_keeps_numbas_own_locator():
     def outside(x):  # defined in this test file, outside the package
         return x + 1.0
 
-    assert not getattr(type(outside._cache._impl.locator), "_pneutele", False)
+    ours, stamp = kc.cache_stamp(outside)
+    assert not ours and kc.package_fingerprint() not in repr(stamp)
 
 
 def test_an_edit_of_a_compiled_source_changes_the_fingerprint_and_of_the_command_line_does_not(tmp_path: Path):

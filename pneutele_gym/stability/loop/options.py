@@ -23,6 +23,9 @@ from pneutele_gym.stability.core.jacobians import CLOSED_LOOP_STEP_NOTE, MIN_CLO
 
 FloatArray = npt.NDArray[np.float64]
 
+#: The compiled path's tangent methods (:mod:`~.sampled_loop`): differences along the frame's columns, or the full
+#: Jacobian.
+TANGENTS = ("directional", "jacobian")
 #: Default finite-difference step relative to ``state_scales()``.
 CLOSED_LOOP_FD_STEP = 1e-5
 #: Default resolution of the sampled loop's verdict [1/s].
@@ -103,8 +106,6 @@ class LoopOptions:
 def loop_options(req: LoopRequest) -> LoopOptions:
     """Validate a request of :func:`~.closed_loop.closed_loop_spectrum` before anything runs; ValueError names
     the argument."""
-    from pneutele_gym.stability.loop.sampled_loop import TANGENTS
-
     seq = flag(req.sequential, "sequential")
     T = None if req.t_final is None else positive_time(req.t_final, "t_final")
     ttr = nonnegative_time(req.t_transient, "t_transient")

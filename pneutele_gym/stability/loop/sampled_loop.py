@@ -41,11 +41,9 @@ from pneutele_gym.stability.core.errors import NonFiniteError
 from pneutele_gym.stability.core.frames import qr_update
 from pneutele_gym.stability.core.jacobians import gram_schmidt_inplace
 from pneutele_gym.stability.loop import loop_kernel as lk
-from pneutele_gym.stability.loop.options import LoopOptions
+from pneutele_gym.stability.loop.options import TANGENTS, LoopOptions
 
 FloatArray = npt.NDArray[np.float64]
-
-TANGENTS = ("directional", "jacobian")
 
 
 def fast_path_reason(base: Any) -> str | None:
