@@ -235,7 +235,7 @@ def smc_costs(seconds: float) -> dict[str, float]:
     """Microseconds per ``SMCPolicy.predict`` call and per compiled SMC law evaluation, and of an env step."""
     from numba import njit
 
-    from pneutele_gym.control.smc import SMCPolicy, smc_law
+    from pneutele_gym.control.smc import SMCLaw, SMCPolicy, smc_law
 
     env = gym.make("PneumaticTeleop-v0", scenario="soft-spring", action_mode="direct")
     obs, _ = env.reset(seed=0)
@@ -254,15 +254,16 @@ def smc_costs(seconds: float) -> dict[str, float]:
     x = base.get_state()[:8].copy()
 
     @njit
-    def law_loop(x, int_e, par, gains, scen, dx, n):  # pragma: no cover (compiled)
+    def law_loop(x, int_e, par, law, scen, dx, n):  # pragma: no cover (compiled)
         acc = 0.0
         for i in range(n):
-            u, s = smc_law(base_t + i * 1e-9, x, int_e, par, gains, scen, 0.0, 0.0, 0.0, 0.0, True, 0, dx)
+            u, s = smc_law(base_t + i * 1e-9, x, int_e, par, scen, law, (0.0, 0.0, 0.0, 0.0), dx)
             acc += u
         return acc
 
     base_t = float(base.time)
-    args = (x, float(base.get_state()[8]), base.drive.par, base.model.gains, base.realization.packed, np.zeros(8))
+    args = (x, float(base.get_state()[8]), base.drive.par, SMCLaw(base.model.gains, 0, True), base.realization.packed,
+            np.zeros(8))
     law_loop(*args, 10)
     reps = 200_000
     c0 = time.process_time()

@@ -29,7 +29,7 @@ accelerations and the master's jerk come from the model's right-hand side at the
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -84,28 +84,63 @@ DIRECTION_SPOOL = 1
 _PX_FLOOR = 1.0
 
 
+class SMCSignals(NamedTuple):
+    """The signals the control law is computed from (:func:`smc_core`), all floats.
+
+    ``e, ed, edd``: error x_s - x_m and its two derivatives; ``jerk_m``: the master's jerk; ``x_s, v_s, a_s``: the
+    slave; ``P1, P2``: chamber pressures; ``dF_ext``: rate of the external force; ``int_e``: integral of e;
+    ``x_v``: the spool position (read only with ``DIRECTION_SPOOL``).
+    """
+
+    e: float
+    ed: float
+    edd: float
+    jerk_m: float
+    x_s: float
+    v_s: float
+    a_s: float
+    P1: float
+    P2: float
+    dF_ext: float
+    int_e: float
+    x_v: float
+
+
+class SMCLaw(NamedTuple):
+    """How :func:`smc_law` evaluates the law: the gain array (``SMCGains.as_array()``), the flow-direction rule
+    (``DIRECTION_COMMAND`` or ``DIRECTION_SPOOL``) and whether the plant model it differentiates has the end
+    stops."""
+
+    gains: np.ndarray
+    direction: int
+    stops: bool
+
+
 @njit(cache=True, inline="always")
-def model_rates(t, x, dx, par, scen, dfh_extra, dfe_extra):
+def model_rates(t, x, dx, par, scen, extra_rates):
     """(master jerk [m/s^3], dF_ext/dt [N/s]) from the model at the sample (ideal sensing), given ``dx``; the
-    profiles' rates at ``t`` by direct evaluation (:func:`model_rates_at`)."""
+    profiles' rates at ``t`` by direct evaluation (:func:`model_rates_at`); ``extra_rates`` = (dF_h extra,
+    dF_ext extra) [N/s], the rates of the user's extra forces."""
     da_t = profile_rate(scen, int(scen[S_OFF_A]), t)
     dh_t = profile_rate(scen, int(scen[S_OFF_H]), t)
     r_t, dr_t = profile_value_rate(scen, int(scen[S_OFF_R]), t)
-    return model_rates_at(x, dx, par, scen, da_t, dh_t, r_t, dr_t, dfh_extra, dfe_extra)
+    return model_rates_at(x, dx, par, scen, (da_t, dh_t, r_t, dr_t), extra_rates)
 
 
 @njit(cache=True, inline="always")
-def model_rates_at(x, dx, par, scen, da_t, dh_t, r_t, dr_t, dfh_extra, dfe_extra):
-    """:func:`model_rates` from the profiles' values and rates at the sample: ``da_t`` = dA/dt, ``dh_t`` = dH/dt,
-    ``r_t`` = R(t), ``dr_t`` = dR/dt (the environment's kernel takes them from the period's last stage row,
+def model_rates_at(x, dx, par, scen, rates, extra_rates):
+    """:func:`model_rates` from the profiles' values and rates at the sample: ``rates`` = ``(da_t, dh_t, r_t,
+    dr_t)``, dA/dt, dH/dt, R(t), dR/dt (the environment's kernel takes them from the period's last stage row,
     :func:`pneutele_gym.physics.loads.stage_loads`).
 
     The master's jerk differentiates eq. 1: (dF_h/dt + dF_m/dt - b_m xdd_m - k_m xd_m) / m_m, with
     dF_m/dt = K_fs dF_ext/dt, or 0 while a communication channel holds the rendered force.
     """
+    da_t, dh_t, r_t, dr_t = rates
+    dfh_extra, dfe_extra = extra_rates
     a_s = dx[X_VS]
     a_m = dx[X_VM]
-    dF_ext = env_force_rate_at(x[X_XS], x[X_VS], a_s, x[X_VM], a_m, dh_t, r_t, dr_t, scen) + dfe_extra
+    dF_ext = env_force_rate_at(x[X_XS], x[X_VS], a_s, x[X_VM], a_m, (dh_t, r_t, dr_t), scen) + dfe_extra
     dF_h = operator_force_rate_at(x[X_VM], a_m, da_t, scen) + dfh_extra
     dF_m = par[P_K_fs] * dF_ext if scen[S_FM_HELD] == 0.0 else 0.0
     jerk_m = (dF_h + dF_m - par[P_b_m] * a_m - par[P_k_m] * x[X_VM]) / par[P_m_m]
@@ -113,10 +148,10 @@ def model_rates_at(x, dx, par, scen, da_t, dh_t, r_t, dr_t, dfh_extra, dfe_extra
 
 
 @njit(cache=True, inline="always")
-def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, direction):
+def smc_command(t, x, dx, int_e, par, scen, law, extra_rates):
     """:func:`smc_law` given ``dx``, the plant's dx/dt at ``x`` and zero command (as :func:`smc_law`
-    computes it first): returns (u [V about neutral], S [m/s^2]). Callers that already evaluated the
-    right-hand side at this instant (the environments' signal update) use it to avoid a second one."""
+    computes it first): returns (u [V about neutral], S [m/s^2]). ``law`` is an :class:`SMCLaw`,
+    ``extra_rates`` the rates of the user's extra forces (:func:`model_rates`)."""
     a_s = dx[X_VS]
     a_m = dx[X_VM]
     x_s = x[X_XS]
@@ -126,8 +161,9 @@ def smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, directi
     e = x_s - x[X_XM]
     ed = v_s - x[X_VM]
     edd = a_s - a_m
-    jerk_m, dF_ext = model_rates(t, x, dx, par, scen, dfh_extra, dfe_extra)
-    return smc_core(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x[X_XV], par, gains, direction)
+    jerk_m, dF_ext = model_rates(t, x, dx, par, scen, extra_rates)
+    return smc_core(SMCSignals(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x[X_XV]), par, law.gains,
+                    law.direction)
 
 
 @njit(cache=True, inline="always")
@@ -141,14 +177,14 @@ def switching(S, gains):
 
 
 @njit(cache=True, inline="always")
-def smc_core(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x_v, par, gains, direction):
-    """The control law from its signals (eqs. 14-21 with errata E4-E7): returns (u [V about neutral], S).
+def smc_core(sig, par, gains, direction):
+    """The control law from its signals ``sig`` (an :class:`SMCSignals`; eqs. 14-21 with errata E4-E7): returns
+    (u [V about neutral], S).
 
-    ``e, ed, edd``: error and its two derivatives; ``jerk_m``: the master's jerk; ``x_s, v_s, a_s``: the slave;
-    ``P1, P2``: chamber pressures; ``dF_ext``: rate of the external force; ``int_e``: integral of e; ``x_v``:
-    the spool position (read only with ``DIRECTION_SPOOL``). With ideal sensing the signals come from the
-    model (:func:`smc_command`); with sensors they come from the state estimator.
+    With ideal sensing the signals come from the model (:func:`smc_command`); with sensors they come from the
+    state estimator.
     """
+    e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x_v = sig
     delta = gains[G_DELTA]
     S = edd + 3.0 * delta * ed + 3.0 * delta * delta * e + delta**3 * int_e
     A = par[P_A]
@@ -177,15 +213,17 @@ def smc_core(e, ed, edd, jerk_m, x_s, v_s, a_s, P1, P2, dF_ext, int_e, x_v, par,
 
 
 @njit(cache=True)
-def smc_law(t, x, int_e, par, gains, scen, fh_extra, fe_extra, dfh_extra, dfe_extra, stops, direction, dx):
+def smc_law(t, x, int_e, par, scen, law, extra, dx):
     """The SMC command and sliding variable at one instant: returns (u [V about neutral], S [m/s^2]).
 
-    ``x`` is the plant state, ``int_e`` the integral of the error [m s]; the ``*_extra`` arguments are user
-    forces (and their rates) added to F_h and F_ext; ``dx`` is scratch of length NX (overwritten with the
-    plant's dx/dt at zero command). ``u`` is not saturated here.
+    ``x`` is the plant state, ``int_e`` the integral of the error [m s], ``law`` an :class:`SMCLaw`; ``extra`` =
+    ``(fh_extra, fe_extra, dfh_extra, dfe_extra)`` are user forces added to F_h and F_ext [N] and their rates
+    [N/s]; ``dx`` is scratch of length NX (overwritten with the plant's dx/dt at zero command). ``u`` is not
+    saturated here.
     """
-    plant_rhs(t, x, 0.0, par, scen, fh_extra, fe_extra, stops, dx)
-    return smc_command(t, x, dx, int_e, par, gains, scen, dfh_extra, dfe_extra, direction)
+    fh_extra, fe_extra, dfh_extra, dfe_extra = extra
+    plant_rhs(t, x, 0.0, par, scen, (fh_extra, fe_extra), law.stops, dx)
+    return smc_command(t, x, dx, int_e, par, scen, law, (dfh_extra, dfe_extra))
 
 
 class SMCPolicy(ObservationPolicy):

@@ -81,7 +81,7 @@ from pneutele_gym._indices import (
     P_K_fs,
     P_u_max,
 )
-from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
+from pneutele_gym.control.smc import DIRECTION_COMMAND, SMCSignals, model_rates_at, smc_core
 from pneutele_gym.layout import INFO_NAMES, OBSERVATION, SIGNAL_NAMES, index
 from pneutele_gym.physics.integrator import (
     EXT_A,
@@ -183,11 +183,12 @@ def fill_signals(buf, drive, model, direction):
     r_t = row[EXT_R]
     int_e = buf.ctl[0]
     dx = buf.work[0]
-    F_ext, F_h, _ = plant_rhs_at(x, 0.0, par, scen, a_t, h_t, r_t, fh_x, fe_x, True, dx)
-    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR], buf.dext[0],
-                                    buf.dext[1])
-    u_raw, S = smc_core(x[X_XS] - x[X_XM], x[X_VS] - x[X_VM], dx[X_VS] - dx[X_VM], jerk_m, x[X_XS], x[X_VS],
-                        dx[X_VS], x[X_P1], x[X_P2], dF_ext, int_e, x[X_XV], model.cpar, model.gains, direction)
+    F_ext, F_h, _ = plant_rhs_at(x, 0.0, par, scen, (a_t, h_t, r_t, fh_x, fe_x), True, dx)
+    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, (row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR]),
+                                    (buf.dext[0], buf.dext[1]))
+    signals = SMCSignals(x[X_XS] - x[X_XM], x[X_VS] - x[X_VM], dx[X_VS] - dx[X_VM], jerk_m, x[X_XS], x[X_VS],
+                         dx[X_VS], x[X_P1], x[X_P2], dF_ext, int_e, x[X_XV])
+    u_raw, S = smc_core(signals, model.cpar, model.gains, direction)
     umax = par[P_u_max]
     sig[SIG_XS] = x[X_XS]
     sig[SIG_VS] = x[X_VS]
@@ -224,7 +225,7 @@ def env_step(t, u_applied, buf, drive, model, direction):
     dt = model.cfg[C_DT]
     x = buf.x
     ctl = buf.ctl
-    hits = rk4_period(t, x, u_applied, drive.par, drive.scen, dt, model.n_sub, buf.ext, True, buf.work)
+    hits = rk4_period((t, dt, model.n_sub), x, u_applied, drive.par, drive.scen, buf.ext, True, buf.work)
     e = x[X_XS] - x[X_XM]
     ctl[0] += 0.5 * dt * (ctl[1] + e)
     ctl[1] = e

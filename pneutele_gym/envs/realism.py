@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from pneutele_gym._indices import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, P_K_fs, P_K_v, P_u_max
-from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
+from pneutele_gym.control.smc import DIRECTION_COMMAND, SMCSignals, model_rates_at, smc_core
 from pneutele_gym.envs.channel import Channel, Link
 from pneutele_gym.envs.config import TeleopConfig, check_realism
 from pneutele_gym.envs.kernel import INFO_NAMES, SIG, CopyBuffers, Drive, StepModel
@@ -80,9 +80,10 @@ def true_signals(t, buf, drive, dx, out):
     row = buf.ext[buf.ext.shape[0] - 1]
     sample_loads(t, scen, row, EXT_A, EXT_DA)
     r_t = row[EXT_R]
-    F_ext, _, _ = plant_rhs_at(x, 0.0, par, scen, row[EXT_A], row[EXT_H], r_t, row[EXT_FH], row[EXT_FE], True, dx)
-    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR], buf.dext[0],
-                                    buf.dext[1])
+    F_ext, _, _ = plant_rhs_at(x, 0.0, par, scen, (row[EXT_A], row[EXT_H], r_t, row[EXT_FH], row[EXT_FE]), True,
+                               dx)
+    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, (row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR]),
+                                    (buf.dext[0], buf.dext[1]))
     out[0] = x[X_XS]
     out[1] = x[X_VS]
     out[2] = dx[X_VS]
@@ -176,11 +177,12 @@ class RealisticLoop:
         if not first:
             self.int_e += 0.5 * env.dt * (self.e_prev + e)
         self.e_prev = e
-        u, S = smc_core(
+        signals = SMCSignals(
             e, view[EST["v_s"]] - view[EST["v_m"]], view[EST["a_s"]] - view[EST["a_m"]], view[EST["j_m"]],
             view[EST["x_s"]], view[EST["v_s"]], view[EST["a_s"]], view[EST["P1"]], view[EST["P2"]],
-            view[EST["dF_ext"]], self.int_e, 0.0, model.cpar, model.gains, DIRECTION_COMMAND,
+            view[EST["dF_ext"]], self.int_e, 0.0,
         )
+        u, S = smc_core(signals, model.cpar, model.gains, DIRECTION_COMMAND)
         umax = drive.par[P_u_max]
         self.u_smc = min(max(u, -umax), umax)
         self.S = S

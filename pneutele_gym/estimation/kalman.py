@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -36,6 +37,16 @@ def chain_model(n: int, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     return F, np.asarray(Q_continuous_white_noise(dim=n, dt=dt, spectral_density=q), dtype=np.float64)
 
 
+class KalmanModel(NamedTuple):
+    """The linear model of one filter (:func:`kf_step`): transition ``F`` (n, n), process noise ``Q`` (n, n),
+    measurement row ``H`` (1, n) and the measurement's variance ``R``."""
+
+    F: np.ndarray
+    Q: np.ndarray
+    H: np.ndarray
+    R: float
+
+
 @njit(cache=True, inline="always")
 def congruence(A, P, AP, out):
     """out = A P A' (``AP`` is scratch): the covariance propagation of both predict and the Joseph update."""
@@ -55,11 +66,14 @@ def congruence(A, P, AP, out):
 
 
 @njit(cache=True)
-def kf_step(x, P, z, F, Q, H, R, work, vwork):
+def kf_step(x, P, z, model, scratch):
     """One filterpy-identical predict + update with a scalar measurement ``z``; ``x``, ``P`` in place.
 
-    ``H`` is (1, n), ``R`` a scalar variance; ``work`` is scratch of shape (3, n, n), ``vwork`` of (3, n).
+    ``model`` is a :class:`KalmanModel` (``H`` is (1, n), ``R`` a scalar variance); ``scratch`` = ``(work, vwork)``
+    of shapes (3, n, n) and (3, n).
     """
+    F, Q, H, R = model
+    work, vwork = scratch
     n = x.shape[0]
     FP = work[0]
     Pn = work[1]
@@ -143,8 +157,10 @@ class StateEstimator:
         self.H2 = np.array([[1.0, 0.0]])
         self.R4 = s.position_sigma**2
         self.R2 = s.force_sigma**2
-        self._w4, self._v4 = np.zeros((3, 4, 4)), np.zeros((3, 4))
-        self._w2, self._v2 = np.zeros((3, 2, 2)), np.zeros((3, 2))
+        self._m4 = KalmanModel(self.F4, self.Q4, self.H4, self.R4)
+        self._m2 = KalmanModel(self.F2, self.Q2, self.H2, self.R2)
+        self._s4 = (np.zeros((3, 4, 4)), np.zeros((3, 4)))  # kf_step's scratch (work, vwork)
+        self._s2 = (np.zeros((3, 2, 2)), np.zeros((3, 2)))
         self.out = np.zeros(len(EST_NAMES))
         self.reset(np.zeros(5))
 
@@ -177,9 +193,9 @@ class StateEstimator:
     def update(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=np.float64)
         if self.backend == "numba":
-            kf_step(self.xs, self.Ps, z[0], self.F4, self.Q4, self.H4, self.R4, self._w4, self._v4)
-            kf_step(self.xm, self.Pm, z[1], self.F4, self.Q4, self.H4, self.R4, self._w4, self._v4)
-            kf_step(self.f, self.Pf, z[4], self.F2, self.Q2, self.H2, self.R2, self._w2, self._v2)
+            kf_step(self.xs, self.Ps, z[0], self._m4, self._s4)
+            kf_step(self.xm, self.Pm, z[1], self._m4, self._s4)
+            kf_step(self.f, self.Pf, z[4], self._m2, self._s2)
         else:
             for kf, v, dst in zip(self._kfs, (z[0], z[1], z[4]), (self.xs, self.xm, self.f), strict=True):
                 kf.predict()

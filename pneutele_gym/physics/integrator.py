@@ -142,7 +142,7 @@ def _rk4_piece(x, hp, u_volts, par, scen, s0, i0, s1, i1, s2, i2, stops, forward
             for q in range(NX):
                 xt[q] = x[q] + c * kp[q]
             row = s2[i2] if s == 3 else s1[i1]
-        plant_rhs_branch(xt, u_volts, par, scen, row[EXT_A], row[EXT_H], row[EXT_R], row[EXT_FH], row[EXT_FE],
+        plant_rhs_branch(xt, u_volts, par, scen, (row[EXT_A], row[EXT_H], row[EXT_R], row[EXT_FH], row[EXT_FE]),
                          stops, forward, work[s])
     k1 = work[0]
     k2 = work[1]
@@ -367,8 +367,9 @@ def _impact(x, par) -> None:
 
 
 @compiled
-def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
-    """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps; return the stop-hit count.
+def rk4_period(period, x, u_volts, par, scen, ext, stops, work):
+    """Advance ``x`` in place from ``t0`` over ``dt`` with ``n_sub`` RK4 substeps, ``period`` = ``(t0, dt, n_sub)``;
+    return the stop-hit count.
 
     ``ext`` has shape (2 n_sub + 1, :data:`EXT_COLS`): its rows are the RK4 stage times t0 + j h/2
     (j = 0 .. 2 n_sub); columns :data:`EXT_FH`, :data:`EXT_FE` hold the caller's extra (F_h, F_ext) samples,
@@ -407,6 +408,7 @@ def rk4_period(t0, x, u_volts, par, scen, dt, n_sub, ext, stops, work):
     Every RK4 step taken (with the first attempt of a piece redone at a located point) is counted in
     ``work[ROW_COUNTS, 1]``.
     """
+    t0, dt, n_sub = period
     h = dt / n_sub
     half = 0.5 * h
     n_half = 2 * n_sub
@@ -527,6 +529,6 @@ def simulate_commands(x0, u_seq, par, scen, dt, n_sub, stops):
     ext = np.zeros((2 * n_sub + 1, EXT_COLS))
     work = np.zeros((WORK_ROWS, NX))
     for k in range(n):
-        rk4_period(k * dt, x, u_seq[k], par, scen, dt, n_sub, ext, stops, work)
+        rk4_period((k * dt, dt, n_sub), x, u_seq[k], par, scen, ext, stops, work)
         out[k + 1] = x
     return out

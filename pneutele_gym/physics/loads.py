@@ -286,10 +286,10 @@ def env_force(t: float, x_s: float, v_s: float, scen, v_m: float = 0.0) -> float
 
 
 @njit(cache=True, inline="always")
-def env_force_rate_at(x_s: float, v_s: float, a_s: float, v_m: float, a_m: float, dh_t: float, r_t: float,
-                      dr_t: float, scen) -> float:
+def env_force_rate_at(x_s: float, v_s: float, a_s: float, v_m: float, a_m: float, profiles, scen) -> float:
     """dF_ext/dt along the motion [N/s], given the slave and master accelerations ``a_s``, ``a_m`` and the profiles'
-    ``dh_t`` = dH/dt, ``r_t`` = R(t), ``dr_t`` = dR/dt at the instant."""
+    ``profiles`` = ``(dh_t, r_t, dr_t)``: dH/dt, R(t), dR/dt at the instant."""
+    dh_t, r_t, dr_t = profiles
     df = dh_t
     if _in_contact(x_s, scen):
         df -= scen[S_K_ENV] * v_s + scen[S_D_ENV] * a_s

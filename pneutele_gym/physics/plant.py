@@ -52,17 +52,19 @@ def rendered_force(F_ext: float, par, scen):
 
 
 @njit(cache=True, inline="always")
-def plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, dx):
-    """:func:`plant_rhs` with the time profiles already evaluated: ``(a_t, h_t, r_t)`` from
-    :func:`pneutele_gym.physics.loads.time_loads` at the instant of interest."""
-    return plant_rhs_branch(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, x[X_XV] >= 0.0, dx)
+def plant_rhs_at(x, u_volts, par, scen, loads, stops, dx):
+    """:func:`plant_rhs` with the time profiles already evaluated: ``loads`` is the tuple
+    ``(a_t, h_t, r_t, fh_extra, fe_extra)`` of the profiles' values A(t), H(t), R(t) (from
+    :func:`pneutele_gym.physics.loads.time_loads` at the instant of interest) and the user's extra forces."""
+    return plant_rhs_branch(x, u_volts, par, scen, loads, stops, x[X_XV] >= 0.0, dx)
 
 
 @njit(cache=True, inline="always")
-def plant_rhs_branch(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, forward, dx):
+def plant_rhs_branch(x, u_volts, par, scen, loads, stops, forward, dx):
     """:func:`plant_rhs_at` with the valve's flow direction given: eq. 10's branch for x_v >= 0 if ``forward``,
     whatever the sign of ``x[X_XV]`` (:func:`pneutele_gym.physics.valve.mass_flows_branch`). The integrator
     passes the branch the spool is on over the piece of the period it integrates."""
+    a_t, h_t, r_t, fh_extra, fe_extra = loads
     x_s = x[X_XS]
     v_s = x[X_VS]
     P1 = x[X_P1]
@@ -98,14 +100,15 @@ def plant_rhs_branch(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, s
 
 
 @njit(cache=True, inline="always")
-def plant_rhs(t, x, u_volts, par, scen, fh_extra, fe_extra, stops, dx):
+def plant_rhs(t, x, u_volts, par, scen, extra, stops, dx):
     """Write dx/dt of the plant state ``x`` into ``dx``; return (F_ext, F_h, F_f).
 
     ``u_volts`` is the valve command relative to neutral [V] (already saturated by the caller),
-    ``fh_extra``/``fe_extra`` are forces added to F_h/F_ext [N], ``stops`` enables the end stops.
+    ``extra`` = ``(fh_extra, fe_extra)`` are forces added to F_h/F_ext [N], ``stops`` enables the end stops.
     """
     a_t, h_t, r_t = time_loads(t, scen)
-    return plant_rhs_at(x, u_volts, par, scen, a_t, h_t, r_t, fh_extra, fe_extra, stops, dx)
+    fh_extra, fe_extra = extra
+    return plant_rhs_at(x, u_volts, par, scen, (a_t, h_t, r_t, fh_extra, fe_extra), stops, dx)
 
 
 @njit(cache=True, inline="always")

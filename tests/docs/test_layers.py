@@ -351,14 +351,9 @@ def test_only_imports_under_type_checking_are_left_out():
 COMPILING_DECORATORS = {"njit", "jit", "compiled", "parallel_compiled"}
 #: Compiled functions of these subpackages take records (named tuples of arrays) instead of long argument lists.
 RECORD_PACKAGES = ("envs", "stability")
+#: (Their private kernels too; the public ones of every package are checked by
+#: ``test_public_functions_take_few_parameters``.)
 MAX_POSITIONAL = 8
-#: Modules of those packages whose kernels keep their argument lists, with why. ``test_compiled_kernels_take_few_
-#: positional_arguments`` fails when one of them no longer needs it.
-LONG_KERNEL_MODULES = {
-    # the paper's eq. 31 loop (moved in with the studies): its kernels take the paper's parameter, gain and
-    # scenario vectors one by one, and its results are compared bit for bit with the published tables' runs
-    "pneutele_gym.stability.studies.paper_loop",
-}
 
 
 def _decorator_name(node: ast.expr) -> str:
@@ -385,17 +380,13 @@ def test_compiled_kernels_take_few_positional_arguments():
     mods = _modules()
     seen = 0
     long = []
-    exempt_used = set()
     for mod, tree in mods.items():
         if mod.split(".")[1:2] and mod.split(".")[1] in RECORD_PACKAGES:
             for name, line, n_args in compiled_functions(tree):
                 seen += 1
-                if n_args > MAX_POSITIONAL and mod in LONG_KERNEL_MODULES:
-                    exempt_used.add(mod)
-                elif n_args > MAX_POSITIONAL:
+                if n_args > MAX_POSITIONAL:
                     long.append(f"{mod}.{name} (line {line}): {n_args}")
     assert seen > 30, "the finder missed the compiled kernels"
-    assert exempt_used == LONG_KERNEL_MODULES, f"remove {LONG_KERNEL_MODULES - exempt_used} from LONG_KERNEL_MODULES"
     assert not long, f"compiled functions with more than {MAX_POSITIONAL} positional parameters: {long}"
 
 
@@ -487,19 +478,20 @@ def test_stability_functions_fit_in_80_lines():
     assert not long, f"functions of stability/ longer than {MAX_FUNCTION_LINES} lines (split them by job): {long}"
 
 
-#: The most parameters a public function of ``stability`` takes outside its records (``*args``/``**keywords`` count
-#: one each; compiled kernels are checked by ``test_compiled_kernels_take_few_positional_arguments``).
+#: The most parameters a public function takes outside its records (``*args``/``**keywords`` count one each, ``self``
+#: and ``cls`` none), compiled kernels included: they group what belongs together into tuples and named tuples,
+#: which cost nothing once inlined.
 MAX_PUBLIC_PARAMETERS = 8
-#: Public functions of ``stability`` that keep more, with why. ``test_stability_public_functions_take_few_parameters``
-#: fails when one of them no longer needs it.
-LONG_SIGNATURES = {
-    # builds a result from whole per-chunk arrays of a finished run: each keyword is one of those arrays or one
-    # entry of what the result records (the record it builds is the config)
-    "pneutele_gym.stability.core.accumulator.assemble_result",
-    # the engine's last step: what the result records of the run, keyword by keyword, for every driver
-    "pneutele_gym.stability.core.engine.finish",
-    # the Table 2 study: the paper's integration protocol, one keyword per setting of the published run
-    "pneutele_gym.stability.studies.paper.table2",
+#: The trees whose public functions are checked: the package and the two command trees that use it.
+PARAMETER_TREES = (PACKAGE, "agents", "baselines")
+#: Public functions that keep more, each with why. ``test_public_functions_take_few_parameters`` fails when one of
+#: them no longer needs it.
+LONG_SIGNATURES: dict[str, str] = {
+    "baselines.benchmark.run_ray": "being reduced",
+    "baselines.tune.optimize": "being reduced",
+    "pneutele_gym.stability.core.accumulator.assemble_result": "being reduced",
+    "pneutele_gym.stability.core.engine.finish": "being reduced",
+    "pneutele_gym.stability.studies.paper.table2": "being reduced",
 }
 
 
@@ -511,26 +503,36 @@ def parameter_count(fn: ast.FunctionDef) -> int:
 
 
 def public_functions(tree: ast.Module) -> list[tuple[str, ast.FunctionDef]]:
-    """(dotted name inside the module, node) of the module's public functions and public classes' methods."""
+    """(dotted name inside the module, node) of the module's public functions (compiled ones included) and public
+    classes' methods."""
     found = [(n.name, n) for n in tree.body if isinstance(n, ast.FunctionDef)]
     for cls in (n for n in tree.body if isinstance(n, ast.ClassDef) and not n.name.startswith("_")):
         found += [(f"{cls.name}.{m.name}", m) for m in cls.body if isinstance(m, ast.FunctionDef)]
-    return [(name, fn) for name, fn in found if not name.rpartition(".")[2].startswith("_")
-            and not any(_decorator_name(d) in COMPILING_DECORATORS for d in fn.decorator_list)]
+    return [(name, fn) for name, fn in found if not name.rpartition(".")[2].startswith("_")]
+
+
+def _tree_modules(top: str) -> dict[str, ast.Module]:
+    """Dotted module name -> parsed source of every module under the repository's folder ``top``."""
+    repo = ROOT.parent
+    return {".".join(p.relative_to(repo).with_suffix("").parts): ast.parse(p.read_text(encoding="utf-8"))
+            for p in sorted((repo / top).rglob("*.py"))}
 
 
 def test_parameter_counter_sees_keywords_and_skips_self():
     tree = ast.parse("def f(a, b=1, *c, d, **e): pass\nclass K:\n    def m(self, x): pass\n"
-                     "    def _p(self, a, b, c, d, e, f, g, h, i): pass\n")
-    assert [(name, parameter_count(fn)) for name, fn in public_functions(tree)] == [("f", 5), ("K.m", 1)]
+                     "    def _p(self, a, b, c, d, e, f, g, h, i): pass\n@njit(cache=True)\ndef k(a, b, c): pass\n")
+    assert [(name, parameter_count(fn)) for name, fn in public_functions(tree)] == [("f", 5), ("k", 3), ("K.m", 1)]
 
 
-def test_stability_public_functions_take_few_parameters():
-    mods = {m: t for m, t in _modules().items() if _in_stability(m)}
-    counts = {f"{m}.{name}": parameter_count(fn) for m, tree in mods.items() for name, fn in public_functions(tree)}
-    assert len(counts) > 50, "the finder missed the public functions"
+def test_public_functions_take_few_parameters():
+    counts = {f"{m}.{name}": parameter_count(fn) for top in PARAMETER_TREES for m, tree in _tree_modules(top).items()
+              for name, fn in public_functions(tree)}
+    assert sum(m.startswith("pneutele_gym.stability.") for m in counts) > 50, "the finder missed stability/"
+    assert any(m.startswith("agents.") for m in counts) and any(m.startswith("baselines.") for m in counts)
+    assert "pneutele_gym.physics.integrator.rk4_period" in counts, "the finder missed the compiled kernels"
     long = sorted(f"{name}: {n}" for name, n in counts.items()
                   if n > MAX_PUBLIC_PARAMETERS and name not in LONG_SIGNATURES)
-    assert not long, f"public functions of stability/ with more than {MAX_PUBLIC_PARAMETERS} parameters: {long}"
+    assert not long, f"public functions with more than {MAX_PUBLIC_PARAMETERS} parameters: {long}"
     stale = sorted(name for name in LONG_SIGNATURES if counts.get(name, 0) <= MAX_PUBLIC_PARAMETERS)
     assert not stale, f"remove {stale} from LONG_SIGNATURES"
+    assert all(reason.strip() for reason in LONG_SIGNATURES.values()), "every allowed long signature names a reason"

@@ -44,7 +44,7 @@ def _rk4_projected(t0, x, u, par, scen, dt, n_sub, work):
             for q in range(NX):
                 xt[q] = x[q] + (c * work[s - 1][q] if s > 0 else 0.0)
             a_t, h_t, r_t = time_loads(t + c, scen)
-            plant_rhs_at(xt, u, par, scen, a_t, h_t, r_t, 0.0, 0.0, True, work[s])
+            plant_rhs_at(xt, u, par, scen, (a_t, h_t, r_t, 0.0, 0.0), True, work[s])
         for q in range(NX):
             x[q] += h / 6.0 * (work[0][q] + 2.0 * work[1][q] + 2.0 * work[2][q] + work[3][q])
         project_stops(x, par)
@@ -54,7 +54,7 @@ def _period(scen, x0, u, n_sub, located=True):
     x = x0.copy()
     work = np.zeros((WORK_ROWS, NX))
     if located:
-        rk4_period(0.0, x, u, PAR, scen, DT, n_sub, np.zeros((2 * n_sub + 1, EXT_COLS)), True, work)
+        rk4_period((0.0, DT, n_sub), x, u, PAR, scen, np.zeros((2 * n_sub + 1, EXT_COLS)), True, work)
     else:
         _rk4_projected(0.0, x, u, PAR, scen, DT, n_sub, work)
     return x
@@ -65,7 +65,7 @@ def _fine_path(scen, x0, u, m=4000):
     x = x0.copy()
     out = [x.copy()]
     for k in range(m):
-        rk4_period(k * DT / m, x, u, PAR, scen, DT / m, 2, np.zeros((5, EXT_COLS)), True, np.zeros((WORK_ROWS, NX)))
+        rk4_period((k * DT / m, DT / m, 2), x, u, PAR, scen, np.zeros((5, EXT_COLS)), True, np.zeros((WORK_ROWS, NX)))
         out.append(x.copy())
     return np.array(out)
 

@@ -64,7 +64,7 @@ def _rk4_unsplit(t0, x, u, par, scen, dt, n_sub, work, stops=False):
             for q in range(NX):
                 xt[q] = x[q] + (c * work[s - 1][q] if s > 0 else 0.0)
             a_t, h_t, r_t = time_loads(t + c, scen)
-            plant_rhs_at(xt, u, par, scen, a_t, h_t, r_t, 0.0, 0.0, stops, work[s])
+            plant_rhs_at(xt, u, par, scen, (a_t, h_t, r_t, 0.0, 0.0), stops, work[s])
         for q in range(NX):
             x[q] += h / 6.0 * (work[0][q] + 2.0 * work[1][q] + 2.0 * work[2][q] + work[3][q])
 
@@ -86,7 +86,7 @@ def _period(scen, x0, u, n_sub, split=True, stops=False, work=None):
     x = x0.copy()
     work = np.zeros((WORK_ROWS, NX)) if work is None else work
     if split:
-        rk4_period(0.0, x, u, PAR, scen, DT, n_sub, np.zeros((2 * n_sub + 1, EXT_COLS)), stops, work)
+        rk4_period((0.0, DT, n_sub), x, u, PAR, scen, np.zeros((2 * n_sub + 1, EXT_COLS)), stops, work)
     else:
         _rk4_unsplit(0.0, x, u, PAR, scen, DT, n_sub, work, stops)
     return x
@@ -103,7 +103,7 @@ def test_split_rk4_converges_at_fourth_order_across_the_spool_crossing():
     # every orifice subsonic with r > b = 0.2 and below its upstream pressure (checked at 40 instants)
     x = x0.copy()
     for k in range(40):
-        rk4_period(k * DT / 40, x, u, PAR, scen, DT / 40, 100, np.zeros((201, EXT_COLS)), False,
+        rk4_period((k * DT / 40, DT / 40, 100), x, u, PAR, scen, np.zeros((201, EXT_COLS)), False,
                    np.zeros((WORK_ROWS, NX)))
         assert x[X_VS] > 0.0 and 1.5e5 < x[X_P1] < 4.5e5 and 1.5e5 < x[X_P2] < 4.5e5
     assert np.allclose(x, ref, rtol=1e-9, atol=1e-12)
@@ -190,7 +190,7 @@ def test_the_fine_solution_obeys_the_bounds_the_pressure_limiter_projects_on(v_s
     x = x0.copy()
     traj = [x0.copy()]
     for k in range(200):
-        rk4_period(k * DT / 200, x, u, PAR, scen, DT / 200, 15, np.zeros((31, EXT_COLS)), False,
+        rk4_period((k * DT / 200, DT / 200, 15), x, u, PAR, scen, np.zeros((31, EXT_COLS)), False,
                    np.zeros((WORK_ROWS, NX)))
         traj.append(x.copy())
     traj_a = np.array(traj)
@@ -214,8 +214,8 @@ def test_the_limiter_keeps_a_pressure_from_rising_where_nothing_compresses_the_c
         for i in range(steps * n):  # substep by substep, over 5 periods
             before, before_plain = x[X_P1], plain[X_P1]
             _rk4_unsplit(i * DT / n, plain, 5.0, PAR, scen, DT / n, 1, work, True)
-            rk4_period(i * DT / n, x, 5.0, PAR, scen, DT / n, 1, np.zeros((3, EXT_COLS)), True, work)
-            rk4_period(i * DT / n, fine, 5.0, PAR, scen, DT / n, 1000, np.zeros((2001, EXT_COLS)), True,
+            rk4_period((i * DT / n, DT / n, 1), x, 5.0, PAR, scen, np.zeros((3, EXT_COLS)), True, work)
+            rk4_period((i * DT / n, DT / n, 1000), fine, 5.0, PAR, scen, np.zeros((2001, EXT_COLS)), True,
                        np.zeros((WORK_ROWS, NX)))
             plain_rise = max(plain_rise, plain[X_P1] - before_plain)
             assert x[X_XS] == P.L and P.P_s <= x[X_P1] <= before
@@ -234,7 +234,7 @@ def test_the_limiter_keeps_the_pistons_compression_beyond_the_supply():
     def run(n):
         x = x0.copy()
         work = np.zeros((WORK_ROWS, NX))
-        rk4_period(0.0, x, 4.0, PAR, scen, DT / 4, n, np.zeros((2 * n + 1, EXT_COLS)), False, work)
+        rk4_period((0.0, DT / 4, n), x, 4.0, PAR, scen, np.zeros((2 * n + 1, EXT_COLS)), False, work)
         return x, work[ROW_COUNTS, 0]
 
     ref = run(3000)[0]
@@ -283,7 +283,7 @@ def test_split_rk4_converges_at_fourth_order_across_a_reversal_inside_a_substep_
     t_rev = math.inf
     for k in range(2000):  # the reversal's instant, from a fine solution
         v0 = fine[X_VS]
-        rk4_period(k * DT / 2000, fine, u, PAR, scen, DT / 2000, 2, np.zeros((5, EXT_COLS)), False,
+        rk4_period((k * DT / 2000, DT / 2000, 2), fine, u, PAR, scen, np.zeros((5, EXT_COLS)), False,
                    np.zeros((WORK_ROWS, NX)))
         if v0 < 0.0 <= fine[X_VS]:
             t_rev = (k + v0 / (v0 - fine[X_VS])) * DT / 2000

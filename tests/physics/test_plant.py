@@ -81,7 +81,7 @@ def test_full_command_drives_piston_onto_the_stop_and_it_rests_there():
     # at rest on the stop, with the net force into the stop, the acceleration is zero
     dx = np.empty(NX)
     plant_rhs(3.0, tr[-1], 5.0, PAR, PRESETS["free-space"].realize(np.random.default_rng(0), P, 1.0).packed,
-              0.0, 0.0, True, dx)
+              (0.0, 0.0), True, dx)
     assert dx[X_VS] == 0.0 and dx[X_XS] == 0.0
     tr = run("free-space", np.full(1500, -5.0))
     assert tr[-1, X_XS] == 0.0 and tr[-1, X_VS] == 0.0

@@ -121,7 +121,7 @@ def map_errors(env, real, ref, cmds, counts, periods: int = 1,
         for i, k in enumerate(starts):
             x = ref[k].copy()
             for j in range(k, k + periods):
-                rk4_period(t_start + j * dt, x, float(cmds[j]), par, scen, dt, n, ext, True, work)
+                rk4_period((t_start + j * dt, dt, n), x, float(cmds[j]), par, scen, ext, True, work)
             err[i] = np.abs(x - ref[k + periods])
         pos = np.maximum(err[:, X_XS], err[:, X_XM])
         vel = np.maximum(err[:, X_VS], err[:, X_VM])
@@ -164,7 +164,7 @@ def period_events(env, real, x0, u_volts: float, t0: float, fine: int = 480) -> 
     x = np.asarray(x0, float).copy()
     xs[0] = x
     for i in range(fine):
-        rk4_period(t0 + i * h, x, u_volts, par, scen, h, 2, ext, True, work)
+        rk4_period((t0 + i * h, h, 2), x, u_volts, par, scen, ext, True, work)
         xs[i + 1] = x
     ev: set[str] = set()
 
