@@ -37,6 +37,7 @@ from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import EXT_A, EXT_DA, EXT_DH, EXT_DR, EXT_FE, EXT_FH, EXT_H, EXT_R
+from pneutele_gym.physics.jit import compiled_entry
 from pneutele_gym.physics.loads import S_FM_VALUE, sample_loads
 from pneutele_gym.physics.plant import plant_rhs_at
 
@@ -97,6 +98,10 @@ def true_signals(t, buf, drive, dx, out):
     out[10] = dF_ext
 
 
+#: The types of the law's signals (all float64) for the compiled function's lookup.
+_FLOAT_SIGNALS = SMCSignals(*([0.0] * 12))
+
+
 class RealisticLoop:
     """The measured, estimated and transmitted signals of one environment (see the module docstring)."""
 
@@ -131,6 +136,10 @@ class RealisticLoop:
         self.u_smc = 0.0
         self.S = 0.0
         self._dx = np.zeros(8)
+        # the SMC law's compiled function, looked up once per model: numba would type the named tuple of signals
+        # in Python at every call (a few microseconds, more than the law)
+        self._smc_model: Any = None
+        self._smc: Any = None
 
     # ------------------------------------------------------------------ per sample
     def _true(self) -> np.ndarray:
@@ -182,7 +191,10 @@ class RealisticLoop:
             view[EST["x_s"]], view[EST["v_s"]], view[EST["a_s"]], view[EST["P1"]], view[EST["P2"]],
             view[EST["dF_ext"]], self.int_e, 0.0,
         )
-        u, S = smc_core(signals, model.cpar, model.gains, DIRECTION_COMMAND)
+        if self._smc_model is not model:  # the law's compiled function for this model's arrays (see __init__)
+            self._smc = compiled_entry(smc_core, _FLOAT_SIGNALS, model.cpar, model.gains, DIRECTION_COMMAND)
+            self._smc_model = model
+        u, S = self._smc(signals, model.cpar, model.gains, DIRECTION_COMMAND)
         umax = drive.par[P_u_max]
         self.u_smc = min(max(u, -umax), umax)
         self.S = S

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from pneutele_gym.layout import ESTIMATE, index
 from pneutele_gym.params import check_positive
+from pneutele_gym.physics.jit import compiled_entry
 
 EST_NAMES = ESTIMATE  #: the estimate's layout (:data:`pneutele_gym.layout.ESTIMATE`)
 EST = index(EST_NAMES)
@@ -161,6 +162,9 @@ class StateEstimator:
         self._m2 = KalmanModel(self.F2, self.Q2, self.H2, self.R2)
         self._s4 = (np.zeros((3, 4, 4)), np.zeros((3, 4)))  # kf_step's scratch (work, vwork)
         self._s2 = (np.zeros((3, 2, 2)), np.zeros((3, 2)))
+        # kf_step's compiled function, looked up at the first update: numba would type the named tuples in Python
+        # at every call (a few microseconds, as much as the step); both filters' arguments have the same types
+        self._kf: Any = None
         self.out = np.zeros(len(EST_NAMES))
         self.reset(np.zeros(5))
 
@@ -193,9 +197,12 @@ class StateEstimator:
     def update(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=np.float64)
         if self.backend == "numba":
-            kf_step(self.xs, self.Ps, z[0], self._m4, self._s4)
-            kf_step(self.xm, self.Pm, z[1], self._m4, self._s4)
-            kf_step(self.f, self.Pf, z[4], self._m2, self._s2)
+            if self._kf is None:
+                self._kf = compiled_entry(kf_step, self.xs, self.Ps, 0.0, self._m4, self._s4)
+            step = self._kf
+            step(self.xs, self.Ps, float(z[0]), self._m4, self._s4)
+            step(self.xm, self.Pm, float(z[1]), self._m4, self._s4)
+            step(self.f, self.Pf, float(z[4]), self._m2, self._s2)
         else:
             for kf, v, dst in zip(self._kfs, (z[0], z[1], z[4]), (self.xs, self.xm, self.f), strict=True):
                 kf.predict()

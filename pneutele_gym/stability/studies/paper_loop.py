@@ -26,17 +26,22 @@ from pneutele_gym.scenarios.operators import ConstantForce
 from pneutele_gym.scenarios.scenario import pack
 from pneutele_gym.stability.core.jacobians import select_fd_steps
 
+#: Entries of the closed loop's ``switches`` array (:func:`closed_loop_rhs`).
+SW_SATURATE, SW_DIRECTION, SW_STOPS = 0, 1, 2
+
 STATE_NAMES = ("x_s", "v_s", "P1", "P2", "x_v", "z", "int_e", "e", "e_dot")
 #: Typical magnitude of each state (for scaled finite differences and error norms).
 STATE_SCALES = np.array([1e-3, 1e-2, 1e5, 1e5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-3])
 
 
 @njit(cache=True)
-def closed_loop_rhs(x, par, scen, law, saturate, out, work):
+def closed_loop_rhs(x, par, gains, scen, switches, out, work):
     """dx/dt of eq. 31 for the 9-state vector ``x`` (paper order), written into ``out``; returns (u, S).
 
-    ``law`` is the SMC's :class:`~pneutele_gym.control.smc.SMCLaw` (gains, flow-direction rule, end stops: the
-    plant's end stops are modelled as the law's are).
+    ``switches`` is the int array ``[saturate, direction, stops]`` (:data:`SW_SATURATE`, :data:`SW_DIRECTION`,
+    :data:`SW_STOPS`): whether the command is clipped to +-u_max, the SMC's flow-direction rule, whether the plant
+    (and the law's model of it) has the end stops. (An array, not a named tuple: numba types an array argument
+    from Python in its fast path, a named tuple in Python, which doubled the cost of a call of :meth:`rhs`.)
 
     ``work`` is scratch of shape (2, NX), zeroed when allocated: row 0 is the plant state built from ``x``, whose
     entries beyond those of eq. 31 (none today; any a grown state layout adds) stay zero.
@@ -47,8 +52,9 @@ def closed_loop_rhs(x, par, scen, law, saturate, out, work):
         xp[i] = x[i]
     xp[6] = x[0] - x[7]
     xp[7] = x[1] - x[8]
+    law = SMCLaw(gains, switches[SW_DIRECTION], switches[SW_STOPS] != 0)
     u, S = smc_law(0.0, xp, x[6], par, scen, law, (0.0, 0.0, 0.0, 0.0), dx)
-    if saturate:
+    if switches[SW_SATURATE] != 0:
         umax = par[P_u_max]
         u = min(max(u, -umax), umax)
     plant_rhs(0.0, xp, u, par, scen, (0.0, 0.0), law.stops, dx)
@@ -61,13 +67,13 @@ def closed_loop_rhs(x, par, scen, law, saturate, out, work):
 
 
 @njit(cache=True)
-def closed_loop_rhs_out(x, par, scen, law, saturate, work, out):
+def closed_loop_rhs_out(x, par, gains, scen, switches, work, out):
     """:func:`closed_loop_rhs` with the output last: the ``rhs(x, *args, out)`` form of compiled solvers."""
-    closed_loop_rhs(x, par, scen, law, saturate, out, work)
+    closed_loop_rhs(x, par, gains, scen, switches, out, work)
 
 
 @njit(cache=True)
-def closed_loop_jacobian_fd(x, par, scen, law, saturate, scales, rel, jac):
+def closed_loop_jacobian_fd(x, par, gains, scen, switches, scales, rel, jac):
     """Central-difference Jacobian with per-state steps rel_j * max(|x_j|, scale_j)."""
     n = x.shape[0]
     fp = np.empty(n)
@@ -77,16 +83,16 @@ def closed_loop_jacobian_fd(x, par, scen, law, saturate, scales, rel, jac):
     for j in range(n):
         h = (x[j] + rel[j] * max(abs(x[j]), scales[j])) - x[j]
         xx[j] = x[j] + h
-        closed_loop_rhs(xx, par, scen, law, saturate, fp, work)
+        closed_loop_rhs(xx, par, gains, scen, switches, fp, work)
         xx[j] = x[j] - h
-        closed_loop_rhs(xx, par, scen, law, saturate, fm, work)
+        closed_loop_rhs(xx, par, gains, scen, switches, fm, work)
         xx[j] = x[j]
         for i in range(n):
             jac[i, j] = (fp[i] - fm[i]) / (2.0 * h)
 
 
 @njit(cache=True)
-def integrate_closed_loop(x0, t_final, h, par, scen, law, saturate, every):
+def integrate_closed_loop(x0, t_final, h, par, gains, scen, switches, every):
     """Classical RK4 with step ``h`` from ``x0``; returns samples every ``every`` steps (incl. t = 0)."""
     n_steps = int(round(t_final / h))
     n_out = n_steps // every + 1
@@ -102,16 +108,16 @@ def integrate_closed_loop(x0, t_final, h, par, scen, law, saturate, every):
     out[0] = x
     j = 1
     for k in range(n_steps):
-        closed_loop_rhs(x, par, scen, law, saturate, k1, work)
+        closed_loop_rhs(x, par, gains, scen, switches, k1, work)
         for i in range(n):
             xt[i] = x[i] + 0.5 * h * k1[i]
-        closed_loop_rhs(xt, par, scen, law, saturate, k2, work)
+        closed_loop_rhs(xt, par, gains, scen, switches, k2, work)
         for i in range(n):
             xt[i] = x[i] + 0.5 * h * k2[i]
-        closed_loop_rhs(xt, par, scen, law, saturate, k3, work)
+        closed_loop_rhs(xt, par, gains, scen, switches, k3, work)
         for i in range(n):
             xt[i] = x[i] + h * k3[i]
-        closed_loop_rhs(xt, par, scen, law, saturate, k4, work)
+        closed_loop_rhs(xt, par, gains, scen, switches, k4, work)
         for i in range(n):
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         if (k + 1) % every == 0 and j < n_out:
@@ -144,7 +150,8 @@ class PaperClosedLoop:
     state_scales: np.ndarray = field(default_factory=lambda: STATE_SCALES.copy())
     _par: np.ndarray = field(init=False, repr=False)
     _scen: np.ndarray = field(init=False, repr=False)
-    _law: SMCLaw = field(init=False, repr=False)
+    _gains: np.ndarray = field(init=False, repr=False)
+    _switches: np.ndarray = field(init=False, repr=False)
     _fd_rel: np.ndarray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
@@ -155,7 +162,8 @@ class PaperClosedLoop:
         )
         object.__setattr__(self, "_scen", scen)
         direction = DIRECTION_SPOOL if self.direction == "spool" else DIRECTION_COMMAND
-        object.__setattr__(self, "_law", SMCLaw(self.gains.as_array(), direction, False))
+        object.__setattr__(self, "_gains", self.gains.as_array())
+        object.__setattr__(self, "_switches", np.array([int(self.saturate), direction, 0], dtype=np.int64))
 
     @property
     def dim(self) -> int:
@@ -170,13 +178,13 @@ class PaperClosedLoop:
     def rhs(self, x: np.ndarray) -> np.ndarray:
         """dx/dt at ``x`` (shape (9,))."""
         out = np.empty(9)
-        closed_loop_rhs(self._check(x), self._par, self._scen, self._law, self.saturate, out, np.zeros((2, NX)))
+        closed_loop_rhs(self._check(x), self._par, self._gains, self._scen, self._switches, out, np.zeros((2, NX)))
         return out
 
     def control(self, x: np.ndarray) -> tuple[float, float]:
         """(u [V about neutral], S [m/s^2]) at ``x``."""
         out = np.empty(9)
-        u, S = closed_loop_rhs(self._check(x), self._par, self._scen, self._law, self.saturate, out,
+        u, S = closed_loop_rhs(self._check(x), self._par, self._gains, self._scen, self._switches, out,
                                np.zeros((2, NX)))
         return float(u), float(S)
 
@@ -202,13 +210,13 @@ class PaperClosedLoop:
         mean of the two one-sided Jacobians.
         """
         jac = np.empty((9, 9))
-        closed_loop_jacobian_fd(self._check(x), self._par, self._scen, self._law, self.saturate, self.state_scales,
+        closed_loop_jacobian_fd(self._check(x), self._par, self._gains, self._scen, self._switches, self.state_scales,
                                 self.fd_steps, jac)
         return jac
 
     def numba_system(self) -> tuple[Any, tuple[Any, ...]]:
         """``(rhs, args)`` with a compiled ``rhs(x, *args, out)`` for compiled solvers (the stability evaluator)."""
-        return closed_loop_rhs_out, (self._par, self._scen, self._law, self.saturate, np.zeros((2, NX)))
+        return closed_loop_rhs_out, (self._par, self._gains, self._scen, self._switches, np.zeros((2, NX)))
 
     def simulate(self, t_final: float, h: float = 2.0e-6, every: int = 500, x0: np.ndarray | None = None):
         """RK4 trajectory: (times, states) sampled every ``every`` steps of size ``h`` [s]."""
@@ -219,8 +227,8 @@ class PaperClosedLoop:
         if int(every) < 1:
             raise ValueError(f"every must be >= 1, got {every!r}")
         start = self.x0 if x0 is None else self._check(x0)
-        xs = integrate_closed_loop(start.copy(), float(t_final), float(h), self._par, self._scen, self._law,
-                                   self.saturate, int(every))
+        xs = integrate_closed_loop(start.copy(), float(t_final), float(h), self._par, self._gains, self._scen,
+                                   self._switches, int(every))
         return np.arange(len(xs)) * h * every, xs
 
     def steady_position(self) -> float:
