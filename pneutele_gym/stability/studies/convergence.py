@@ -107,6 +107,7 @@ def map_errors(env, real, ref, cmds, counts, periods: int = 1,
     start (scaled by :data:`ORDER_SCALES`, the largest group)."""
     from pneutele_gym._indices import NX, X_VM, X_VS
     from pneutele_gym.physics.integrator import EXT_COLS, ROW_COUNTS, WORK_ROWS, rk4_period
+    from pneutele_gym.physics.jit import compiled_entry
 
     par = env.params.as_array()
     scen = real.packed
@@ -118,10 +119,12 @@ def map_errors(env, real, ref, cmds, counts, periods: int = 1,
         ext = np.zeros((2 * n + 1, EXT_COLS))
         work = np.zeros((WORK_ROWS, NX))
         err = np.empty((len(starts), NX))
+        # looked up once: numba would type the (t0, dt, n_sub) tuple in Python at every call
+        step = compiled_entry(rk4_period, (0.0, dt, n), ref[0].copy(), 0.0, par, scen, ext, True, work)
         for i, k in enumerate(starts):
             x = ref[k].copy()
             for j in range(k, k + periods):
-                rk4_period((t_start + j * dt, dt, n), x, float(cmds[j]), par, scen, ext, True, work)
+                step((t_start + j * dt, dt, n), x, float(cmds[j]), par, scen, ext, True, work)
             err[i] = np.abs(x - ref[k + periods])
         pos = np.maximum(err[:, X_XS], err[:, X_XM])
         vel = np.maximum(err[:, X_VS], err[:, X_VM])
