@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from pneutele_gym._indices import X_P1, X_P2, X_VM, X_VS, X_XM, X_XS, P_K_fs, P_K_v, P_u_max
-from pneutele_gym.control.smc import DIRECTION_COMMAND, model_rates_at, smc_core
+from pneutele_gym.control.smc import DIRECTION_COMMAND, SMCSignals, model_rates_at, smc_core
 from pneutele_gym.envs.channel import Channel, Link
 from pneutele_gym.envs.config import TeleopConfig, check_realism
 from pneutele_gym.envs.kernel import INFO_NAMES, SIG, CopyBuffers, Drive, StepModel
@@ -37,6 +37,7 @@ from pneutele_gym.envs.observation import OBS_INDEX
 from pneutele_gym.estimation import EST, EstimatorSettings, SensorModel, StateEstimator
 from pneutele_gym.params import PneumaticParams
 from pneutele_gym.physics.integrator import EXT_A, EXT_DA, EXT_DH, EXT_DR, EXT_FE, EXT_FH, EXT_H, EXT_R
+from pneutele_gym.physics.jit import compiled_entry
 from pneutele_gym.physics.loads import S_FM_VALUE, sample_loads
 from pneutele_gym.physics.plant import plant_rhs_at
 
@@ -80,9 +81,10 @@ def true_signals(t, buf, drive, dx, out):
     row = buf.ext[buf.ext.shape[0] - 1]
     sample_loads(t, scen, row, EXT_A, EXT_DA)
     r_t = row[EXT_R]
-    F_ext, _, _ = plant_rhs_at(x, 0.0, par, scen, row[EXT_A], row[EXT_H], r_t, row[EXT_FH], row[EXT_FE], True, dx)
-    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR], buf.dext[0],
-                                    buf.dext[1])
+    F_ext, _, _ = plant_rhs_at(x, 0.0, par, scen, (row[EXT_A], row[EXT_H], r_t, row[EXT_FH], row[EXT_FE]), True,
+                               dx)
+    jerk_m, dF_ext = model_rates_at(x, dx, par, scen, (row[EXT_DA], row[EXT_DH], r_t, row[EXT_DR]),
+                                    (buf.dext[0], buf.dext[1]))
     out[0] = x[X_XS]
     out[1] = x[X_VS]
     out[2] = dx[X_VS]
@@ -94,6 +96,10 @@ def true_signals(t, buf, drive, dx, out):
     out[8] = x[X_P2]
     out[9] = F_ext
     out[10] = dF_ext
+
+
+#: The types of the law's signals (all float64) for the compiled function's lookup.
+_FLOAT_SIGNALS = SMCSignals(*([0.0] * 12))
 
 
 class RealisticLoop:
@@ -130,6 +136,10 @@ class RealisticLoop:
         self.u_smc = 0.0
         self.S = 0.0
         self._dx = np.zeros(8)
+        # the SMC law's compiled function, looked up once per model: numba would type the named tuple of signals
+        # in Python at every call (a few microseconds, more than the law)
+        self._smc_model: Any = None
+        self._smc: Any = None
 
     # ------------------------------------------------------------------ per sample
     def _true(self) -> np.ndarray:
@@ -176,11 +186,15 @@ class RealisticLoop:
         if not first:
             self.int_e += 0.5 * env.dt * (self.e_prev + e)
         self.e_prev = e
-        u, S = smc_core(
+        signals = SMCSignals(
             e, view[EST["v_s"]] - view[EST["v_m"]], view[EST["a_s"]] - view[EST["a_m"]], view[EST["j_m"]],
             view[EST["x_s"]], view[EST["v_s"]], view[EST["a_s"]], view[EST["P1"]], view[EST["P2"]],
-            view[EST["dF_ext"]], self.int_e, 0.0, model.cpar, model.gains, DIRECTION_COMMAND,
+            view[EST["dF_ext"]], self.int_e, 0.0,
         )
+        if self._smc_model is not model:  # the law's compiled function for this model's arrays (see __init__)
+            self._smc = compiled_entry(smc_core, _FLOAT_SIGNALS, model.cpar, model.gains, DIRECTION_COMMAND)
+            self._smc_model = model
+        u, S = self._smc(signals, model.cpar, model.gains, DIRECTION_COMMAND)
         umax = drive.par[P_u_max]
         self.u_smc = min(max(u, -umax), umax)
         self.S = S

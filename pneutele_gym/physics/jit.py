@@ -61,8 +61,9 @@ def compiled(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], 
     step. A call between compiled functions that are not inlined passes every array of its records by value (seven
     machine words per array, on the stack), which cost more than the work of the small ones; an inlined function
     is compiled again inside every caller, so large functions are not inlined (docs/performance.md, "Start-up").
-    Called from Python, such a function is compiled as any other. Numba does not notice an edit of an inlined
-    function in the cached code of its callers: delete the caches after one.
+    Called from Python, such a function is compiled as any other. Numba by itself does not notice an edit of an
+    inlined function in the cached code of its callers; the package's cache stamp does
+    (:mod:`pneutele_gym._kernel_cache`).
     """
     def wrap(f: F) -> F:
         if inline:
